@@ -1,0 +1,1 @@
+"""Jitted building blocks only: no Python-level state, no plugin imports."""

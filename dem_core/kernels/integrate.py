@@ -1,0 +1,330 @@
+"""Body integration: force reduction, gravity, local damping, leapfrog, constraints.
+
+One fused pass over bodies per step (no per-step allocation):
+
+1. sum the per-thread particle force/torque buffers of the body's pebbles (lever arms
+   added for clumps) and zero the buffers for the next step;
+2. add gravity ``m g``; record the net force (for the unbalanced-force ratio);
+3. Cundall local damping on each component of force and moment:
+   ``F_k <- F_k - alpha |F_k| sign(v_k)`` (PFC's "local damping");
+4. leapfrog (central difference, second order): ``v(t+dt/2) = v(t-dt/2) + dt F/m``,
+   ``x(t+dt) = x(t) + dt v(t+dt/2)``; rotation integrates the world-frame angular
+   momentum ``L += dt M`` and derives ``omega = R I^-1 R^T L`` (with a midpoint iteration
+   for anisotropic bodies), so torque-free motion conserves ``L`` exactly;
+5. constrained degrees of freedom take their prescribed (or wall) velocity;
+6. pebbles are placed from the body (``x_p = x_b + R(q) offset``) and their displacement
+   since the last neighbour-list build is tracked.
+
+Per-thread statistics (``stats[t, :]``): 0 sum |F_net| over free bodies [N], 1 number of
+free bodies, 2 max squared pebble displacement since the reference [m^2], 3 max
+(|v| dt / radius), 4 number of bodies with a non-finite state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from dem_core.config import jit, pjit
+from dem_core.kernels.rotation import quat_advance, quat_rotate, world_inertia_solve
+
+N_BODY_STATS = 5
+
+
+@jit(inline="always")
+def _damp(f, v, alpha):
+    if v > 0.0:
+        return f - alpha * abs(f)
+    if v < 0.0:
+        return f + alpha * abs(f)
+    return f
+
+
+@pjit
+def integrate_bodies(
+    dt, gravity, alpha, chunks,
+    body_start, body_position, body_velocity, body_angular_momentum, body_angular_velocity,
+    body_orientation, body_mass, body_inertia, fixed_dof, prescribed_velocity,
+    prescribed_angular_velocity, attached_wall, wall_velocity, body_force, body_torque,
+    offset, radius, position, velocity, angular_velocity, reference_position,
+    force_buf, torque_buf, stats,
+):
+    """Advance every body by one time step ``dt`` [s] (see module docstring)."""
+    n_threads = force_buf.shape[0]
+    gx, gy, gz = gravity[0], gravity[1], gravity[2]
+    for t in numba.prange(chunks.shape[0] - 1):
+        s_unbal = 0.0
+        n_free = 0.0
+        max_d2 = 0.0
+        max_step = 0.0
+        n_bad = 0.0
+        for b in range(chunks[t], chunks[t + 1]):
+            p0 = body_start[b]
+            p1 = body_start[b + 1]
+            bx = body_position[b, 0]
+            by = body_position[b, 1]
+            bz = body_position[b, 2]
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            mx = 0.0
+            my = 0.0
+            mz = 0.0
+            for p in range(p0, p1):
+                pfx = 0.0
+                pfy = 0.0
+                pfz = 0.0
+                for tt in range(n_threads):
+                    pfx += force_buf[tt, p, 0]
+                    pfy += force_buf[tt, p, 1]
+                    pfz += force_buf[tt, p, 2]
+                    mx += torque_buf[tt, p, 0]
+                    my += torque_buf[tt, p, 1]
+                    mz += torque_buf[tt, p, 2]
+                    force_buf[tt, p, 0] = 0.0
+                    force_buf[tt, p, 1] = 0.0
+                    force_buf[tt, p, 2] = 0.0
+                    torque_buf[tt, p, 0] = 0.0
+                    torque_buf[tt, p, 1] = 0.0
+                    torque_buf[tt, p, 2] = 0.0
+                if p1 - p0 > 1:
+                    ax = position[p, 0] - bx
+                    ay = position[p, 1] - by
+                    az = position[p, 2] - bz
+                    mx += ay * pfz - az * pfy
+                    my += az * pfx - ax * pfz
+                    mz += ax * pfy - ay * pfx
+                fx += pfx
+                fy += pfy
+                fz += pfz
+            m = body_mass[b]
+            fx += m * gx
+            fy += m * gy
+            fz += m * gz
+            body_force[b, 0] = fx
+            body_force[b, 1] = fy
+            body_force[b, 2] = fz
+            body_torque[b, 0] = mx
+            body_torque[b, 1] = my
+            body_torque[b, 2] = mz
+            dof = fixed_dof[b]
+            if dof == 0:
+                s_unbal += math.sqrt(fx * fx + fy * fy + fz * fz)
+                n_free += 1.0
+            vx = body_velocity[b, 0]
+            vy = body_velocity[b, 1]
+            vz = body_velocity[b, 2]
+            wx = body_angular_velocity[b, 0]
+            wy = body_angular_velocity[b, 1]
+            wz = body_angular_velocity[b, 2]
+            if alpha > 0.0:
+                fx = _damp(fx, vx, alpha)
+                fy = _damp(fy, vy, alpha)
+                fz = _damp(fz, vz, alpha)
+                mx = _damp(mx, wx, alpha)
+                my = _damp(my, wy, alpha)
+                mz = _damp(mz, wz, alpha)
+            # --- translation ---
+            inv_m = 1.0 / m
+            if dof & 0b111:
+                w_att = attached_wall[b]
+                if w_att >= 0:
+                    cx = wall_velocity[w_att, 0]
+                    cy = wall_velocity[w_att, 1]
+                    cz = wall_velocity[w_att, 2]
+                else:
+                    cx = prescribed_velocity[b, 0]
+                    cy = prescribed_velocity[b, 1]
+                    cz = prescribed_velocity[b, 2]
+                vx = cx if dof & 0b001 else vx + dt * fx * inv_m
+                vy = cy if dof & 0b010 else vy + dt * fy * inv_m
+                vz = cz if dof & 0b100 else vz + dt * fz * inv_m
+            else:
+                vx += dt * fx * inv_m
+                vy += dt * fy * inv_m
+                vz += dt * fz * inv_m
+            bx += dt * vx
+            by += dt * vy
+            bz += dt * vz
+            body_velocity[b, 0] = vx
+            body_velocity[b, 1] = vy
+            body_velocity[b, 2] = vz
+            body_position[b, 0] = bx
+            body_position[b, 1] = by
+            body_position[b, 2] = bz
+            # --- rotation ---
+            i1 = body_inertia[b, 0]
+            i2 = body_inertia[b, 1]
+            i3 = body_inertia[b, 2]
+            lx = body_angular_momentum[b, 0] + dt * mx
+            ly = body_angular_momentum[b, 1] + dt * my
+            lz = body_angular_momentum[b, 2] + dt * mz
+            qw = body_orientation[b, 0]
+            qx = body_orientation[b, 1]
+            qy = body_orientation[b, 2]
+            qz = body_orientation[b, 3]
+            isotropic = i1 == i2 and i2 == i3
+            if isotropic:
+                wx = lx / i1
+                wy = ly / i1
+                wz = lz / i1
+            else:
+                # implicit midpoint: omega from the orientation half a step ahead
+                wx, wy, wz = world_inertia_solve(qw, qx, qy, qz, i1, i2, i3, lx, ly, lz)
+                for _ in range(3):
+                    hw, hx, hy, hz = quat_advance(qw, qx, qy, qz, wx, wy, wz, 0.5 * dt)
+                    wx, wy, wz = world_inertia_solve(hw, hx, hy, hz, i1, i2, i3, lx, ly, lz)
+            if dof & 0b111000:
+                if dof & 0b001000:
+                    wx = prescribed_angular_velocity[b, 0]
+                if dof & 0b010000:
+                    wy = prescribed_angular_velocity[b, 1]
+                if dof & 0b100000:
+                    wz = prescribed_angular_velocity[b, 2]
+                if isotropic:
+                    lx = i1 * wx
+                    ly = i1 * wy
+                    lz = i1 * wz
+                else:
+                    sx, sy, sz = quat_rotate(qw, -qx, -qy, -qz, wx, wy, wz)
+                    lx, ly, lz = quat_rotate(qw, qx, qy, qz, sx * i1, sy * i2, sz * i3)
+            body_angular_momentum[b, 0] = lx
+            body_angular_momentum[b, 1] = ly
+            body_angular_momentum[b, 2] = lz
+            body_angular_velocity[b, 0] = wx
+            body_angular_velocity[b, 1] = wy
+            body_angular_velocity[b, 2] = wz
+            qw, qx, qy, qz = quat_advance(qw, qx, qy, qz, wx, wy, wz, dt)
+            body_orientation[b, 0] = qw
+            body_orientation[b, 1] = qx
+            body_orientation[b, 2] = qy
+            body_orientation[b, 3] = qz
+            # --- pebbles ---
+            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+            for p in range(p0, p1):
+                if p1 - p0 > 1:
+                    ox, oy, oz = quat_rotate(qw, qx, qy, qz, offset[p, 0], offset[p, 1], offset[p, 2])
+                    px = bx + ox
+                    py = by + oy
+                    pz = bz + oz
+                    velocity[p, 0] = vx + wy * oz - wz * oy
+                    velocity[p, 1] = vy + wz * ox - wx * oz
+                    velocity[p, 2] = vz + wx * oy - wy * ox
+                    pspeed = speed + math.sqrt(wx * wx + wy * wy + wz * wz) * math.sqrt(
+                        ox * ox + oy * oy + oz * oz)
+                else:
+                    px = bx
+                    py = by
+                    pz = bz
+                    velocity[p, 0] = vx
+                    velocity[p, 1] = vy
+                    velocity[p, 2] = vz
+                    pspeed = speed
+                position[p, 0] = px
+                position[p, 1] = py
+                position[p, 2] = pz
+                angular_velocity[p, 0] = wx
+                angular_velocity[p, 1] = wy
+                angular_velocity[p, 2] = wz
+                dx = px - reference_position[p, 0]
+                dy = py - reference_position[p, 1]
+                dz = pz - reference_position[p, 2]
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 > max_d2:
+                    max_d2 = d2
+                ratio = pspeed * dt / radius[p]
+                if ratio > max_step:
+                    max_step = ratio
+            if not (math.isfinite(bx + by + bz + vx + vy + vz) and math.isfinite(lx + ly + lz)):
+                n_bad += 1.0
+                max_d2 = np.inf
+        stats[t, 0] = s_unbal
+        stats[t, 1] = n_free
+        stats[t, 2] = max_d2
+        stats[t, 3] = max_step
+        stats[t, 4] = n_bad
+
+
+@jit
+def update_particles(body_start, body_position, body_velocity, body_angular_velocity,
+                     body_orientation, offset, position, velocity, angular_velocity):
+    """Place pebbles and set their velocities from their bodies (no time advance)."""
+    for b in range(body_start.shape[0] - 1):
+        q0, q1, q2, q3 = body_orientation[b, 0], body_orientation[b, 1], body_orientation[b, 2], body_orientation[b, 3]
+        wx, wy, wz = body_angular_velocity[b, 0], body_angular_velocity[b, 1], body_angular_velocity[b, 2]
+        for p in range(body_start[b], body_start[b + 1]):
+            ox, oy, oz = quat_rotate(q0, q1, q2, q3, offset[p, 0], offset[p, 1], offset[p, 2])
+            position[p, 0] = body_position[b, 0] + ox
+            position[p, 1] = body_position[b, 1] + oy
+            position[p, 2] = body_position[b, 2] + oz
+            velocity[p, 0] = body_velocity[b, 0] + wy * oz - wz * oy
+            velocity[p, 1] = body_velocity[b, 1] + wz * ox - wx * oz
+            velocity[p, 2] = body_velocity[b, 2] + wx * oy - wy * ox
+            angular_velocity[p, 0] = wx
+            angular_velocity[p, 1] = wy
+            angular_velocity[p, 2] = wz
+
+
+def even_chunks(n: int, parts: int) -> np.ndarray:
+    """Boundaries of ``parts`` contiguous chunks of ``range(n)`` (int64, length parts+1)."""
+    return np.linspace(0, n, parts + 1).round().astype(np.int64)
+
+
+# summary columns written by finish_step
+S_UNBALANCED_SUM, S_N_FREE, S_MAX_DISP2, S_MAX_STEP, S_N_BAD = range(5)
+S_FORCE_SUM, S_ACTIVE, S_MAX_OVERLAP, S_SLIDING = range(5, 9)
+S_WALL_DISP = 9
+N_SUMMARY = 10
+
+
+@jit
+def finish_step(dt, body_stats, contact_stats, wall_force_buf, wall_stiffness_buf,
+                wall_force, wall_stiffness, wall_point, wall_velocity, wall_radius,
+                wall_radius_rate, wall_displacement, summary):
+    """Reduce per-thread statistics and wall resultants, zero the buffers, move the walls
+    by one step of their velocity, and fill ``summary`` (see ``S_*``)."""
+    for c in range(N_SUMMARY):
+        summary[c] = 0.0
+    for t in range(body_stats.shape[0]):
+        summary[S_UNBALANCED_SUM] += body_stats[t, 0]
+        summary[S_N_FREE] += body_stats[t, 1]
+        summary[S_MAX_DISP2] = max(summary[S_MAX_DISP2], body_stats[t, 2])
+        summary[S_MAX_STEP] = max(summary[S_MAX_STEP], body_stats[t, 3])
+        summary[S_N_BAD] += body_stats[t, 4]
+    for t in range(contact_stats.shape[0]):
+        summary[S_FORCE_SUM] += contact_stats[t, 0]
+        summary[S_ACTIVE] += contact_stats[t, 1]
+        summary[S_MAX_OVERLAP] = max(summary[S_MAX_OVERLAP], contact_stats[t, 2])
+        summary[S_SLIDING] += contact_stats[t, 3]
+        for c in range(contact_stats.shape[1]):
+            contact_stats[t, c] = 0.0
+    for w in range(wall_force.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        k = 0.0
+        for t in range(wall_force_buf.shape[0]):
+            fx += wall_force_buf[t, w, 0]
+            fy += wall_force_buf[t, w, 1]
+            fz += wall_force_buf[t, w, 2]
+            k += wall_stiffness_buf[t, w]
+            wall_force_buf[t, w, 0] = 0.0
+            wall_force_buf[t, w, 1] = 0.0
+            wall_force_buf[t, w, 2] = 0.0
+            wall_stiffness_buf[t, w] = 0.0
+        wall_force[w, 0] = fx
+        wall_force[w, 1] = fy
+        wall_force[w, 2] = fz
+        wall_stiffness[w] = k
+        vx = wall_velocity[w, 0]
+        vy = wall_velocity[w, 1]
+        vz = wall_velocity[w, 2]
+        rr = wall_radius_rate[w]
+        wall_point[w, 0] += dt * vx
+        wall_point[w, 1] += dt * vy
+        wall_point[w, 2] += dt * vz
+        wall_radius[w] += dt * rr
+        wall_displacement[w] += dt * (math.sqrt(vx * vx + vy * vy + vz * vz) + abs(rr))
+        summary[S_WALL_DISP] = max(summary[S_WALL_DISP], wall_displacement[w])

@@ -1,0 +1,235 @@
+"""Broad phase: multi-level spatial hash with a Verlet skin, and the contact table.
+
+Levels
+    Particles are put in *levels* by radius (a level spans at most a factor
+    ``LEVEL_RATIO`` in radius).  Level ``l`` is hashed on cells of size
+    ``2 rmax_l + skin``.  A particle searches the 27 cells around it in its own level and
+    in every coarser level; a coarser cell is always at least as large as the search
+    radius, so 27 cells suffice.  A pair is found exactly once: in its own level by the
+    lower index, across levels by the smaller particle (its *owner*).  So the cost per
+    particle does not depend on the size ratio (a membrane bead of 1.25 mm never scans
+    the cells of a 25 mm pebble's neighbourhood, and vice versa).
+
+Contact table
+    The candidate pairs (centre distance below ``r_i + r_j + skin``) are stored in CSR
+    order: row ``i`` (the owner) holds its partners ``j`` sorted ascending.  Each pair has
+    a history row (``hist[k, :]``, e.g. the tangential spring).  At a rebuild the new rows
+    are merged with the old ones (both sorted) so that history survives; a pair that
+    leaves the list loses its history, as it must (it was farther apart than the skin).
+
+Pairs inside one body, and bonded pairs, are skipped when the rows are filled.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from dem_core.config import jit, pjit
+from dem_core.kernels.walls import wall_gap
+
+LEVEL_RATIO = 2.0
+
+
+def assign_levels(radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Group particles into radius levels (finest first).
+
+    Returns ``level`` (n,) int32 and ``level_rmax`` (L,) [m].
+    """
+    r = np.asarray(radius, dtype=np.float64)
+    uniq = np.unique(r)
+    bounds = [uniq[0]]
+    for v in uniq:
+        if v > LEVEL_RATIO * bounds[-1]:
+            bounds.append(v)
+    lo = np.array(bounds)
+    level = (np.searchsorted(lo, r, side="right") - 1).astype(np.int32)
+    rmax = np.array([r[level == k].max() for k in range(len(lo))])
+    return level, rmax
+
+
+@jit(inline="always")
+def _hash(ix, iy, iz, mask):
+    h = (ix * 73856093) ^ (iy * 19349663) ^ (iz * 83492791)
+    return h & mask
+
+
+@jit
+def build_hash(position, level, level_cell, table_offset, table_size):
+    """Bucket particles of every level by cell hash.
+
+    level_cell: (L,) cell size [m]; table_offset: (L+1,) start of each level's table;
+    table_size: (L,) power of two.  Returns bucket_start (table_offset[-1]+1,) and
+    bucket_item (n,) (particle indices grouped by bucket).
+    """
+    n = position.shape[0]
+    nb = table_offset[-1]
+    count = np.zeros(nb + 1, dtype=np.int64)
+    key = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        lv = level[p]
+        c = level_cell[lv]
+        ix = np.int64(math.floor(position[p, 0] / c))
+        iy = np.int64(math.floor(position[p, 1] / c))
+        iz = np.int64(math.floor(position[p, 2] / c))
+        k = table_offset[lv] + _hash(ix, iy, iz, table_size[lv] - 1)
+        key[p] = k
+        count[k + 1] += 1
+    for k in range(nb):
+        count[k + 1] += count[k]
+    start = count.copy()
+    item = np.empty(n, dtype=np.int32)
+    for p in range(n):
+        k = key[p]
+        item[start[k]] = p
+        start[k] += 1
+    return count, item
+
+
+@jit(inline="always")
+def _is_bonded(i, j, bond_start, bond_partner):
+    for k in range(bond_start[i], bond_start[i + 1]):
+        if bond_partner[k] == j:
+            return True
+    return False
+
+
+@pjit
+def fill_rows(position, radius, level, body, level_cell, table_offset, table_size,
+              bucket_start, bucket_item, bond_start, bond_partner, skin, chunks,
+              scratch, row_count):
+    """Find each owner's partners into ``scratch[i, :]`` (sorted, unique).
+
+    ``row_count[i]`` is the number found; if it exceeds ``scratch.shape[1]`` the row was
+    truncated and the caller must grow the scratch (returns the largest row length).
+    """
+    n_levels = level_cell.shape[0]
+    width = scratch.shape[1]
+    longest = np.zeros(chunks.shape[0] - 1, dtype=np.int64)
+    for t in numba.prange(chunks.shape[0] - 1):
+        worst = 0
+        for i in range(chunks[t], chunks[t + 1]):
+            xi = position[i, 0]
+            yi = position[i, 1]
+            zi = position[i, 2]
+            ri = radius[i]
+            li = level[i]
+            bi = body[i]
+            has_bonds = bond_start[i + 1] > bond_start[i]
+            cnt = 0
+            for lv in range(li, n_levels):
+                c = level_cell[lv]
+                cx = np.int64(math.floor(xi / c))
+                cy = np.int64(math.floor(yi / c))
+                cz = np.int64(math.floor(zi / c))
+                mask = table_size[lv] - 1
+                base = table_offset[lv]
+                for dx in range(-1, 2):
+                    for dy in range(-1, 2):
+                        for dz in range(-1, 2):
+                            hb = base + _hash(cx + dx, cy + dy, cz + dz, mask)
+                            for s in range(bucket_start[hb], bucket_start[hb + 1]):
+                                j = bucket_item[s]
+                                if level[j] != lv:
+                                    continue
+                                if lv == li and j <= i:
+                                    continue
+                                if body[j] == bi:
+                                    continue
+                                ex = position[j, 0] - xi
+                                ey = position[j, 1] - yi
+                                ez = position[j, 2] - zi
+                                cut = ri + radius[j] + skin
+                                if ex * ex + ey * ey + ez * ez >= cut * cut:
+                                    continue
+                                if has_bonds and _is_bonded(i, j, bond_start, bond_partner):
+                                    continue
+                                if cnt >= width:
+                                    cnt += 1  # overflow: the caller grows the scratch
+                                    continue
+                                # insertion into the sorted row, skipping duplicates
+                                # (two stencil cells may share a hash bucket)
+                                pos = cnt
+                                dup = False
+                                while pos > 0 and scratch[i, pos - 1] >= j:
+                                    if scratch[i, pos - 1] == j:
+                                        dup = True
+                                        break
+                                    pos -= 1
+                                if dup:
+                                    continue
+                                for q in range(cnt, pos, -1):
+                                    scratch[i, q] = scratch[i, q - 1]
+                                scratch[i, pos] = j
+                                cnt += 1
+            row_count[i] = cnt
+            if cnt > worst:
+                worst = cnt
+        longest[t] = worst
+    return longest.max()
+
+
+@pjit
+def compact_and_merge(scratch, row_count, row_start, pair_i, pair_j, hist,
+                      old_row_start, old_pair_j, old_hist, chunks):
+    """Write the new CSR table from ``scratch`` and carry history over from the old one.
+
+    ``row_start`` must already hold the prefix sum of ``row_count``.  Rows are merged
+    independently (two sorted lists each), so the result does not depend on threads.
+    """
+    width = hist.shape[1]
+    for t in numba.prange(chunks.shape[0] - 1):
+        for i in range(chunks[t], chunks[t + 1]):
+            k = row_start[i]
+            o = old_row_start[i]
+            o_end = old_row_start[i + 1]
+            for s in range(row_count[i]):
+                j = scratch[i, s]
+                pair_i[k] = i
+                pair_j[k] = j
+                while o < o_end and old_pair_j[o] < j:
+                    o += 1
+                if o < o_end and old_pair_j[o] == j:
+                    for h in range(width):
+                        hist[k, h] = old_hist[o, h]
+                    o += 1
+                else:
+                    for h in range(width):
+                        hist[k, h] = 0.0
+                k += 1
+
+
+@jit
+def build_wall_list(position, radius, wall_kind, wall_point, wall_axis, wall_radius,
+                    wall_extent, skin, out_wall, out_particle, hist, old_wall,
+                    old_particle, old_count, old_hist):
+    """Candidate (wall, particle) pairs within ``skin`` of contact, sorted by (wall,
+    particle), history merged from the old list.  Returns the count (may exceed capacity:
+    then nothing beyond capacity was written and the caller grows the arrays)."""
+    cap = out_wall.shape[0]
+    width = hist.shape[1]
+    k = 0
+    o = 0
+    for w in range(wall_kind.shape[0]):
+        for p in range(position.shape[0]):
+            gap, nx, ny, nz = wall_gap(wall_kind[w], wall_point[w], wall_axis[w], wall_radius[w],
+                                       wall_extent[w], position[p, 0], position[p, 1],
+                                       position[p, 2], radius[p])
+            if gap >= skin:
+                continue
+            if k < cap:
+                out_wall[k] = w
+                out_particle[k] = p
+                while o < old_count and (old_wall[o] < w or (old_wall[o] == w and old_particle[o] < p)):
+                    o += 1
+                if o < old_count and old_wall[o] == w and old_particle[o] == p:
+                    for h in range(width):
+                        hist[k, h] = old_hist[o, h]
+                    o += 1
+                else:
+                    for h in range(width):
+                        hist[k, h] = 0.0
+            k += 1
+    return k

@@ -1,0 +1,124 @@
+"""Views handed to contact-model kernels, and inline helpers for writing them.
+
+A contact-model plugin supplies two jitted kernels with these fixed signatures::
+
+    pair_kernel(contacts: PairView, particles: ParticleView, table, model_of, model_id,
+                dt, out: ForceOutput)
+    wall_kernel(contacts: WallPairView, particles: ParticleView, walls: WallView, table,
+                model_of, model_id, dt, out: ForceOutput)
+
+``table[g1, g2, :]`` is the plugin's own coefficient row for the group pair (packed once at
+set-up); ``model_of[g1, g2] == model_id`` says the pair is this model's.  A kernel loops
+over ``chunks`` (one contiguous chunk of pairs per thread, ``numba.prange``), writes into
+the thread's own rows of the output buffers (``out.force[t]``, ``out.torque[t]``,
+``out.wall_force[t]``), and adds its statistics to ``out.stats[t]`` (see ``STAT_*``).
+Bonded pairs (persistent lists) use :class:`PairView` too.
+
+Unpack every field you use into a local variable *before* the ``prange`` loop: numba
+(0.6x) silently drops writes made through a namedtuple attribute inside a parallel loop
+(``tests/test_kernels.py::test_namedtuple_prange_pitfall`` guards the workaround).  The helpers below give the
+shared kinematics so that a law is a few lines; :mod:`dem_plugins.contact.linear_elastic`
+is the worked example.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+from dem_core.config import jit
+
+#: index of the statistics columns in ``ForceOutput.stats[t, :]``
+STAT_FORCE_SUM = 0  # sum of |contact force| [N]
+STAT_ACTIVE = 1  # number of force-carrying contacts
+STAT_MAX_OVERLAP = 2  # max overlap / smaller radius [-]
+STAT_SLIDING = 3  # number of contacts at the Coulomb limit
+N_CONTACT_STATS = 4
+
+PairView = namedtuple("PairView", ["pair_i", "pair_j", "hist", "chunks"])
+WallPairView = namedtuple("WallPairView", ["wall", "particle", "hist", "chunks"])
+ParticleView = namedtuple(
+    "ParticleView", ["position", "velocity", "angular_velocity", "radius", "group", "inv_mass"])
+WallView = namedtuple(
+    "WallView", ["kind", "point", "axis", "radius", "extent", "velocity", "radius_rate", "group"])
+ForceOutput = namedtuple(
+    "ForceOutput", ["force", "torque", "wall_force", "wall_stiffness", "stats"])
+
+
+@jit(inline="always")
+def sphere_pair(position, radius, i, j):
+    """Overlap of spheres i, j.  Returns (overlap [m], nx, ny, nz) with n the unit normal
+    from i to j; overlap <= 0 means no contact."""
+    dx = position[j, 0] - position[i, 0]
+    dy = position[j, 1] - position[i, 1]
+    dz = position[j, 2] - position[i, 2]
+    rs = radius[i] + radius[j]
+    d2 = dx * dx + dy * dy + dz * dz
+    if d2 >= rs * rs:
+        return -1.0, 0.0, 0.0, 0.0
+    d = math.sqrt(d2)
+    inv = 1.0 / d
+    return rs - d, dx * inv, dy * inv, dz * inv
+
+
+@jit(inline="always")
+def relative_velocity(velocity, angular_velocity, i, j, li, lj, nx, ny, nz):
+    """Velocity of j's surface relative to i's at the contact point [m/s].
+
+    li, lj: distances from the centres of i and j to the contact point along n (i to j).
+    """
+    # surface velocity of i at c = x_i + li n ; of j at c = x_j - lj n
+    wix = angular_velocity[i, 0]
+    wiy = angular_velocity[i, 1]
+    wiz = angular_velocity[i, 2]
+    wjx = angular_velocity[j, 0]
+    wjy = angular_velocity[j, 1]
+    wjz = angular_velocity[j, 2]
+    # w x n
+    sx = -(li * (wiy * nz - wiz * ny) + lj * (wjy * nz - wjz * ny))
+    sy = -(li * (wiz * nx - wix * nz) + lj * (wjz * nx - wjx * nz))
+    sz = -(li * (wix * ny - wiy * nx) + lj * (wjx * ny - wjy * nx))
+    return (velocity[j, 0] - velocity[i, 0] + sx,
+            velocity[j, 1] - velocity[i, 1] + sy,
+            velocity[j, 2] - velocity[i, 2] + sz)
+
+
+@jit(inline="always")
+def tangential_spring(h0, h1, h2, nx, ny, nz, vtx, vty, vtz, dt):
+    """Incremental tangential displacement: the old spring is turned into the current
+    tangent plane (magnitude kept) and advanced by ``vt dt``.  Returns the new vector."""
+    hn = h0 * nx + h1 * ny + h2 * nz
+    if hn != 0.0:
+        mag2 = h0 * h0 + h1 * h1 + h2 * h2
+        p0 = h0 - hn * nx
+        p1 = h1 - hn * ny
+        p2 = h2 - hn * nz
+        pm2 = p0 * p0 + p1 * p1 + p2 * p2
+        if pm2 > 0.0:
+            s = math.sqrt(mag2 / pm2)
+            h0, h1, h2 = p0 * s, p1 * s, p2 * s
+        else:
+            h0, h1, h2 = 0.0, 0.0, 0.0
+    return h0 + vtx * dt, h1 + vty * dt, h2 + vtz * dt
+
+
+@jit(inline="always")
+def add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz):
+    """Apply force f on i and -f on j at the contact point, with their moments
+    (``force``/``torque``: the (threads, n, 3) buffers)."""
+    force[t, i, 0] += fx
+    force[t, i, 1] += fy
+    force[t, i, 2] += fz
+    force[t, j, 0] -= fx
+    force[t, j, 1] -= fy
+    force[t, j, 2] -= fz
+    # (li n) x f on i ; (-lj n) x (-f) = lj n x f on j
+    cx = ny * fz - nz * fy
+    cy = nz * fx - nx * fz
+    cz = nx * fy - ny * fx
+    torque[t, i, 0] += li * cx
+    torque[t, i, 1] += li * cy
+    torque[t, i, 2] += li * cz
+    torque[t, j, 0] += lj * cx
+    torque[t, j, 1] += lj * cy
+    torque[t, j, 2] += lj * cz

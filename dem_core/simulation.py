@@ -1,0 +1,629 @@
+"""The simulation: state, walls, contact models, hooks, and the stepping loop."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from dem_core import registry
+from dem_core.config import set_threads
+from dem_core.kernels import integrate as ki
+from dem_core.kernels import neighbors as kn
+from dem_core.kernels.pairs import (
+    N_CONTACT_STATS,
+    ForceOutput,
+    PairView,
+    ParticleView,
+    WallPairView,
+    WallView,
+)
+from dem_core.kernels.walls import KIND_NAMES
+from dem_core.state import State
+
+HOOKS = ("pre_force", "post_force", "post_integrate")
+
+
+class NumericalBlowUp(RuntimeError):
+    """The run became numerically unstable; the state is kept as it was at detection."""
+
+    def __init__(self, message: str, step: int, body: int, quantity: str, value: float):
+        super().__init__(message)
+        self.step, self.body, self.quantity, self.value = step, body, quantity, value
+
+
+class TimeStepTooLarge(ValueError):
+    """An explicit time step exceeds the critical estimate."""
+
+
+@dataclass
+class _Binding:
+    model: object
+    model_id: int
+    pairs: list  # [(g1, g2, packed row)]
+    table: np.ndarray | None = None
+
+
+@dataclass
+class _BondSet:
+    model: object
+    model_id: int
+    pairs: np.ndarray  # (m, 2) int32
+    hist: np.ndarray
+    chunks: np.ndarray
+    rows: list
+
+
+class Simulation:
+    """A DEM scene and its stepping loop.
+
+    Order of one step (:meth:`step`):
+
+    1. neighbour list: rebuilt only when a pebble may have moved by more than half the
+       Verlet skin (or a wall by the rest of it) since the last build; contact history
+       is carried over by merging the sorted tables;
+    2. ``pre_force`` hooks (boundary plugins);
+    3. contact forces: for each contact model, its pair kernel over the particle pair
+       table and its wall kernel over the particle-wall table; then each bond set's kernel
+       over its persistent pair list (forces per thread, no races);
+    4. ``post_force`` hooks (e.g. membrane pressure as nodal forces);
+    5. body integration: per-body reduction, gravity, local damping, leapfrog,
+       constraints, pebble placement (:func:`dem_core.kernels.integrate.integrate_bodies`);
+    6. walls move by their velocity; resultants and statistics are reduced;
+    7. monitor: a non-finite state, an overlap above ``max_overlap_ratio`` of the smaller
+       radius, or a step longer than ``max_step_ratio`` radii stops the run with
+       :class:`NumericalBlowUp` naming the step, the body and the quantity;
+    8. ``post_integrate`` hooks (servo control, protocol bookkeeping).
+
+    Python work per step is O(number of plugins); every loop over particles, contacts
+    or bodies is a numba kernel over flat arrays.
+
+    Parameters
+    ----------
+    state: the particles and bodies (:class:`~dem_core.state.State`).
+    dt: time step [s]; ``None`` picks ``safety_factor * critical_time_step()``.
+    gravity: acceleration vector [m/s^2].
+    local_damping: Cundall local damping coefficient alpha [-] (0.5 in the paper).
+    skin: Verlet skin [m]; default 0.2 x the smallest radius.
+    threads: numba threads (results are reproducible for a fixed count).
+    force_time_step: accept an explicit dt above the critical estimate.
+    """
+
+    def __init__(self, state: State, *, dt: float | None = None, gravity=(0.0, 0.0, 0.0),
+                 local_damping: float = 0.0, skin: float | None = None,
+                 threads: int | None = None, safety_factor: float = 0.25,
+                 force_time_step: bool = False, max_overlap_ratio: float = 0.5,
+                 max_step_ratio: float = 0.25):
+        if not 0.0 <= local_damping < 1.0:
+            raise ValueError(f"local_damping must be in [0, 1), got {local_damping}")
+        if not 0.0 < safety_factor <= 1.0:
+            raise ValueError(f"safety_factor must be in (0, 1], got {safety_factor}")
+        self.state = state
+        self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3).copy()
+        self.local_damping = float(local_damping)
+        self.skin = float(skin) if skin is not None else 0.2 * float(state.radius.min())
+        if not self.skin > 0.0:
+            raise ValueError("skin must be > 0 [m]")
+        self.threads = set_threads(threads)
+        self.safety_factor = float(safety_factor)
+        self.force_time_step = bool(force_time_step)
+        self.max_overlap_ratio = float(max_overlap_ratio)
+        self.max_step_ratio = float(max_step_ratio)
+        self._requested_dt = dt
+        self.dt = float("nan")
+        self.time = 0.0
+        self.step_count = 0
+        self.hooks: dict[str, list[Callable]] = {h: [] for h in HOOKS}
+        self._bindings: list[_Binding] = []
+        self._bonds: list[_BondSet] = []
+        self._walls: dict[str, list] = {k: [] for k in
+                                        ("kind", "point", "axis", "radius", "extent",
+                                         "velocity", "radius_rate", "group")}
+        self._prepared = False
+        self.n_rebuilds = 0
+        self.summary = np.zeros(ki.N_SUMMARY)
+
+    # ------------------------------------------------------------------ set-up
+    def add_wall(self, kind: str, point, axis, radius: float = 0.0, extent: float = math.inf,
+                 group: int = 0, velocity=(0.0, 0.0, 0.0), radius_rate: float = 0.0) -> int:
+        """Add a rigid wall (see :mod:`dem_core.kernels.walls` for the shapes).
+
+        point [m], axis (unit vector, normalised here), radius [m] (cylinder), extent [m]
+        (disk radius or cylinder half length), velocity [m/s], radius_rate [m/s].
+        Returns the wall index.
+        """
+        if kind not in KIND_NAMES:
+            raise ValueError(f"wall kind must be one of {sorted(KIND_NAMES)}, got {kind!r}")
+        axis = np.asarray(axis, dtype=np.float64)
+        na = np.linalg.norm(axis)
+        if not na > 0:
+            raise ValueError("wall axis must be a non-zero vector")
+        if kind == "cylinder" and not radius > 0:
+            raise ValueError("a cylinder wall needs radius > 0 [m]")
+        if kind == "disk" and not (extent > 0 and math.isfinite(extent)):
+            raise ValueError("a disk wall needs a finite extent (its radius) > 0 [m]")
+        vals = dict(kind=KIND_NAMES[kind], point=np.asarray(point, float), axis=axis / na,
+                    radius=float(radius), extent=float(extent),
+                    velocity=np.asarray(velocity, float), radius_rate=float(radius_rate),
+                    group=int(group))
+        if self._prepared:
+            self._append_wall_arrays(vals)
+        else:
+            for k, v in vals.items():
+                self._walls[k].append(v)
+        return self.n_walls - 1
+
+    def remove_wall(self, index: int) -> None:
+        """Deactivate a wall (indices of the other walls stay valid)."""
+        if self._prepared:
+            self.wall_kind[index] = -1
+            self.wall_velocity[index] = 0.0
+            self.wall_radius_rate[index] = 0.0
+            self._needs_rebuild = True
+        else:
+            self._walls["kind"][index] = -1
+
+    @property
+    def n_walls(self) -> int:
+        return self.wall_kind.shape[0] if self._prepared else len(self._walls["kind"])
+
+    def add_contact_model(self, model, params, between=None) -> None:
+        """Use contact ``model`` (a registered name or plugin object) for group pairs.
+
+        params: dict or the model's ``Params``; between: list of (g1, g2) pairs, or
+        ``None`` for every pair of groups present.
+        """
+        if isinstance(model, str):
+            model = registry.load("contact_model", model)
+        p = params if isinstance(params, model.Params) else model.Params(**params)
+        row = np.asarray(model.pack(p), dtype=np.float64)
+        binding = next((b for b in self._bindings if b.model is model), None)
+        if binding is None:
+            binding = _Binding(model, len(self._bindings), [])
+            self._bindings.append(binding)
+        binding.pairs.append((between, row))
+        self._prepared = False if not hasattr(self, "position") else self._prepared
+        if self._prepared:
+            self._build_tables()
+
+    def add_bonds(self, model, params, pairs) -> int:
+        """A persistent list of bonded pairs (i, j) under ``model``; bonded pairs never
+        enter contact detection.  Returns the bond-set index."""
+        if isinstance(model, str):
+            model = registry.load("contact_model", model)
+        p = params if isinstance(params, model.Params) else model.Params(**params)
+        pairs = np.ascontiguousarray(np.sort(np.asarray(pairs, dtype=np.int32), axis=1))
+        bs = _BondSet(model, 0, pairs, np.zeros((len(pairs), max(1, model.history_width))),
+                      ki.even_chunks(len(pairs), self.threads), [np.asarray(model.pack(p))])
+        self._bonds.append(bs)
+        self._prepared = False
+        return len(self._bonds) - 1
+
+    def add_hook(self, when: str, fn: Callable[[Simulation], None]) -> None:
+        if when not in HOOKS:
+            raise ValueError(f"hook must be one of {HOOKS}, got {when!r}")
+        self.hooks[when].append(fn)
+
+    # ------------------------------------------------------------------ prepare
+    def prepare(self) -> None:
+        """Allocate buffers, pack coefficient tables, check the time step, build lists."""
+        st = self.state
+        n, T = st.n_particles, self.threads
+        if not self._bindings and not self._bonds:
+            raise ValueError("no contact model: call add_contact_model() first")
+        if not hasattr(self, "wall_kind"):
+            w = self._walls
+            self.wall_kind = np.array(w["kind"], dtype=np.int32)
+            self.wall_point = np.array(w["point"], dtype=np.float64).reshape(-1, 3)
+            self.wall_axis = np.array(w["axis"], dtype=np.float64).reshape(-1, 3)
+            self.wall_radius = np.array(w["radius"], dtype=np.float64)
+            self.wall_extent = np.array(w["extent"], dtype=np.float64)
+            self.wall_velocity = np.array(w["velocity"], dtype=np.float64).reshape(-1, 3)
+            self.wall_radius_rate = np.array(w["radius_rate"], dtype=np.float64)
+            self.wall_group = np.array(w["group"], dtype=np.int32)
+            self._alloc_wall_buffers()
+        self.n_groups = int(max(st.group.max(initial=0),
+                                self.wall_group.max(initial=0)) + 1)
+        self._build_tables()
+        self.history_width = max([1] + [b.model.history_width for b in self._bindings])
+        # forces
+        self.force_buf = np.zeros((T, n, 3))
+        self.torque_buf = np.zeros((T, n, 3))
+        self.contact_stats = np.zeros((T, N_CONTACT_STATS))
+        self.body_stats = np.zeros((T, ki.N_BODY_STATS))
+        self.body_chunks = ki.even_chunks(st.n_bodies, T)
+        self.row_chunks = ki.even_chunks(n, T)
+        # bonds: exclusion lists (CSR, sorted partners)
+        self._build_bond_exclusion()
+        for b in self._bonds:
+            b.model_id = next((k.model_id for k in self._bindings if k.model is b.model), -1)
+            b.table, b.model_of = self._bond_table(b)
+        # broad phase
+        self.level, self.level_rmax = kn.assign_levels(st.radius)
+        self._scratch = np.zeros((n, 16), dtype=np.int32)
+        self._row_count = np.zeros(n, dtype=np.int64)
+        cap = max(16, 4 * n)
+        H = self.history_width
+        self._tab = [self._empty_table(cap, H), self._empty_table(cap, H)]
+        self._wtab = [self._empty_wall_table(max(16, n // 4), H),
+                      self._empty_wall_table(max(16, n // 4), H)]
+        self._cur = 0
+        self._wcur = 0
+        self.n_pairs = 0
+        self.n_wall_pairs = 0
+        self._prepared = True
+        self.dt = self._choose_time_step()
+        self._needs_rebuild = True
+        self._rebuild()
+
+    def _alloc_wall_buffers(self):
+        nw, T = self.wall_kind.shape[0], self.threads
+        self.wall_force = np.zeros((nw, 3))
+        self.wall_stiffness = np.zeros(nw)
+        self.wall_displacement = np.zeros(nw)
+        self.wall_force_buf = np.zeros((T, nw, 3))
+        self.wall_stiffness_buf = np.zeros((T, nw))
+
+    def _append_wall_arrays(self, v):
+        for name, key in (("wall_kind", "kind"), ("wall_radius", "radius"),
+                          ("wall_extent", "extent"), ("wall_radius_rate", "radius_rate"),
+                          ("wall_group", "group")):
+            arr = getattr(self, name)
+            setattr(self, name, np.append(arr, np.array([v[key]], dtype=arr.dtype)))
+        for name, key in (("wall_point", "point"), ("wall_axis", "axis"),
+                          ("wall_velocity", "velocity")):
+            setattr(self, name, np.vstack([getattr(self, name), v[key][None, :]]))
+        self._alloc_wall_buffers()
+        self.n_groups = max(self.n_groups, int(v["group"]) + 1)
+        self._build_tables()
+        self._needs_rebuild = True
+
+    def _build_tables(self) -> None:
+        G = int(max(self.state.group.max(initial=0),
+                    self.wall_group.max(initial=0) if hasattr(self, "wall_group") else 0) + 1)
+        self.n_groups = G
+        self.model_of = np.full((G, G), -1, dtype=np.int32)
+        for b in self._bindings:
+            b.table = np.zeros((G, G, b.model.n_coefficients))
+            for between, row in b.pairs:
+                pairs = [(g1, g2) for g1 in range(G) for g2 in range(G)] if between is None \
+                    else [tuple(x) for x in between]
+                for g1, g2 in pairs:
+                    if not (0 <= g1 < G and 0 <= g2 < G):
+                        continue
+                    b.table[g1, g2] = row
+                    b.table[g2, g1] = row
+                    self.model_of[g1, g2] = b.model_id
+                    self.model_of[g2, g1] = b.model_id
+
+    def _bond_table(self, b: _BondSet):
+        G = self.n_groups
+        table = np.zeros((G, G, b.model.n_coefficients))
+        table[:, :] = b.rows[0]
+        return table, np.zeros((G, G), dtype=np.int32)
+
+    def _build_bond_exclusion(self):
+        n = self.state.n_particles
+        if self._bonds:
+            allp = np.concatenate([b.pairs for b in self._bonds])
+            both = np.concatenate([allp, allp[:, ::-1]])
+            order = np.lexsort((both[:, 1], both[:, 0]))
+            both = both[order]
+            counts = np.bincount(both[:, 0], minlength=n)
+            self.bond_start = np.zeros(n + 1, dtype=np.int64)
+            np.cumsum(counts, out=self.bond_start[1:])
+            self.bond_partner = np.ascontiguousarray(both[:, 1], dtype=np.int32)
+        else:
+            self.bond_start = np.zeros(n + 1, dtype=np.int64)
+            self.bond_partner = np.zeros(1, dtype=np.int32)
+
+    @staticmethod
+    def _empty_table(cap, H):
+        n_rows = 0
+        return dict(row_start=np.zeros(n_rows + 1, dtype=np.int64),
+                    pair_i=np.zeros(cap, dtype=np.int32), pair_j=np.zeros(cap, dtype=np.int32),
+                    hist=np.zeros((cap, H)))
+
+    @staticmethod
+    def _empty_wall_table(cap, H):
+        return dict(wall=np.zeros(cap, dtype=np.int32), particle=np.zeros(cap, dtype=np.int32),
+                    hist=np.zeros((cap, H)), count=0)
+
+    # ------------------------------------------------------------------ time step
+    def critical_time_step(self) -> float:
+        """Critical time step 2/omega_max [s] of the stiffest single contact the scene can
+        form, from masses, inertias and each model's normal, tangential and moment
+        stiffness.  The modes: normal ``k_n (1/m_i + 1/m_j)``; sticking tangential with
+        rotation ``k_t (1/m_i + 1/m_j + l_i^2/I_i + l_j^2/I_j)`` (for a sphere on a wall
+        this is 3.5 k_t/m, faster than the normal mode when kr < 3.5); bending/twisting
+        ``k_bend (1/I_i + 1/I_j)``.  A dense packing has several contacts per body:
+        choose ``safety_factor`` accordingly (0.25 by default)."""
+        st = self.state
+        inv_m = st.inv_mass
+        body = st.body
+        I_min = st.body_inertia.min(axis=1)[body]
+        rot_free = (st.fixed_dof[body] & 0b111000) == 0
+        inv_I = np.where(rot_free, 1.0 / I_min, 0.0)
+        arm = np.linalg.norm(st.offset, axis=1) + st.radius
+        omega2 = 0.0
+        groups_present = np.unique(st.group)
+        for b in self._bindings:
+            for g1 in groups_present:
+                sel = np.flatnonzero(st.group == g1)
+                for g2 in range(self.n_groups):
+                    if self.model_of[g1, g2] != b.model_id:
+                        continue
+                    row = b.table[g1, g2]
+                    if g2 in groups_present:
+                        partner_sel = np.flatnonzero(st.group == g2)
+                        q = partner_sel[np.argmax(inv_m[partner_sel] + arm[partner_sel]**2 * inv_I[partner_sel])]
+                        partners = [(st.radius[q], inv_m[q], arm[q] ** 2 * inv_I[q], inv_I[q])]
+                    else:
+                        partners = []
+                    if np.any((self.wall_group == g2) & (self.wall_kind >= 0)):
+                        partners.append((None, 0.0, 0.0, 0.0))
+                    for rj, imj, lj2, iIj in partners:
+                        # vectorise over the particles of g1 (few distinct radii)
+                        r_u, idx = np.unique(st.radius[sel], return_inverse=True)
+                        for ku, ri in enumerate(r_u):
+                            kn_, ks_, kb_, kt_ = b.model.stiffness(row, float(ri), None if rj is None else float(rj))
+                            s = sel[idx == ku]
+                            w_n = kn_ * (inv_m[s] + imj)
+                            w_t = ks_ * (inv_m[s] + imj + arm[s] ** 2 * inv_I[s] + lj2)
+                            w_r = max(kb_, kt_) * (inv_I[s] + iIj)
+                            omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r))))
+        for bs in self._bonds:
+            row = bs.rows[0]
+            i, j = bs.pairs[:, 0], bs.pairs[:, 1]
+            for ri in np.unique(st.radius[i]):
+                kn_, ks_, kb_, kt_ = bs.model.stiffness(row, float(ri), float(ri))
+                w = np.maximum(kn_ * (inv_m[i] + inv_m[j]),
+                               ks_ * (inv_m[i] + inv_m[j] + arm[i] ** 2 * inv_I[i] + arm[j] ** 2 * inv_I[j]))
+                w = np.maximum(w, max(kb_, kt_) * (inv_I[i] + inv_I[j]))
+                omega2 = max(omega2, float(w.max()))
+        return 2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf
+
+    def _choose_time_step(self) -> float:
+        crit = self.critical_time_step()
+        self.dt_critical = crit
+        if self._requested_dt is None:
+            if not math.isfinite(crit):
+                raise TimeStepTooLarge("no stiffness in the scene to derive a time step from: give dt [s]")
+            return self.safety_factor * crit
+        dt = float(self._requested_dt)
+        if not dt > 0:
+            raise TimeStepTooLarge(f"time step must be > 0 [s], got {dt}")
+        if dt > crit and not self.force_time_step:
+            raise TimeStepTooLarge(
+                f"time step {dt:.4g} s is above the critical time step {crit:.4g} s "
+                f"(2/omega_max of the stiffest contact; ratio {dt / crit:.3g}); use dt <= "
+                f"{self.safety_factor * crit:.4g} s (safety factor {self.safety_factor}), "
+                f"or force it (force_time_step=True) to study instability")
+        return dt
+
+    # ------------------------------------------------------------------ neighbours
+    def _rebuild(self) -> None:
+        st = self.state
+        n = st.n_particles
+        L = self.level_rmax.shape[0]
+        level_cell = 2.0 * self.level_rmax + self.skin
+        counts = np.bincount(self.level, minlength=L)
+        table_size = np.array([1 << max(4, int(math.ceil(math.log2(2 * max(c, 1))))) for c in counts],
+                              dtype=np.int64)
+        table_offset = np.zeros(L + 1, dtype=np.int64)
+        np.cumsum(table_size, out=table_offset[1:])
+        bucket_start, bucket_item = kn.build_hash(st.position, self.level, level_cell,
+                                                  table_offset, table_size)
+        while True:
+            longest = kn.fill_rows(st.position, st.radius, self.level, st.body, level_cell,
+                                   table_offset, table_size, bucket_start, bucket_item,
+                                   self.bond_start, self.bond_partner, self.skin,
+                                   self.row_chunks, self._scratch, self._row_count)
+            if longest <= self._scratch.shape[1]:
+                break
+            self._scratch = np.zeros((n, int(longest * 1.25) + 4), dtype=np.int32)
+        old = self._tab[self._cur]
+        new = self._tab[1 - self._cur]
+        total = int(self._row_count.sum())
+        if total > new["pair_i"].shape[0]:
+            cap = int(total * 1.3) + 16
+            H = self.history_width
+            new = self._tab[1 - self._cur] = self._empty_table(cap, H)
+        if new["row_start"].shape[0] != n + 1:
+            new["row_start"] = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(self._row_count, out=new["row_start"][1:])
+        old_rs = old["row_start"] if old["row_start"].shape[0] == n + 1 else np.zeros(n + 1, dtype=np.int64)
+        kn.compact_and_merge(self._scratch, self._row_count, new["row_start"], new["pair_i"],
+                             new["pair_j"], new["hist"], old_rs, old["pair_j"], old["hist"],
+                             self.row_chunks)
+        self._cur = 1 - self._cur
+        self.n_pairs = total
+        self.pair_chunks = ki.even_chunks(total, self.threads)
+        # walls
+        wold = self._wtab[self._wcur]
+        wnew = self._wtab[1 - self._wcur]
+        while True:
+            cnt = kn.build_wall_list(st.position, st.radius, self.wall_kind, self.wall_point,
+                                     self.wall_axis, self.wall_radius, self.wall_extent, self.skin,
+                                     wnew["wall"], wnew["particle"], wnew["hist"], wold["wall"],
+                                     wold["particle"], wold["count"], wold["hist"])
+            if cnt <= wnew["wall"].shape[0]:
+                break
+            wnew = self._wtab[1 - self._wcur] = self._empty_wall_table(int(cnt * 1.3) + 16,
+                                                                       self.history_width)
+        wnew["count"] = cnt
+        self._wcur = 1 - self._wcur
+        self.n_wall_pairs = cnt
+        self.wall_pair_chunks = ki.even_chunks(cnt, self.threads)
+        st.reference_position[:] = st.position
+        self.wall_displacement[:] = 0.0
+        self._needs_rebuild = False
+        self.n_rebuilds += 1
+        self._make_views()
+
+    def _make_views(self):
+        st = self.state
+        tab = self._tab[self._cur]
+        wt = self._wtab[self._wcur]
+        self._pair_view = PairView(tab["pair_i"], tab["pair_j"], tab["hist"], self.pair_chunks)
+        self._wall_pair_view = WallPairView(wt["wall"], wt["particle"], wt["hist"], self.wall_pair_chunks)
+        self._particle_view = ParticleView(st.position, st.velocity, st.angular_velocity,
+                                           st.radius, st.group, st.inv_mass)
+        self._wall_view = WallView(self.wall_kind, self.wall_point, self.wall_axis, self.wall_radius,
+                                   self.wall_extent, self.wall_velocity, self.wall_radius_rate,
+                                   self.wall_group)
+        self._out = ForceOutput(self.force_buf, self.torque_buf, self.wall_force_buf,
+                                self.wall_stiffness_buf, self.contact_stats)
+        self._bond_views = [PairView(np.ascontiguousarray(b.pairs[:, 0]),
+                                     np.ascontiguousarray(b.pairs[:, 1]), b.hist, b.chunks)
+                            for b in self._bonds]
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` time steps (see the class docstring for the order)."""
+        if not self._prepared:
+            self.prepare()
+        st = self.state
+        dt = self.dt
+        half_skin = 0.5 * self.skin
+        summary = self.summary
+        hooks_pre, hooks_post, hooks_int = (self.hooks[h] for h in HOOKS)
+        has_walls = self.wall_kind.shape[0] > 0
+        for _ in range(n):
+            if self._needs_rebuild:
+                self._rebuild()
+            for h in hooks_pre:
+                h(self)
+            pv = self._particle_view
+            out = self._out
+            for b in self._bindings:
+                if self.n_pairs:
+                    b.model.pair_kernel(self._pair_view, pv, b.table, self.model_of, b.model_id, dt, out)
+                if has_walls and self.n_wall_pairs and b.model.wall_kernel is not None:
+                    b.model.wall_kernel(self._wall_pair_view, pv, self._wall_view, b.table,
+                                        self.model_of, b.model_id, dt, out)
+            for b, view in zip(self._bonds, self._bond_views):
+                b.model.pair_kernel(view, pv, b.table, b.model_of, 0, dt, out)
+            for h in hooks_post:
+                h(self)
+            ki.integrate_bodies(
+                dt, self.gravity, self.local_damping, self.body_chunks,
+                st.body_start, st.body_position, st.body_velocity, st.body_angular_momentum,
+                st.body_angular_velocity, st.body_orientation, st.body_mass, st.body_inertia,
+                st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
+                st.attached_wall, self.wall_velocity, st.body_force, st.body_torque,
+                st.offset, st.radius, st.position, st.velocity, st.angular_velocity,
+                st.reference_position, self.force_buf, self.torque_buf, self.body_stats)
+            ki.finish_step(dt, self.body_stats, self.contact_stats, self.wall_force_buf,
+                           self.wall_stiffness_buf, self.wall_force, self.wall_stiffness,
+                           self.wall_point, self.wall_velocity, self.wall_radius,
+                           self.wall_radius_rate, self.wall_displacement, summary)
+            self.step_count += 1
+            self.time += dt
+            if (summary[ki.S_N_BAD] > 0.0 or summary[ki.S_MAX_OVERLAP] > self.max_overlap_ratio
+                    or summary[ki.S_MAX_STEP] > self.max_step_ratio):
+                self._blow_up()
+            d = math.sqrt(summary[ki.S_MAX_DISP2])
+            if d > half_skin or d + summary[ki.S_WALL_DISP] > self.skin:
+                self._needs_rebuild = True
+            for h in hooks_int:
+                h(self)
+
+    def run(self, steps: int, until: Callable[[Simulation], bool] | None = None,
+            check_every: int = 100) -> int:
+        """Run up to ``steps`` steps; stop early when ``until(sim)`` is true (checked every
+        ``check_every`` steps).  Returns the number of steps done."""
+        done = 0
+        while done < steps:
+            k = min(check_every, steps - done)
+            self.step(k)
+            done += k
+            if until is not None and until(self):
+                break
+        return done
+
+    # ------------------------------------------------------------------ monitor
+    def _blow_up(self):
+        st = self.state
+        s = self.summary
+        where = f"step {self.step_count} (t = {self.time:.6g} s)"
+        hint = (f"time step {self.dt:.4g} s, critical estimate {self.dt_critical:.4g} s "
+                f"(ratio {self.dt / self.dt_critical:.3g})")
+        if s[ki.S_N_BAD] > 0:
+            bad = ~np.isfinite(st.body_position).all(1) | ~np.isfinite(st.body_velocity).all(1) \
+                | ~np.isfinite(st.body_angular_momentum).all(1)
+            b = int(np.flatnonzero(bad)[0])
+            q = "position" if not np.isfinite(st.body_position[b]).all() else (
+                "velocity" if not np.isfinite(st.body_velocity[b]).all() else "angular momentum")
+            raise NumericalBlowUp(f"numerical blow-up at {where}: body {b} has a non-finite "
+                                  f"{q}; {hint}", self.step_count, b, q, float("nan"))
+        if s[ki.S_MAX_OVERLAP] > self.max_overlap_ratio:
+            b, val = self._worst_overlap()
+            raise NumericalBlowUp(
+                f"numerical blow-up at {where}: body {b} has an overlap of {val:.3g} x its "
+                f"radius (limit max_overlap_ratio = {self.max_overlap_ratio}); {hint}",
+                self.step_count, b, "overlap", val)
+        speed = np.linalg.norm(st.velocity, axis=1) * self.dt / st.radius
+        p = int(np.argmax(speed))
+        b = int(st.body[p])
+        raise NumericalBlowUp(
+            f"numerical blow-up at {where}: body {b} moved {speed[p]:.3g} x its radius in one "
+            f"step (speed {np.linalg.norm(st.velocity[p]):.4g} m/s; limit max_step_ratio = "
+            f"{self.max_step_ratio}); {hint}", self.step_count, b, "speed", float(speed[p]))
+
+    def _worst_overlap(self):
+        st = self.state
+        tab = self._tab[self._cur]
+        i = tab["pair_i"][: self.n_pairs]
+        j = tab["pair_j"][: self.n_pairs]
+        best, who = 0.0, 0
+        if len(i):
+            d = np.linalg.norm(st.position[j] - st.position[i], axis=1)
+            ov = (st.radius[i] + st.radius[j] - d) / np.minimum(st.radius[i], st.radius[j])
+            k = int(np.argmax(ov))
+            best, who = float(ov[k]), int(st.body[i[k]])
+        wt = self._wtab[self._wcur]
+        from dem_core.kernels.walls import wall_gap
+        for k in range(wt["count"]):
+            w, p = wt["wall"][k], wt["particle"][k]
+            gap = wall_gap.py_func(self.wall_kind[w], self.wall_point[w], self.wall_axis[w],
+                                   self.wall_radius[w], self.wall_extent[w], *st.position[p],
+                                   st.radius[p])[0]
+            if -gap / st.radius[p] > best:
+                best, who = -gap / st.radius[p], int(st.body[p])
+        return who, best
+
+    # ------------------------------------------------------------------ measures
+    @property
+    def unbalanced_force_ratio(self) -> float:
+        """Mean |net force| on free bodies over mean |contact force| (last step) [-]."""
+        s = self.summary
+        if s[ki.S_N_FREE] == 0 or s[ki.S_ACTIVE] == 0:
+            return math.inf if s[ki.S_N_FREE] else 0.0
+        return (s[ki.S_UNBALANCED_SUM] / s[ki.S_N_FREE]) / (s[ki.S_FORCE_SUM] / s[ki.S_ACTIVE])
+
+    @property
+    def n_contacts(self) -> int:
+        """Force-carrying contacts in the last step (particle and wall)."""
+        return int(self.summary[ki.S_ACTIVE])
+
+    def particle_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pair_i, pair_j, history) of the current pair table (views)."""
+        tab = self._tab[self._cur]
+        k = self.n_pairs
+        return tab["pair_i"][:k], tab["pair_j"][:k], tab["hist"][:k]
+
+    def wall_pairs(self):
+        wt = self._wtab[self._wcur]
+        k = wt["count"]
+        return wt["wall"][:k], wt["particle"][:k], wt["hist"][:k]
+
+    def memory_bytes(self) -> dict[str, int]:
+        """Bytes held by state, contact tables and broad phase."""
+        tabs = sum(a.nbytes for t in self._tab for a in t.values() if isinstance(a, np.ndarray))
+        wt = sum(a.nbytes for t in self._wtab for a in t.values() if isinstance(a, np.ndarray))
+        bp = self._scratch.nbytes + self._row_count.nbytes + self.level.nbytes
+        forces = self.force_buf.nbytes + self.torque_buf.nbytes
+        return dict(state=self.state.nbytes(), contacts=tabs + wt, broad_phase=bp, forces=forces)

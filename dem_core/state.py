@@ -1,0 +1,273 @@
+"""Scene state as flat arrays (structure of arrays), SI units throughout.
+
+Two levels, both flat:
+
+* **particles** (spheres, "pebbles"): what contacts see.  ``position``, ``velocity`` and
+  ``angular_velocity`` of a particle are *derived* every step from its body, so the contact
+  kernels read one contiguous record per sphere.
+* **bodies** (rigid bodies): what is integrated.  A free sphere is a one-pebble body, a
+  clump a many-pebble body.  The particles of body ``b`` are
+  ``body_start[b]:body_start[b + 1]`` (particles are stored grouped by body).
+
+Per-body constraints are a bit mask of fixed degrees of freedom, ``fixed_dof``
+(bits 0-2: translation x, y, z; bits 3-5: rotation about x, y, z).  A fixed degree of
+freedom takes its velocity from ``prescribed_velocity`` / ``prescribed_angular_velocity``
+or, if ``attached_wall >= 0``, from that wall's velocity (membrane end rows, clamps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: bit masks of :attr:`BodyArrays.fixed_dof`
+DOF_TRANSLATION = 0b000111
+DOF_ROTATION = 0b111000
+DOF_ALL = 0b111111
+
+
+def _f64(a, shape) -> np.ndarray:
+    out = np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+    return np.broadcast_to(out, shape).copy() if out.shape != shape else out
+
+
+@dataclass
+class SceneBuilder:
+    """Accumulates bodies chunk by chunk (numpy arrays, never one object per particle)
+    and freezes them into a :class:`State`."""
+
+    _chunks: list = field(default_factory=list)
+    _n_bodies: int = 0
+
+    def add_spheres(
+        self,
+        position,
+        radius,
+        density: float | None = None,
+        mass=None,
+        group: int = 0,
+        velocity=None,
+        angular_velocity=None,
+        fixed_dof: int = 0,
+    ) -> np.ndarray:
+        """Add free spheres, each a one-pebble body.
+
+        position: (n, 3) [m]; radius: scalar or (n,) [m]; density [kg/m^3] or mass (n,) [kg];
+        group: material/group id. Returns the body indices of the new spheres.
+        """
+        position = np.atleast_2d(np.asarray(position, dtype=np.float64))
+        n = position.shape[0]
+        if position.shape != (n, 3):
+            raise ValueError(f"position must have shape (n, 3), got {position.shape}")
+        radius = _f64(radius, (n,))
+        if np.any(~np.isfinite(radius)) or np.any(radius <= 0.0):
+            raise ValueError("radius must be finite and > 0 [m]")
+        if mass is None:
+            if density is None or not density > 0.0:
+                raise ValueError("give density > 0 [kg/m^3] or mass > 0 [kg]")
+            mass = density * 4.0 / 3.0 * np.pi * radius**3
+        mass = _f64(mass, (n,))
+        if np.any(mass <= 0.0):
+            raise ValueError("mass must be > 0 [kg]")
+        inertia = np.repeat((0.4 * mass * radius**2)[:, None], 3, axis=1)
+        chunk = dict(
+            body_position=position.copy(),
+            body_mass=mass,
+            body_inertia=inertia,
+            body_orientation=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+            body_velocity=_f64(0.0 if velocity is None else velocity, (n, 3)),
+            body_angular_velocity=_f64(0.0 if angular_velocity is None else angular_velocity, (n, 3)),
+            fixed_dof=np.full(n, fixed_dof, dtype=np.uint8),
+            n_pebbles=np.ones(n, dtype=np.int64),
+            pebble_offset=np.zeros((n, 3)),
+            pebble_radius=radius,
+            pebble_group=np.full(n, group, dtype=np.int32),
+        )
+        return self._append(chunk, n)
+
+    def add_bodies(
+        self,
+        position,
+        orientation,
+        template_offset,
+        template_radius,
+        mass: float,
+        principal_inertia,
+        group: int = 0,
+        velocity=None,
+        angular_velocity=None,
+        fixed_dof: int = 0,
+    ) -> np.ndarray:
+        """Add rigid multi-pebble bodies (clumps) that share one template.
+
+        position: (nb, 3) centre of mass [m]; orientation: (nb, 4) unit quaternions
+        (w, x, y, z), body frame -> world; template_offset: (np, 3) pebble centres in the
+        principal body frame [m]; template_radius: (np,) [m]; mass [kg];
+        principal_inertia: (3,) [kg m^2].
+        """
+        position = np.atleast_2d(np.asarray(position, dtype=np.float64))
+        nb = position.shape[0]
+        off = np.atleast_2d(np.asarray(template_offset, dtype=np.float64))
+        rad = np.asarray(template_radius, dtype=np.float64).ravel()
+        npb = rad.shape[0]
+        if off.shape != (npb, 3):
+            raise ValueError("template_offset must be (n_pebbles, 3) matching template_radius")
+        q = _f64(orientation, (nb, 4))
+        q /= np.linalg.norm(q, axis=1)[:, None]
+        chunk = dict(
+            body_position=position.copy(),
+            body_mass=np.full(nb, float(mass)),
+            body_inertia=np.tile(np.asarray(principal_inertia, dtype=np.float64), (nb, 1)),
+            body_orientation=q,
+            body_velocity=_f64(0.0 if velocity is None else velocity, (nb, 3)),
+            body_angular_velocity=_f64(0.0 if angular_velocity is None else angular_velocity, (nb, 3)),
+            fixed_dof=np.full(nb, fixed_dof, dtype=np.uint8),
+            n_pebbles=np.full(nb, npb, dtype=np.int64),
+            pebble_offset=np.tile(off, (nb, 1)),
+            pebble_radius=np.tile(rad, nb),
+            pebble_group=np.full(nb * npb, group, dtype=np.int32),
+        )
+        return self._append(chunk, nb)
+
+    def _append(self, chunk: dict, n: int) -> np.ndarray:
+        self._chunks.append(chunk)
+        ids = np.arange(self._n_bodies, self._n_bodies + n)
+        self._n_bodies += n
+        return ids
+
+    def build(self) -> State:
+        if not self._chunks:
+            raise ValueError("the scene has no particles")
+        cat = {k: np.concatenate([c[k] for c in self._chunks]) for k in self._chunks[0]}
+        return State.from_arrays(**cat)
+
+
+@dataclass
+class State:
+    """All per-particle and per-body arrays of a scene (see module docstring)."""
+
+    # --- particles (n) ---
+    position: np.ndarray  # (n, 3) [m]
+    velocity: np.ndarray  # (n, 3) [m/s] (derived from the body)
+    angular_velocity: np.ndarray  # (n, 3) [rad/s] (derived from the body)
+    radius: np.ndarray  # (n,) [m]
+    group: np.ndarray  # (n,) int32 material/group id
+    body: np.ndarray  # (n,) int32 owning body
+    offset: np.ndarray  # (n, 3) [m] centre in the body's principal frame
+    inv_mass: np.ndarray  # (n,) [1/kg] inverse mass of the owning body (0: not free)
+    # --- bodies (nb) ---
+    body_start: np.ndarray  # (nb + 1,) int64
+    body_position: np.ndarray  # (nb, 3) [m] centre of mass
+    body_velocity: np.ndarray  # (nb, 3) [m/s] (at the half step)
+    body_angular_momentum: np.ndarray  # (nb, 3) [kg m^2/s] world frame (half step)
+    body_angular_velocity: np.ndarray  # (nb, 3) [rad/s] world frame (half step)
+    body_orientation: np.ndarray  # (nb, 4) quaternion (w, x, y, z), body -> world
+    body_mass: np.ndarray  # (nb,) [kg]
+    body_inertia: np.ndarray  # (nb, 3) [kg m^2] principal moments
+    fixed_dof: np.ndarray  # (nb,) uint8 bit mask
+    prescribed_velocity: np.ndarray  # (nb, 3) [m/s]
+    prescribed_angular_velocity: np.ndarray  # (nb, 3) [rad/s]
+    attached_wall: np.ndarray  # (nb,) int32, -1 if none
+    body_force: np.ndarray  # (nb, 3) [N] last net force (contacts + gravity, before damping)
+    body_torque: np.ndarray  # (nb, 3) [N m]
+    # --- per particle, since the last neighbour-list build ---
+    reference_position: np.ndarray  # (n, 3) [m]
+
+    @property
+    def n_particles(self) -> int:
+        return int(self.radius.shape[0])
+
+    @property
+    def n_bodies(self) -> int:
+        return int(self.body_mass.shape[0])
+
+    @classmethod
+    def from_arrays(
+        cls,
+        body_position,
+        body_mass,
+        body_inertia,
+        body_orientation,
+        body_velocity,
+        body_angular_velocity,
+        fixed_dof,
+        n_pebbles,
+        pebble_offset,
+        pebble_radius,
+        pebble_group,
+    ) -> State:
+        nb = body_mass.shape[0]
+        n = pebble_radius.shape[0]
+        body_start = np.zeros(nb + 1, dtype=np.int64)
+        np.cumsum(n_pebbles, out=body_start[1:])
+        body = np.repeat(np.arange(nb, dtype=np.int32), n_pebbles)
+        q = np.ascontiguousarray(body_orientation, dtype=np.float64)
+        from dem_core.kernels.rotation import rotate_many, world_inertia_apply_many
+
+        angular_momentum = world_inertia_apply_many(q, body_inertia, body_angular_velocity)
+        st = cls(
+            position=np.zeros((n, 3)),
+            velocity=np.zeros((n, 3)),
+            angular_velocity=np.zeros((n, 3)),
+            radius=np.ascontiguousarray(pebble_radius, dtype=np.float64),
+            group=np.ascontiguousarray(pebble_group, dtype=np.int32),
+            body=body,
+            offset=np.ascontiguousarray(pebble_offset, dtype=np.float64),
+            inv_mass=np.zeros(n),
+            body_start=body_start,
+            body_position=np.ascontiguousarray(body_position, dtype=np.float64),
+            body_velocity=np.ascontiguousarray(body_velocity, dtype=np.float64),
+            body_angular_momentum=angular_momentum,
+            body_angular_velocity=np.ascontiguousarray(body_angular_velocity, dtype=np.float64),
+            body_orientation=q,
+            body_mass=np.ascontiguousarray(body_mass, dtype=np.float64),
+            body_inertia=np.ascontiguousarray(body_inertia, dtype=np.float64),
+            fixed_dof=np.ascontiguousarray(fixed_dof, dtype=np.uint8),
+            prescribed_velocity=np.zeros((nb, 3)),
+            prescribed_angular_velocity=np.zeros((nb, 3)),
+            attached_wall=np.full(nb, -1, dtype=np.int32),
+            body_force=np.zeros((nb, 3)),
+            body_torque=np.zeros((nb, 3)),
+            reference_position=np.zeros((n, 3)),
+        )
+        st.refresh_particles()
+        del rotate_many
+        return st
+
+    def refresh_particles(self) -> None:
+        """Recompute particle position/velocity and per-particle inverse mass from bodies
+        (call after editing body arrays or constraints from Python)."""
+        from dem_core.kernels.integrate import update_particles
+
+        free = self.fixed_dof == 0
+        inv_body = np.where(free, 1.0 / self.body_mass, 0.0)
+        # a body with only rotations fixed still moves under forces: keep its mass
+        inv_body = np.where((self.fixed_dof & DOF_TRANSLATION) == 0, 1.0 / self.body_mass, inv_body)
+        self.inv_mass[:] = inv_body[self.body]
+        update_particles(
+            self.body_start, self.body_position, self.body_velocity, self.body_angular_velocity,
+            self.body_orientation, self.offset, self.position, self.velocity, self.angular_velocity,
+        )
+
+    def set_fixed(self, bodies, dof: int = DOF_ALL, velocity=None, angular_velocity=None,
+                  wall: int = -1) -> None:
+        """Constrain bodies: ``dof`` bits are fixed; their velocity is prescribed
+        (``velocity`` [m/s], ``angular_velocity`` [rad/s]) or follows ``wall``."""
+        bodies = np.asarray(bodies, dtype=np.int64)
+        self.fixed_dof[bodies] = dof
+        self.attached_wall[bodies] = wall
+        if velocity is not None:
+            self.prescribed_velocity[bodies] = velocity
+        if angular_velocity is not None:
+            self.prescribed_angular_velocity[bodies] = angular_velocity
+        self.refresh_particles()
+
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy of all bodies [J] (half-step velocities)."""
+        et = 0.5 * float(np.sum(self.body_mass * np.sum(self.body_velocity**2, axis=1)))
+        er = 0.5 * float(np.sum(self.body_angular_momentum * self.body_angular_velocity))
+        return et + er
+
+    def nbytes(self) -> int:
+        return int(sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray)))

@@ -1,0 +1,309 @@
+"""Contact model ``linear_elastic``: the paper's linear elastic model (Eq. 8-11).
+
+Normal force ``F_n = k_n u_n`` (Eq. 8), tangential force from an incremental spring
+``F_t = k_t u_t`` limited by Coulomb friction ``mu F_n`` (Eq. 9).  Stiffness from the
+effective modulus and stiffness ratio (Eq. 10-11)::
+
+    k_n = pi E min(r, r')^2 / (r + r')    particle-particle
+    k_n = pi E r                           particle-wall (the wall is rigid)
+    k_t = k_n / kr
+
+or given directly (``normal_stiffness``, ``shear_stiffness``).  An optional normal viscous
+dashpot ``c_n = 2 zeta sqrt(k_n m_eff)`` is set by a coefficient of restitution ``e``
+(``zeta = -ln e / sqrt(pi^2 + ln^2 e)``), as LAMMPS/LIGGGHTS ``hooke`` do.
+History: the tangential spring vector (3 values per contact).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from dem_core.config import jit, pjit
+from dem_core.kernels.pairs import (
+    STAT_ACTIVE,
+    STAT_FORCE_SUM,
+    STAT_MAX_OVERLAP,
+    STAT_SLIDING,
+    add_pair_force,
+    relative_velocity,
+    sphere_pair,
+    tangential_spring,
+)
+from dem_core.kernels.walls import wall_gap
+
+MODE_MODULUS = 0.0
+MODE_STIFFNESS = 1.0
+# coefficient row layout
+C_MODE, C_A, C_B, C_MU, C_TWO_ZETA = range(5)
+
+
+class Params(BaseModel):
+    """Parameters of one group pair."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    effective_modulus: float | None = Field(
+        None, gt=0, description="effective modulus E [Pa] (Eq. 10); or give normal_stiffness")
+    stiffness_ratio: float | None = Field(
+        None, gt=0, description="kr = k_n / k_t [-] (Eq. 11); with effective_modulus")
+    normal_stiffness: float | None = Field(None, gt=0, description="k_n [N/m], instead of E")
+    shear_stiffness: float | None = Field(None, ge=0, description="k_t [N/m], with normal_stiffness")
+    friction_coefficient: float = Field(..., ge=0, description="Coulomb friction mu [-]")
+    restitution_coefficient: float = Field(
+        1.0, gt=0, le=1, description="normal coefficient of restitution e [-] (1: no dashpot)")
+
+    @model_validator(mode="after")
+    def _one_stiffness_form(self):
+        by_mod = self.effective_modulus is not None
+        by_k = self.normal_stiffness is not None
+        if by_mod == by_k:
+            raise ValueError(
+                "give either effective_modulus [Pa] (+ stiffness_ratio) or normal_stiffness "
+                "[N/m] (+ shear_stiffness), not both and not neither")
+        if by_mod and self.stiffness_ratio is None:
+            raise ValueError("effective_modulus needs stiffness_ratio (kr = k_n/k_t, e.g. 1.167)")
+        if by_mod and self.shear_stiffness is not None:
+            raise ValueError("shear_stiffness goes with normal_stiffness; with "
+                             "effective_modulus give stiffness_ratio")
+        if by_k and self.stiffness_ratio is not None:
+            raise ValueError("stiffness_ratio goes with effective_modulus; with "
+                             "normal_stiffness give shear_stiffness")
+        if by_k and self.shear_stiffness is None:
+            raise ValueError("normal_stiffness needs shear_stiffness [N/m]")
+        return self
+
+
+def damping_ratio(restitution: float) -> float:
+    """zeta for a linear spring-dashpot giving restitution e (1 -> 0)."""
+    if restitution >= 1.0:
+        return 0.0
+    le = math.log(restitution)
+    return -le / math.sqrt(math.pi**2 + le * le)
+
+
+def pack(p: Params) -> np.ndarray:
+    """Coefficient row of a group pair (done once at set-up)."""
+    row = np.zeros(5)
+    if p.effective_modulus is not None:
+        row[C_MODE], row[C_A], row[C_B] = MODE_MODULUS, p.effective_modulus, p.stiffness_ratio
+    else:
+        row[C_MODE], row[C_A], row[C_B] = MODE_STIFFNESS, p.normal_stiffness, p.shear_stiffness
+    row[C_MU] = p.friction_coefficient
+    row[C_TWO_ZETA] = 2.0 * damping_ratio(p.restitution_coefficient)
+    return row
+
+
+def stiffness(row: np.ndarray, r_i: float, r_j: float | None) -> tuple[float, float, float, float]:
+    """(k_n, k_t, k_bend, k_twist) of a contact; ``r_j=None`` for a wall."""
+    kn, ks = _stiffness(row[C_MODE], row[C_A], row[C_B], r_i, -1.0 if r_j is None else r_j)
+    return kn, ks, 0.0, 0.0
+
+
+@jit(inline="always")
+def _stiffness(mode, a, b, ri, rj):
+    if mode == MODE_STIFFNESS:
+        return a, b
+    if rj < 0.0:  # wall (Eq. 10, second line)
+        kn = math.pi * a * ri
+    else:
+        rmin = min(ri, rj)
+        kn = math.pi * a * rmin * rmin / (ri + rj)
+    return kn, kn / b
+
+
+@jit(inline="always")
+def _law(row, kn, ks, overlap, vx, vy, vz, nx, ny, nz, meff, h0, h1, h2, dt):
+    """Force on particle i (j pushes i along -n) and the new spring (h0, h1, h2)."""
+    vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
+    fn = kn * overlap - row[C_TWO_ZETA] * math.sqrt(kn * meff) * vn
+    vtx = vx - vn * nx
+    vty = vy - vn * ny
+    vtz = vz - vn * nz
+    h0, h1, h2 = tangential_spring(h0, h1, h2, nx, ny, nz, vtx, vty, vtz, dt)
+    ftx = ks * h0
+    fty = ks * h1
+    ftz = ks * h2
+    ft2 = ftx * ftx + fty * fty + ftz * ftz
+    fmax = row[C_MU] * max(fn, 0.0)
+    sliding = False
+    if ft2 > fmax * fmax:
+        sliding = True
+        if ft2 > 0.0:
+            s = fmax / math.sqrt(ft2)
+            ftx *= s
+            fty *= s
+            ftz *= s
+            if ks > 0.0:
+                h0, h1, h2 = ftx / ks, fty / ks, ftz / ks
+    return (-fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, h0, h1, h2, sliding)
+
+
+@pjit
+def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
+    """Particle-particle contacts (see :mod:`dem_core.kernels.pairs` for the contract)."""
+    pi_ = contacts.pair_i
+    pj_ = contacts.pair_j
+    hist = contacts.hist
+    chunks = contacts.chunks
+    pos = particles.position
+    vel = particles.velocity
+    omg = particles.angular_velocity
+    rad = particles.radius
+    grp = particles.group
+    invm = particles.inv_mass
+    force = out.force
+    torque = out.torque
+    stats = out.stats
+    # (fields unpacked before prange: see dem_core.kernels.pairs)
+    for t in numba.prange(chunks.shape[0] - 1):
+        fsum = 0.0
+        nact = 0.0
+        maxov = 0.0
+        nslide = 0.0
+        for k in range(chunks[t], chunks[t + 1]):
+            i = pi_[k]
+            j = pj_[k]
+            gi = grp[i]
+            gj = grp[j]
+            if model_of[gi, gj] != model_id:
+                continue
+            ov, nx, ny, nz = sphere_pair(pos, rad, i, j)
+            if ov <= 0.0:
+                hist[k, 0] = 0.0
+                hist[k, 1] = 0.0
+                hist[k, 2] = 0.0
+                continue
+            ri = rad[i]
+            rj = rad[j]
+            row = table[gi, gj]
+            kn, ks = _stiffness(row[C_MODE], row[C_A], row[C_B], ri, rj)
+            li = ri - 0.5 * ov
+            lj = rj - 0.5 * ov
+            vx, vy, vz = relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
+            isum = invm[i] + invm[j]
+            meff = 1.0 / isum if isum > 0.0 else 0.0
+            fx, fy, fz, h0, h1, h2, sl = _law(row, kn, ks, ov, vx, vy, vz, nx, ny, nz, meff,
+                                             hist[k, 0], hist[k, 1], hist[k, 2], dt)
+            hist[k, 0] = h0
+            hist[k, 1] = h1
+            hist[k, 2] = h2
+            add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz)
+            fsum += math.sqrt(fx * fx + fy * fy + fz * fz)
+            nact += 1.0
+            rel = ov / min(ri, rj)
+            if rel > maxov:
+                maxov = rel
+            if sl:
+                nslide += 1.0
+        stats[t, STAT_FORCE_SUM] += fsum
+        stats[t, STAT_ACTIVE] += nact
+        stats[t, STAT_MAX_OVERLAP] = max(stats[t, STAT_MAX_OVERLAP], maxov)
+        stats[t, STAT_SLIDING] += nslide
+
+
+@pjit
+def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
+    """Particle-wall contacts; the wall's resultant and contact stiffness are summed."""
+    wl = contacts.wall
+    pl = contacts.particle
+    hist = contacts.hist
+    chunks = contacts.chunks
+    pos = particles.position
+    vel = particles.velocity
+    wv = particles.angular_velocity
+    rad = particles.radius
+    grp = particles.group
+    invm = particles.inv_mass
+    wkind = walls.kind
+    wpoint = walls.point
+    waxis = walls.axis
+    wrad = walls.radius
+    wext = walls.extent
+    wvel = walls.velocity
+    wrate = walls.radius_rate
+    wgrp = walls.group
+    force = out.force
+    torque = out.torque
+    wforce = out.wall_force
+    wstiff = out.wall_stiffness
+    stats = out.stats
+    for t in numba.prange(chunks.shape[0] - 1):
+        fsum = 0.0
+        nact = 0.0
+        maxov = 0.0
+        nslide = 0.0
+        for k in range(chunks[t], chunks[t + 1]):
+            w = wl[k]
+            i = pl[k]
+            gi = grp[i]
+            gw = wgrp[w]
+            if model_of[gi, gw] != model_id:
+                continue
+            ri = rad[i]
+            gap, nx, ny, nz = wall_gap(wkind[w], wpoint[w], waxis[w], wrad[w], wext[w],
+                                       pos[i, 0], pos[i, 1], pos[i, 2], ri)
+            if gap >= 0.0:
+                hist[k, 0] = 0.0
+                hist[k, 1] = 0.0
+                hist[k, 2] = 0.0
+                continue
+            ov = -gap
+            row = table[gi, gw]
+            kn, ks = _stiffness(row[C_MODE], row[C_A], row[C_B], ri, -1.0)
+            li = ri - 0.5 * ov
+            # wall surface velocity (translation + radial motion of a cylinder)
+            rr = wrate[w]
+            sx = wvel[w, 0] + rr * nx
+            sy = wvel[w, 1] + rr * ny
+            sz = wvel[w, 2] + rr * nz
+            # particle surface velocity at c = x + li n
+            ux = vel[i, 0] + li * (wv[i, 1] * nz - wv[i, 2] * ny)
+            uy = vel[i, 1] + li * (wv[i, 2] * nx - wv[i, 0] * nz)
+            uz = vel[i, 2] + li * (wv[i, 0] * ny - wv[i, 1] * nx)
+            im = invm[i]
+            meff = 1.0 / im if im > 0.0 else 0.0
+            fx, fy, fz, h0, h1, h2, sl = _law(row, kn, ks, ov, sx - ux, sy - uy, sz - uz,
+                                             nx, ny, nz, meff,
+                                             hist[k, 0], hist[k, 1], hist[k, 2], dt)
+            hist[k, 0] = h0
+            hist[k, 1] = h1
+            hist[k, 2] = h2
+            force[t, i, 0] += fx
+            force[t, i, 1] += fy
+            force[t, i, 2] += fz
+            torque[t, i, 0] += li * (ny * fz - nz * fy)
+            torque[t, i, 1] += li * (nz * fx - nx * fz)
+            torque[t, i, 2] += li * (nx * fy - ny * fx)
+            wforce[t, w, 0] -= fx
+            wforce[t, w, 1] -= fy
+            wforce[t, w, 2] -= fz
+            wstiff[t, w] += kn
+            fsum += math.sqrt(fx * fx + fy * fy + fz * fz)
+            nact += 1.0
+            rel = ov / ri
+            if rel > maxov:
+                maxov = rel
+            if sl:
+                nslide += 1.0
+        stats[t, STAT_FORCE_SUM] += fsum
+        stats[t, STAT_ACTIVE] += nact
+        stats[t, STAT_MAX_OVERLAP] = max(stats[t, STAT_MAX_OVERLAP], maxov)
+        stats[t, STAT_SLIDING] += nslide
+
+
+class LinearElastic:
+    """Plugin object registered under ``linear_elastic`` (entry point group
+    ``dem_core.contact_models``)."""
+
+    name = "linear_elastic"
+    Params = Params
+    history_width = 3
+    n_coefficients = 5
+    pack = staticmethod(pack)
+    stiffness = staticmethod(stiffness)
+    pair_kernel = pair_kernel
+    wall_kernel = wall_kernel
