@@ -261,10 +261,11 @@ class Simulation:
     def _alloc_wall_buffers(self):
         nw, T = self.wall_kind.shape[0], self.threads
         self.wall_force = np.zeros((nw, 3))
-        self.wall_stiffness = np.zeros(nw)
+        self.wall_stiffness = np.zeros(nw)  # sum of contact normal stiffness [N/m]
+        self.wall_normal_force = np.zeros(nw)  # sum of contact normal forces [N]
         self.wall_displacement = np.zeros(nw)
         self.wall_force_buf = np.zeros((T, nw, 3))
-        self.wall_stiffness_buf = np.zeros((T, nw))
+        self.wall_stiffness_buf = np.zeros((T, nw, 2))
 
     def _append_wall_arrays(self, v):
         for name, key in (("wall_kind", "kind"), ("wall_radius", "radius"),
@@ -279,6 +280,7 @@ class Simulation:
         self.n_groups = max(self.n_groups, int(v["group"]) + 1)
         self._build_tables()
         self._needs_rebuild = True
+        self._make_views()
 
     def _build_tables(self) -> None:
         G = int(max(self.state.group.max(initial=0),
@@ -508,17 +510,26 @@ class Simulation:
                 b.model.pair_kernel(view, pv, b.table, b.model_of, 0, dt, out)
             for h in hooks_post:
                 h(self)
-            ki.integrate_bodies(
-                dt, self.gravity, self.local_damping, self.body_chunks,
-                st.body_start, st.body_position, st.body_velocity, st.body_angular_momentum,
-                st.body_angular_velocity, st.body_orientation, st.body_mass, st.body_inertia,
-                st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
-                st.attached_wall, self.wall_velocity, st.body_force, st.body_torque,
-                st.offset, st.radius, st.position, st.velocity, st.angular_velocity,
-                st.reference_position, self.force_buf, self.torque_buf, self.body_stats)
+            if st.spheres_only:
+                ki.integrate_spheres(
+                    dt, self.gravity, self.local_damping, self.body_chunks, st.position,
+                    st.velocity, st.body_angular_momentum, st.angular_velocity,
+                    st.body_orientation, st.body_mass, st.body_inertia, st.fixed_dof,
+                    st.prescribed_velocity, st.prescribed_angular_velocity, st.attached_wall,
+                    self.wall_velocity, st.body_force, st.body_torque, st.radius,
+                    st.reference_position, self.force_buf, self.torque_buf, self.body_stats)
+            else:
+                ki.integrate_bodies(
+                    dt, self.gravity, self.local_damping, self.body_chunks,
+                    st.body_start, st.body_position, st.body_velocity, st.body_angular_momentum,
+                    st.body_angular_velocity, st.body_orientation, st.body_mass, st.body_inertia,
+                    st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
+                    st.attached_wall, self.wall_velocity, st.body_force, st.body_torque,
+                    st.offset, st.radius, st.position, st.velocity, st.angular_velocity,
+                    st.reference_position, self.force_buf, self.torque_buf, self.body_stats)
             ki.finish_step(dt, self.body_stats, self.contact_stats, self.wall_force_buf,
                            self.wall_stiffness_buf, self.wall_force, self.wall_stiffness,
-                           self.wall_point, self.wall_velocity, self.wall_radius,
+                           self.wall_normal_force, self.wall_point, self.wall_velocity, self.wall_radius,
                            self.wall_radius_rate, self.wall_displacement, summary)
             self.step_count += 1
             self.time += dt

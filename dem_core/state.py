@@ -231,9 +231,19 @@ class State:
             body_torque=np.zeros((nb, 3)),
             reference_position=np.zeros((n, 3)),
         )
+        if np.all(n_pebbles == 1) and not np.any(st.offset):
+            # every body is one sphere: particle and body kinematics share memory
+            st.position = st.body_position
+            st.velocity = st.body_velocity
+            st.angular_velocity = st.body_angular_velocity
         st.refresh_particles()
         del rotate_many
         return st
+
+    @property
+    def spheres_only(self) -> bool:
+        """True when every body is a single sphere (arrays shared, fast integrator)."""
+        return self.position is self.body_position
 
     def refresh_particles(self) -> None:
         """Recompute particle position/velocity and per-particle inverse mass from bodies
@@ -270,4 +280,9 @@ class State:
         return et + er
 
     def nbytes(self) -> int:
-        return int(sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray)))
+        seen, total = set(), 0
+        for v in vars(self).values():
+            if isinstance(v, np.ndarray) and id(v) not in seen:
+                seen.add(id(v))
+                total += v.nbytes
+        return int(total)

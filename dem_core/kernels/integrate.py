@@ -281,7 +281,7 @@ N_SUMMARY = 10
 
 @jit
 def finish_step(dt, body_stats, contact_stats, wall_force_buf, wall_stiffness_buf,
-                wall_force, wall_stiffness, wall_point, wall_velocity, wall_radius,
+                wall_force, wall_stiffness, wall_normal_force, wall_point, wall_velocity, wall_radius,
                 wall_radius_rate, wall_displacement, summary):
     """Reduce per-thread statistics and wall resultants, zero the buffers, move the walls
     by one step of their velocity, and fill ``summary`` (see ``S_*``)."""
@@ -305,19 +305,23 @@ def finish_step(dt, body_stats, contact_stats, wall_force_buf, wall_stiffness_bu
         fy = 0.0
         fz = 0.0
         k = 0.0
+        fn = 0.0
         for t in range(wall_force_buf.shape[0]):
             fx += wall_force_buf[t, w, 0]
             fy += wall_force_buf[t, w, 1]
             fz += wall_force_buf[t, w, 2]
-            k += wall_stiffness_buf[t, w]
+            k += wall_stiffness_buf[t, w, 0]
+            fn += wall_stiffness_buf[t, w, 1]
             wall_force_buf[t, w, 0] = 0.0
             wall_force_buf[t, w, 1] = 0.0
             wall_force_buf[t, w, 2] = 0.0
-            wall_stiffness_buf[t, w] = 0.0
+            wall_stiffness_buf[t, w, 0] = 0.0
+            wall_stiffness_buf[t, w, 1] = 0.0
         wall_force[w, 0] = fx
         wall_force[w, 1] = fy
         wall_force[w, 2] = fz
         wall_stiffness[w] = k
+        wall_normal_force[w] = fn
         vx = wall_velocity[w, 0]
         vy = wall_velocity[w, 1]
         vz = wall_velocity[w, 2]
@@ -328,3 +332,144 @@ def finish_step(dt, body_stats, contact_stats, wall_force_buf, wall_stiffness_bu
         wall_radius[w] += dt * rr
         wall_displacement[w] += dt * (math.sqrt(vx * vx + vy * vy + vz * vz) + abs(rr))
         summary[S_WALL_DISP] = max(summary[S_WALL_DISP], wall_displacement[w])
+
+
+@pjit
+def integrate_spheres(
+    dt, gravity, alpha, chunks, position, velocity, angular_momentum, angular_velocity,
+    orientation, mass, inertia, fixed_dof, prescribed_velocity, prescribed_angular_velocity,
+    attached_wall, wall_velocity, body_force, body_torque, radius, reference_position,
+    force_buf, torque_buf, stats,
+):
+    """:func:`integrate_bodies` for scenes whose bodies are all single spheres (body and
+    particle arrays are then the same memory): no pebble placement, no lever arms."""
+    n_threads = force_buf.shape[0]
+    gx, gy, gz = gravity[0], gravity[1], gravity[2]
+    for t in numba.prange(chunks.shape[0] - 1):
+        s_unbal = 0.0
+        n_free = 0.0
+        max_d2 = 0.0
+        max_step = 0.0
+        n_bad = 0.0
+        for b in range(chunks[t], chunks[t + 1]):
+            fx = force_buf[0, b, 0]
+            fy = force_buf[0, b, 1]
+            fz = force_buf[0, b, 2]
+            mx = torque_buf[0, b, 0]
+            my = torque_buf[0, b, 1]
+            mz = torque_buf[0, b, 2]
+            for tt in range(1, n_threads):
+                fx += force_buf[tt, b, 0]
+                fy += force_buf[tt, b, 1]
+                fz += force_buf[tt, b, 2]
+                mx += torque_buf[tt, b, 0]
+                my += torque_buf[tt, b, 1]
+                mz += torque_buf[tt, b, 2]
+            for tt in range(n_threads):
+                for c in range(3):
+                    force_buf[tt, b, c] = 0.0
+                    torque_buf[tt, b, c] = 0.0
+            m = mass[b]
+            fx += m * gx
+            fy += m * gy
+            fz += m * gz
+            body_force[b, 0] = fx
+            body_force[b, 1] = fy
+            body_force[b, 2] = fz
+            body_torque[b, 0] = mx
+            body_torque[b, 1] = my
+            body_torque[b, 2] = mz
+            dof = fixed_dof[b]
+            if dof == 0:
+                s_unbal += math.sqrt(fx * fx + fy * fy + fz * fz)
+                n_free += 1.0
+            vx = velocity[b, 0]
+            vy = velocity[b, 1]
+            vz = velocity[b, 2]
+            wx = angular_velocity[b, 0]
+            wy = angular_velocity[b, 1]
+            wz = angular_velocity[b, 2]
+            if alpha > 0.0:
+                fx = _damp(fx, vx, alpha)
+                fy = _damp(fy, vy, alpha)
+                fz = _damp(fz, vz, alpha)
+                mx = _damp(mx, wx, alpha)
+                my = _damp(my, wy, alpha)
+                mz = _damp(mz, wz, alpha)
+            inv_m = 1.0 / m
+            inv_i = 1.0 / inertia[b, 0]
+            vx += dt * fx * inv_m
+            vy += dt * fy * inv_m
+            vz += dt * fz * inv_m
+            lx = angular_momentum[b, 0] + dt * mx
+            ly = angular_momentum[b, 1] + dt * my
+            lz = angular_momentum[b, 2] + dt * mz
+            wx = lx * inv_i
+            wy = ly * inv_i
+            wz = lz * inv_i
+            if dof != 0:
+                if dof & 0b111:
+                    w_att = attached_wall[b]
+                    if w_att >= 0:
+                        cx = wall_velocity[w_att, 0]
+                        cy = wall_velocity[w_att, 1]
+                        cz = wall_velocity[w_att, 2]
+                    else:
+                        cx = prescribed_velocity[b, 0]
+                        cy = prescribed_velocity[b, 1]
+                        cz = prescribed_velocity[b, 2]
+                    if dof & 0b001:
+                        vx = cx
+                    if dof & 0b010:
+                        vy = cy
+                    if dof & 0b100:
+                        vz = cz
+                if dof & 0b111000:
+                    if dof & 0b001000:
+                        wx = prescribed_angular_velocity[b, 0]
+                    if dof & 0b010000:
+                        wy = prescribed_angular_velocity[b, 1]
+                    if dof & 0b100000:
+                        wz = prescribed_angular_velocity[b, 2]
+                    lx = wx * inertia[b, 0]
+                    ly = wy * inertia[b, 0]
+                    lz = wz * inertia[b, 0]
+            px = position[b, 0] + dt * vx
+            py = position[b, 1] + dt * vy
+            pz = position[b, 2] + dt * vz
+            velocity[b, 0] = vx
+            velocity[b, 1] = vy
+            velocity[b, 2] = vz
+            position[b, 0] = px
+            position[b, 1] = py
+            position[b, 2] = pz
+            angular_momentum[b, 0] = lx
+            angular_momentum[b, 1] = ly
+            angular_momentum[b, 2] = lz
+            angular_velocity[b, 0] = wx
+            angular_velocity[b, 1] = wy
+            angular_velocity[b, 2] = wz
+            qw, qx, qy, qz = quat_advance(orientation[b, 0], orientation[b, 1], orientation[b, 2],
+                                          orientation[b, 3], wx, wy, wz, dt)
+            orientation[b, 0] = qw
+            orientation[b, 1] = qx
+            orientation[b, 2] = qy
+            orientation[b, 3] = qz
+            dx = px - reference_position[b, 0]
+            dy = py - reference_position[b, 1]
+            dz = pz - reference_position[b, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            v2 = vx * vx + vy * vy + vz * vz
+            rr = radius[b]
+            if v2 * (dt * dt) > max_step * max_step * (rr * rr):
+                max_step = math.sqrt(v2) * dt / rr
+            if d2 > max_d2:
+                max_d2 = d2
+            if not math.isfinite(px + py + pz + vx + vy + vz + lx + ly + lz):
+                n_bad += 1.0
+                max_d2 = np.inf
+        stats[t, 0] = s_unbal
+        stats[t, 1] = n_free
+        stats[t, 2] = max_d2
+        stats[t, 3] = max_step
+        stats[t, 4] = n_bad

@@ -11,7 +11,8 @@ A contact-model plugin supplies two jitted kernels with these fixed signatures::
 set-up); ``model_of[g1, g2] == model_id`` says the pair is this model's.  A kernel loops
 over ``chunks`` (one contiguous chunk of pairs per thread, ``numba.prange``), writes into
 the thread's own rows of the output buffers (``out.force[t]``, ``out.torque[t]``,
-``out.wall_force[t]``), and adds its statistics to ``out.stats[t]`` (see ``STAT_*``).
+``out.wall_force[t]``, and ``out.wall_stiffness[t, w, :]`` = (sum of normal stiffness
+[N/m], sum of normal force pressing the wall [N]) for servo control), and adds its statistics to ``out.stats[t]`` (see ``STAT_*``).
 Bonded pairs (persistent lists) use :class:`PairView` too.
 
 Unpack every field you use into a local variable *before* the ``prange`` loop: numba
@@ -56,9 +57,8 @@ def sphere_pair(position, radius, i, j):
     d2 = dx * dx + dy * dy + dz * dz
     if d2 >= rs * rs:
         return -1.0, 0.0, 0.0, 0.0
-    d = math.sqrt(d2)
-    inv = 1.0 / d
-    return rs - d, dx * inv, dy * inv, dz * inv
+    inv = 1.0 / math.sqrt(d2)
+    return rs - d2 * inv, dx * inv, dy * inv, dz * inv
 
 
 @jit(inline="always")
@@ -86,19 +86,25 @@ def relative_velocity(velocity, angular_velocity, i, j, li, lj, nx, ny, nz):
 @jit(inline="always")
 def tangential_spring(h0, h1, h2, nx, ny, nz, vtx, vty, vtz, dt):
     """Incremental tangential displacement: the old spring is turned into the current
-    tangent plane (magnitude kept) and advanced by ``vt dt``.  Returns the new vector."""
-    hn = h0 * nx + h1 * ny + h2 * nz
-    if hn != 0.0:
-        mag2 = h0 * h0 + h1 * h1 + h2 * h2
-        p0 = h0 - hn * nx
-        p1 = h1 - hn * ny
-        p2 = h2 - hn * nz
-        pm2 = p0 * p0 + p1 * p1 + p2 * p2
-        if pm2 > 0.0:
-            s = math.sqrt(mag2 / pm2)
-            h0, h1, h2 = p0 * s, p1 * s, p2 * s
+    tangent plane (projected, then rescaled to its old magnitude) and advanced by
+    ``vt dt``.  Returns the new vector.
+
+    The rescale factor ``1/sqrt(1 - x)``, ``x = (h.n)^2/|h|^2``, is taken to third order
+    (x is the squared sine of the plane's rotation in one step, ~1e-8), which keeps the
+    divisions and square roots off the critical path of the contact loop.
+    """
+    mag2 = h0 * h0 + h1 * h1 + h2 * h2
+    if mag2 > 0.0:
+        inv_mag2 = 1.0 / mag2
+        hn = h0 * nx + h1 * ny + h2 * nz
+        x = hn * hn * inv_mag2
+        if x < 0.01:
+            s = 1.0 + x * (0.5 + 0.375 * x)
         else:
-            h0, h1, h2 = 0.0, 0.0, 0.0
+            s = 1.0 / math.sqrt(max(1.0 - x, 1e-300)) if x < 1.0 else 0.0
+        h0 = (h0 - hn * nx) * s
+        h1 = (h1 - hn * ny) * s
+        h2 = (h2 - hn * nz) * s
     return h0 + vtx * dt, h1 + vty * dt, h2 + vtz * dt
 
 

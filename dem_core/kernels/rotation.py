@@ -32,19 +32,28 @@ def quat_rotate_inverse(qw, qx, qy, qz, vx, vy, vz):
 @jit(inline="always")
 def quat_advance(qw, qx, qy, qz, wx, wy, wz, dt):
     """q <- exp(omega dt / 2) * q for a world-frame angular velocity (exact for constant
-    omega), renormalised."""
-    wn = math.sqrt(wx * wx + wy * wy + wz * wz)
-    if wn * dt < 1e-300:
+    omega), renormalised.  For half-angles below 0.01 rad the sine and cosine are taken
+    from their Taylor series (error < 1e-14), which avoids trigonometry per body."""
+    w2 = wx * wx + wy * wy + wz * wz
+    h2 = 0.25 * w2 * dt * dt  # (half angle)^2
+    if h2 == 0.0:
         return qw, qx, qy, qz
-    half = 0.5 * wn * dt
-    s = math.sin(half) / wn
-    c = math.cos(half)
+    if h2 < 1e-4:
+        c = 1.0 - h2 * (0.5 - h2 * (1.0 / 24.0))
+        s = 0.5 * dt * (1.0 - h2 * (1.0 / 6.0 - h2 * (1.0 / 120.0)))
+    else:
+        wn = math.sqrt(w2)
+        half = 0.5 * wn * dt
+        s = math.sin(half) / wn
+        c = math.cos(half)
     ax, ay, az = wx * s, wy * s, wz * s
     nw = c * qw - ax * qx - ay * qy - az * qz
     nx = c * qx + ax * qw + ay * qz - az * qy
     ny = c * qy - ax * qz + ay * qw + az * qx
     nz = c * qz + ax * qy - ay * qx + az * qw
-    inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    n2 = nw * nw + nx * nx + ny * ny + nz * nz
+    # one Newton step towards unit length (|q| drifts only by rounding)
+    inv = 1.5 - 0.5 * n2
     return nw * inv, nx * inv, ny * inv, nz * inv
 
 

@@ -281,7 +281,8 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             wforce[t, w, 0] -= fx
             wforce[t, w, 1] -= fy
             wforce[t, w, 2] -= fz
-            wstiff[t, w] += kn
+            wstiff[t, w, 0] += kn
+            wstiff[t, w, 1] -= fx * nx + fy * ny + fz * nz  # normal force pressing the wall
             fsum += math.sqrt(fx * fx + fy * fy + fz * fz)
             nact += 1.0
             rel = ov / ri

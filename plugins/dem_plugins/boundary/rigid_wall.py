@@ -1,0 +1,148 @@
+"""Boundary plugin ``rigid_wall``: planes, finite plates (disks) and cylinders.
+
+Each wall moves with a prescribed velocity or under servo control to a target stress.
+The resultant force of the particles on the wall is measured every step
+(``Simulation.wall_force[w]`` [N]; ``wall_normal_force[w]``: sum of the contact normal
+forces [N]).
+
+Servo (PFC style).  The wall velocity along its inward normal is updated every step::
+
+    v = G (sigma_target - sigma),    G = relaxation * A / (k_sum dt)
+
+with ``sigma = sum of normal contact forces / A`` [Pa], ``A`` the loaded area (a disk: pi
+R^2; a cylinder: 2 pi R h of its contact height; a plane: ``area`` given), and ``k_sum`` the
+sum of the normal stiffnesses of the wall's contacts [N/m]: with ``relaxation = 1`` one
+step would remove the whole stress error if the packing behaved like those springs.
+``relaxation`` < 1 keeps it stable (0.5 by default), ``max_speed`` [m/s] caps the wall
+speed, and with no contacts the wall advances at ``max_speed``.  A cylinder's radius
+changes instead (``radius_rate = -v``).  Converged: ``|sigma - sigma_target| <= tolerance *
+sigma_target`` (``ServoWall.converged``), and the protocol decides how many consecutive
+checks it wants.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class Servo(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    target_stress: float = Field(..., gt=0, description="target normal stress [Pa] (compression)")
+    relaxation: float = Field(0.5, gt=0, le=1, description="servo gain factor [-]")
+    max_speed: float = Field(..., gt=0, description="largest wall speed [m/s]")
+    tolerance: float = Field(1e-3, gt=0, description="relative stress tolerance for convergence")
+    area: float | None = Field(None, gt=0, description="loaded area [m^2] (needed for a plane)")
+
+
+class Params(BaseModel):
+    """One rigid wall."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    shape: Literal["plane", "disk", "cylinder"]
+    point: tuple[float, float, float] = Field(..., description="a point on the wall / its centre [m]")
+    normal: tuple[float, float, float] = Field(
+        ..., description="unit normal into the specimen (plane, disk) or axis (cylinder)")
+    radius: float | None = Field(None, gt=0, description="disk or cylinder radius [m]")
+    half_length: float | None = Field(None, gt=0, description="cylinder half length [m]")
+    group: int = Field(0, ge=0, description="material group of the wall")
+    velocity: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="[m/s]")
+    servo: Servo | None = None
+
+    @model_validator(mode="after")
+    def _shape_fields(self):
+        if self.shape in ("disk", "cylinder") and self.radius is None:
+            raise ValueError(f"a {self.shape} wall needs 'radius' [m]")
+        if self.shape == "plane" and self.servo is not None and self.servo.area is None:
+            raise ValueError("a servo-controlled plane needs 'servo.area' [m^2]")
+        if not any(self.normal):
+            raise ValueError("'normal' must be a non-zero vector")
+        return self
+
+
+class ServoWall:
+    """Handle returned by :func:`setup`: the wall index, stress measure and servo state."""
+
+    def __init__(self, sim, index: int, params: Params):
+        self.sim = sim
+        self.index = index
+        self.params = params
+        self.servo = params.servo
+        self.sigma = 0.0
+
+    def area(self) -> float:
+        sim, w, p = self.sim, self.index, self.params
+        if p.servo is not None and p.servo.area is not None:
+            return p.servo.area
+        if p.shape == "disk":
+            return math.pi * sim.wall_radius[w] ** 2
+        if p.shape == "cylinder":
+            h = 2.0 * p.half_length if p.half_length else self._contact_height()
+            return 2.0 * math.pi * sim.wall_radius[w] * h
+        raise ValueError("plane wall: give an area to measure stress")
+
+    def _contact_height(self) -> float:
+        sim, w = self.sim, self.index
+        walls, parts, _ = sim.wall_pairs()
+        sel = parts[walls == w]
+        if len(sel) == 0:
+            return 1.0
+        z = sim.state.position[sel] @ sim.wall_axis[w]
+        return max(float(z.max() - z.min()), float(2 * sim.state.radius[sel].max()))
+
+    def stress(self) -> float:
+        """Normal stress on the wall [Pa] (compression positive)."""
+        return float(self.sim.wall_normal_force[self.index]) / self.area()
+
+    @property
+    def converged(self) -> bool:
+        s = self.servo
+        return s is not None and abs(self.sigma - s.target_stress) <= s.tolerance * s.target_stress
+
+    def update(self, sim) -> None:
+        """post_integrate hook: new wall velocity from the stress error."""
+        s = self.servo
+        w = self.index
+        self.sigma = self.stress()
+        k = float(sim.wall_stiffness[w])
+        err = s.target_stress - self.sigma
+        if k > 0.0:
+            v = s.relaxation * self.area() * err / (k * sim.dt)
+        else:
+            v = s.max_speed if err > 0 else 0.0
+        v = max(-s.max_speed, min(s.max_speed, v))
+        if self.params.shape == "cylinder":
+            sim.wall_radius_rate[w] = -v
+        else:
+            sim.wall_velocity[w] = v * sim.wall_axis[w]
+
+
+def setup(sim, params: Params) -> ServoWall:
+    """Add the wall to ``sim`` (and its servo hook); returns its :class:`ServoWall`."""
+    p = params
+    n = np.asarray(p.normal, dtype=float)
+    if p.shape == "plane":
+        w = sim.add_wall("plane", p.point, n, group=p.group, velocity=p.velocity)
+    elif p.shape == "disk":
+        w = sim.add_wall("disk", p.point, n, extent=p.radius, group=p.group, velocity=p.velocity)
+    else:
+        w = sim.add_wall("cylinder", p.point, n, radius=p.radius,
+                         extent=p.half_length if p.half_length else math.inf,
+                         group=p.group, velocity=p.velocity)
+    handle = ServoWall(sim, w, p)
+    if p.servo is not None:
+        sim.add_hook("post_integrate", handle.update)
+    return handle
+
+
+class RigidWall:
+    """Plugin object registered as ``rigid_wall`` (group ``dem_core.boundaries``)."""
+
+    name = "rigid_wall"
+    Params = Params
+    setup = staticmethod(setup)
