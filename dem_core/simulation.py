@@ -358,8 +358,9 @@ class Simulation:
                     if self.model_of[g1, g2] != b.model_id:
                         continue
                     row = b.table[g1, g2]
-                    if g2 in groups_present:
-                        partner_sel = np.flatnonzero(st.group == g2)
+                    partner_sel = np.flatnonzero(st.group == g2)
+                    # a particle pair needs two different bodies
+                    if len(np.unique(body[partner_sel])) > (1 if g1 == g2 else 0):
                         q = partner_sel[np.argmax(inv_m[partner_sel] + arm[partner_sel]**2 * inv_I[partner_sel])]
                         partners = [(st.radius[q], inv_m[q], arm[q] ** 2 * inv_I[q], inv_I[q])]
                     else:

@@ -1,0 +1,322 @@
+"""Each kernel against a naive NumPy reference on random configurations."""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numba
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from conftest import linear
+from dem_core import SceneBuilder, Simulation
+from dem_core.kernels.integrate import even_chunks
+from dem_core.kernels.pairs import ForceOutput, PairView, ParticleView, WallPairView, WallView
+from dem_plugins.contact import linear_elastic as le
+
+
+def _random_pack(rng, n_big, n_small, r_big, ratio, box):
+    r_small = r_big / ratio
+    pos = rng.uniform(0, box, (n_big + n_small, 3))
+    rad = np.r_[np.full(n_big, r_big), np.full(n_small, r_small)]
+    return pos, rad
+
+
+def _brute_pairs(pos, rad, cut_extra, body=None):
+    tree = cKDTree(pos)
+    cand = tree.query_pairs(2 * rad.max() + cut_extra, output_type="ndarray")
+    d = np.linalg.norm(pos[cand[:, 0]] - pos[cand[:, 1]], axis=1)
+    keep = d < rad[cand[:, 0]] + rad[cand[:, 1]] + cut_extra
+    if body is not None:
+        keep &= body[cand[:, 0]] != body[cand[:, 1]]
+    return {tuple(sorted(p)) for p in cand[keep]}
+
+
+@pytest.mark.parametrize("ratio", [1.0, 3.0, 20.0])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_neighbour_list_matches_brute_force(ratio, threads):
+    rng = np.random.default_rng(int(ratio * 10) + threads)
+    pos, rad = _random_pack(rng, 300, 3000 if ratio > 1 else 0, 0.01, ratio, 0.25)
+    b = SceneBuilder()
+    b.add_spheres(pos, rad, density=1000.0)
+    sim = Simulation(b.build(), dt=1e-6, threads=threads, skin=0.002)
+    sim.add_contact_model("linear_elastic", linear(1e3))
+    sim.prepare()
+    i, j, _ = sim.particle_pairs()
+    ours = {tuple(sorted(p)) for p in zip(i.tolist(), j.tolist())}
+    assert len(ours) == len(i)  # no duplicates
+    assert ours == _brute_pairs(pos, rad, sim.skin)
+    # rows are sorted by (owner, partner)
+    key = i.astype(np.int64) * len(rad) + j
+    assert np.all(np.diff(key) > 0)
+
+
+def test_history_survives_rebuild_and_pairs_within_a_body_are_excluded():
+    b = SceneBuilder()
+    # a two-pebble clump and a free sphere touching it
+    b.add_bodies([[0, 0, 0]], [[1, 0, 0, 0]], [[-0.006, 0, 0], [0.006, 0, 0]], [0.01, 0.01],
+                 mass=1.0, principal_inertia=[1e-4, 2e-4, 2e-4])
+    b.add_spheres([[0.0, 0.018, 0]], 0.01, density=1000.0)
+    sim = Simulation(b.build(), dt=1e-6, skin=0.001)
+    sim.add_contact_model("linear_elastic", linear(1e3))
+    sim.prepare()
+    i, j, h = sim.particle_pairs()
+    assert {(int(a), int(c)) for a, c in zip(i, j)} == {(0, 2), (1, 2)}  # never (0, 1)
+    h[:, :] = np.arange(h.size).reshape(h.shape) + 1.0
+    before = {(int(a), int(c)): h[k].copy() for k, (a, c) in enumerate(zip(i, j))}
+    sim._rebuild()
+    i2, j2, h2 = sim.particle_pairs()
+    for k, (a, c) in enumerate(zip(i2, j2)):
+        np.testing.assert_array_equal(h2[k], before[(int(a), int(c))])
+
+
+def _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, dt):
+    """Straightforward NumPy version of the linear_elastic law (reference)."""
+    n = len(rad)
+    F = np.zeros((n, 3))
+    T = np.zeros((n, 3))
+    H = hist.copy()
+    mode, a, bb, mu, two_zeta = row
+    for k, (i, j) in enumerate(pairs):
+        d = pos[j] - pos[i]
+        dist = np.linalg.norm(d)
+        ov = rad[i] + rad[j] - dist
+        if ov <= 0:
+            H[k] = 0
+            continue
+        nrm = d / dist
+        if mode == 1.0:
+            kn, ks = a, bb
+        else:
+            kn = math.pi * a * min(rad[i], rad[j]) ** 2 / (rad[i] + rad[j])
+            ks = kn / bb
+        li, lj = rad[i] - ov / 2, rad[j] - ov / 2
+        vrel = (vel[j] + np.cross(omg[j], -lj * nrm)) - (vel[i] + np.cross(omg[i], li * nrm))
+        meff = 1.0 / (inv_m[i] + inv_m[j])
+        vn = vrel @ nrm
+        fn = kn * ov - two_zeta * math.sqrt(kn * meff) * vn
+        vt = vrel - vn * nrm
+        h = H[k]
+        if h @ h > 0:
+            proj = h - (h @ nrm) * nrm
+            h = proj * np.linalg.norm(h) / np.linalg.norm(proj)
+        h = h + vt * dt
+        ft = ks * h
+        fmax = mu * max(fn, 0.0)
+        if np.linalg.norm(ft) > fmax:
+            ft = ft * fmax / np.linalg.norm(ft)
+            h = ft / ks
+        H[k] = h
+        f = -fn * nrm + ft
+        F[i] += f
+        F[j] -= f
+        T[i] += np.cross(li * nrm, f)
+        T[j] += np.cross(-lj * nrm, -f)
+    return F, T, H
+
+
+def _random_contacts(rng, n=60):
+    pos = rng.uniform(0, 0.05, (n, 3))
+    rad = rng.uniform(0.004, 0.012, n)
+    pairs = np.array(sorted(_brute_pairs(pos, rad, 0.0)), dtype=np.int32).reshape(-1, 2)
+    vel = rng.normal(0, 0.1, (n, 3))
+    omg = rng.normal(0, 5.0, (n, 3))
+    inv_m = rng.uniform(1.0, 50.0, n)
+    inv_m[0] = 0.0  # one fixed body
+    # springs lie in the tangent plane of the previous step: tilt them by ~1e-3 rad
+    nrm = pos[pairs[:, 1]] - pos[pairs[:, 0]]
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    hist = rng.normal(0, 1e-4, (len(pairs), 3))
+    hist -= (hist * nrm).sum(1)[:, None] * nrm
+    hist += 1e-3 * np.linalg.norm(hist, axis=1)[:, None] * nrm
+    return pos, rad, pairs, vel, omg, inv_m, hist
+
+
+@pytest.mark.parametrize("by_modulus", [False, True])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_linear_pair_kernel_matches_reference(by_modulus, threads):
+    rng = np.random.default_rng(7 + threads)
+    pos, rad, pairs, vel, omg, inv_m, hist = _random_contacts(rng)
+    if by_modulus:
+        p = le.Params(effective_modulus=2e7, stiffness_ratio=1.167, friction_coefficient=0.4,
+                      restitution_coefficient=0.5)
+    else:
+        p = le.Params(normal_stiffness=1e4, shear_stiffness=6e3, friction_coefficient=0.4,
+                      restitution_coefficient=0.5)
+    row = le.pack(p)
+    table = row[None, None, :].copy()
+    model_of = np.zeros((1, 1), dtype=np.int32)
+    T = threads
+    out = ForceOutput(np.zeros((T, len(rad), 3)), np.zeros((T, len(rad), 3)), np.zeros((T, 1, 3)),
+                      np.zeros((T, 1, 2)), np.zeros((T, 4)))
+    numba.set_num_threads(T)
+    H = hist.copy()
+    view = PairView(np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1]), H,
+                    even_chunks(len(pairs), T))
+    parts = ParticleView(pos, vel, omg, rad, np.zeros(len(rad), np.int32), inv_m)
+    le.pair_kernel(view, parts, table, model_of, 0, 1e-4, out)
+    F, Tq, Href = _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, 1e-4)
+    np.testing.assert_allclose(out.force.sum(0), F, rtol=1e-9, atol=1e-12 * abs(F).max())
+    np.testing.assert_allclose(out.torque.sum(0), Tq, rtol=1e-9, atol=1e-12 * abs(Tq).max())
+    np.testing.assert_allclose(H, Href, rtol=1e-9, atol=1e-15)
+    assert out.stats[:, 1].sum() == len(pairs)
+
+
+@pytest.mark.parametrize("kind", ["plane", "disk", "cylinder"])
+def test_wall_kernel_matches_reference(kind):
+    rng = np.random.default_rng(3)
+    n = 200
+    if kind == "cylinder":
+        ang = rng.uniform(0, 2 * np.pi, n)
+        rr = rng.uniform(0.085, 0.1, n)
+        pos = np.c_[rr * np.cos(ang), rr * np.sin(ang), rng.uniform(-0.1, 0.1, n)]
+        point, axis, wrad, ext = np.zeros(3), np.array([0, 0, 1.0]), 0.1, 0.08
+    else:
+        pos = np.c_[rng.uniform(-0.12, 0.12, (n, 2)), rng.uniform(-0.012, 0.012, n)]
+        point, axis = np.zeros(3), np.array([0.0, 0.0, 1.0])
+        wrad, ext = 0.0, (0.1 if kind == "disk" else math.inf)
+    rad = np.full(n, 0.01)
+    vel = rng.normal(0, 0.1, (n, 3))
+    omg = rng.normal(0, 3, (n, 3))
+    inv_m = np.full(n, 10.0)
+    kn, ks, mu = 1e4, 5e3, 0.3
+    wvel = np.array([0.01, -0.02, 0.03])
+    rate = 0.05 if kind == "cylinder" else 0.0
+    # reference gap and normal
+    d = pos - point
+    dn = d @ axis
+    if kind == "plane":
+        gap = dn - rad
+        nrm = np.tile(-axis, (n, 1))
+    elif kind == "disk":
+        u = d - dn[:, None] * axis
+        un = np.linalg.norm(u, axis=1)
+        u = u * np.minimum(1.0, ext / un)[:, None]
+        v = d - u
+        dist = np.linalg.norm(v, axis=1)
+        gap = dist - rad
+        nrm = -v / dist[:, None]
+    else:
+        rv = d - dn[:, None] * axis
+        rho = np.linalg.norm(rv, axis=1)
+        gap = np.where(np.abs(dn) <= ext, wrad - rho - rad, np.inf)
+        nrm = rv / rho[:, None]
+    touching = np.flatnonzero(gap < 0)
+    assert len(touching) > 10
+    F = np.zeros((n, 3))
+    Tq = np.zeros((n, 3))
+    Fw = np.zeros(3)
+    hist = rng.normal(0, 1e-4, (n, 3))
+    hist -= (hist * nrm).sum(1)[:, None] * nrm  # tangent plane, tilted by ~1e-3 rad
+    hist += 1e-3 * np.linalg.norm(hist, axis=1)[:, None] * nrm
+    Hn = np.zeros_like(hist)
+    for p in touching:
+        ov = -gap[p]
+        nv = nrm[p]
+        li = rad[p] - ov / 2
+        surf = wvel + rate * nv
+        vrel = surf - (vel[p] + np.cross(omg[p], li * nv))
+        vn = vrel @ nv
+        fn = kn * ov
+        h = hist[p]
+        proj = h - (h @ nv) * nv
+        h = proj * np.linalg.norm(h) / np.linalg.norm(proj) + (vrel - vn * nv) * 1e-4
+        ft = ks * h
+        if np.linalg.norm(ft) > mu * fn:
+            ft *= mu * fn / np.linalg.norm(ft)
+            h = ft / ks
+        Hn[p] = h
+        f = -fn * nv + ft
+        F[p] += f
+        Tq[p] += np.cross(li * nv, f)
+        Fw -= f
+    row = le.pack(le.Params(normal_stiffness=kn, shear_stiffness=ks, friction_coefficient=mu))
+    kinds = {"plane": 0, "disk": 1, "cylinder": 2}
+    walls = WallView(np.array([kinds[kind]], np.int32), point[None, :], axis[None, :],
+                     np.array([wrad]), np.array([ext]), wvel[None, :], np.array([rate]),
+                     np.zeros(1, np.int32))
+    out = ForceOutput(np.zeros((1, n, 3)), np.zeros((1, n, 3)), np.zeros((1, 1, 3)),
+                      np.zeros((1, 1, 2)), np.zeros((1, 4)))
+    numba.set_num_threads(1)
+    allp = np.arange(n, dtype=np.int32)
+    H = hist.copy()
+    view = WallPairView(np.zeros(n, np.int32), allp, H, even_chunks(n, 1))
+    parts = ParticleView(pos, vel, omg, rad, np.zeros(n, np.int32), inv_m)
+    le.wall_kernel(view, parts, walls, row[None, None, :].copy(), np.zeros((1, 1), np.int32), 0,
+                   1e-4, out)
+    np.testing.assert_allclose(out.force[0], F, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(out.torque[0], Tq, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(out.wall_force[0, 0], Fw, rtol=1e-9)
+    np.testing.assert_allclose(H[touching], Hn[touching], rtol=1e-9, atol=1e-15)
+    assert np.all(H[gap >= 0] == 0.0)
+    assert out.wall_stiffness[0, 0, 0] == pytest.approx(kn * len(touching))
+
+
+def _naive_step(st, F, Tq, dt, g, alpha):
+    """Reference leapfrog for isotropic free bodies with local damping."""
+    m = st.body_mass[:, None]
+    Fn = F + m * g
+    v = st.body_velocity.copy()
+    w = st.body_angular_velocity.copy()
+    Fd = Fn - alpha * np.abs(Fn) * np.sign(v)
+    Td = Tq - alpha * np.abs(Tq) * np.sign(w)
+    v = v + dt * Fd / m
+    x = st.body_position + dt * v
+    L = st.body_angular_momentum + dt * Td
+    return x, v, L / st.body_inertia, Fn
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_sphere_integrator_matches_reference(threads):
+    rng = np.random.default_rng(11)
+    n = 500
+    b = SceneBuilder()
+    b.add_spheres(rng.uniform(0, 1, (n, 3)), rng.uniform(0.01, 0.02, n), density=2000.0,
+                  velocity=rng.normal(0, 0.1, (n, 3)), angular_velocity=rng.normal(0, 1, (n, 3)))
+    st = b.build()
+    sim = Simulation(st, dt=1e-4, gravity=(0, 0, -9.81), local_damping=0.3, threads=threads)
+    sim.add_contact_model("linear_elastic", linear(1.0))
+    sim.prepare()
+    F = rng.normal(0, 1, (n, 3))
+    Tq = rng.normal(0, 1e-3, (n, 3))
+    x, v, w, Fn = _naive_step(st, F, Tq, sim.dt, sim.gravity, 0.3)
+    sim.force_buf[:] = 0
+    sim.torque_buf[:] = 0
+    sim.force_buf[0] = F  # thread buffers are summed
+    sim.torque_buf[-1] = Tq
+    # integrate only (no contacts: spheres are far apart)
+    sim._bindings.clear()
+    sim.step(1)
+    np.testing.assert_allclose(st.body_position, x, rtol=1e-12)
+    np.testing.assert_allclose(st.body_velocity, v, rtol=1e-12)
+    np.testing.assert_allclose(st.body_angular_velocity, w, rtol=1e-12)
+    np.testing.assert_allclose(st.body_force, Fn, rtol=1e-12)
+    assert np.all(sim.force_buf == 0)
+
+
+def test_namedtuple_prange_pitfall():
+    """Numba drops writes made through a namedtuple attribute inside prange; the kernels
+    unpack fields first.  If numba ever fixes this, the first assertion tells us."""
+    Out = namedtuple("Out", ["force"])
+
+    @numba.njit(parallel=True)
+    def through_attribute(out, chunks):
+        for t in numba.prange(chunks.shape[0] - 1):
+            for k in range(chunks[t], chunks[t + 1]):
+                out.force[t, k] += 1.0
+
+    @numba.njit(parallel=True)
+    def unpacked(out, chunks):
+        force = out.force
+        for t in numba.prange(chunks.shape[0] - 1):
+            for k in range(chunks[t], chunks[t + 1]):
+                force[t, k] += 1.0
+
+    o1, o2 = Out(np.zeros((2, 4))), Out(np.zeros((2, 4)))
+    through_attribute(o1, np.array([0, 2, 4]))
+    unpacked(o2, np.array([0, 2, 4]))
+    assert o2.force.sum() == 4.0
+    if o1.force.sum() == 4.0:
+        pytest.skip("numba now keeps namedtuple writes in prange; the workaround can go")
