@@ -11,6 +11,19 @@ import os
 
 import numba
 
+#: Threading layer: GNU OpenMP where numba has it.  Measured on the 2-core machines of
+#: this project: a parallel launch costs ~2 us with 'omp', ~20 us with 'tbb' in a tight
+#: loop and up to milliseconds once TBB's workers have gone to sleep between the Python
+#: calls of a stepping loop, and ~170 us with 'workqueue'.  ``NUMBA_THREADING_LAYER``
+#: set by the user wins.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+
+        numba.config.THREADING_LAYER = "omp"
+    except ImportError:  # pragma: no cover - platform without GNU OpenMP in numba
+        pass
+
 CACHE: bool = os.environ.get("DEM_NUMBA_CACHE", "1") != "0"
 #: Fastmath is off: contact laws compare overlaps with zero and the tests demand
 #: reproducible, IEEE-conforming arithmetic.  Only ``nnan``-free contraction is allowed.

@@ -52,6 +52,7 @@ def test_servo_plate_and_cylinder_reach_target_stress(target):
     # measured independently of the servo's own bookkeeping
     assert sim.wall_normal_force[top.index] / (math.pi * R**2) == pytest.approx(target, rel=1e-3)
     assert side.stress() == pytest.approx(target, rel=1e-3)
-    # the bottom plane carries what the top plate pushes (no gravity, near equilibrium)
-    assert sim.wall_normal_force[walls[0].index] == pytest.approx(
-        sim.wall_normal_force[top.index], rel=0.02)
+    # no gravity, near equilibrium: the walls' resultants balance (the bottom carries the
+    # top load less what friction on the cylinder takes)
+    total = sim.wall_force.sum(axis=0)
+    assert np.linalg.norm(total) < 0.02 * np.linalg.norm(sim.wall_force[top.index])

@@ -80,7 +80,7 @@ class ServoWall:
         if p.servo is not None and p.servo.area is not None:
             return p.servo.area
         if p.shape == "disk":
-            return math.pi * sim.wall_radius[w] ** 2
+            return math.pi * sim.wall_extent[w] ** 2
         if p.shape == "cylinder":
             h = 2.0 * p.half_length if p.half_length else self._contact_height()
             return 2.0 * math.pi * sim.wall_radius[w] * h
