@@ -184,8 +184,14 @@ class Simulation:
             binding = _Binding(model, len(self._bindings), [])
             self._bindings.append(binding)
         binding.pairs.append((between, row))
-        self._prepared = False if not hasattr(self, "position") else self._prepared
         if self._prepared:
+            # a running scene (e.g. a new friction between stages): repack the tables,
+            # keep every contact and its history
+            if model.history_width > self.history_width:
+                raise ValueError(
+                    f"contact model {model.name!r} needs {model.history_width} history values "
+                    f"per contact but the running scene keeps {self.history_width}; add it "
+                    f"before the first step")
             self._build_tables()
 
     def add_bonds(self, model, params, pairs) -> int:

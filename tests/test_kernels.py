@@ -320,3 +320,19 @@ def test_namedtuple_prange_pitfall():
     assert o2.force.sum() == 4.0
     if o1.force.sum() == 4.0:
         pytest.skip("numba now keeps namedtuple writes in prange; the workaround can go")
+
+
+def test_changing_friction_between_stages_keeps_contacts_and_history():
+    b = SceneBuilder()
+    b.add_spheres([[0, 0, 0], [0.0199, 0, 0]], 0.01, density=1000.0,
+                  velocity=[[0, 0.01, 0], [0, -0.01, 0]])
+    sim = Simulation(b.build(), dt=1e-5)
+    sim.add_contact_model("linear_elastic", linear(1e3, mu=0.9))
+    sim.step(5)
+    _, _, h = sim.particle_pairs()
+    before = h.copy()
+    assert np.any(before != 0)
+    sim.add_contact_model("linear_elastic", linear(1e3, mu=0.1))
+    _, _, h2 = sim.particle_pairs()
+    np.testing.assert_array_equal(h2, before)
+    assert sim._bindings[0].table[0, 0, le.C_MU] == 0.1

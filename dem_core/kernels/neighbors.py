@@ -130,12 +130,19 @@ def fill_rows(position, radius, level, body, level_cell, table_offset, table_siz
                     for dy in range(-1, 2):
                         for dz in range(-1, 2):
                             hb = base + _hash(cx + dx, cy + dy, cz + dz, mask)
-                            for s in range(bucket_start[hb], bucket_start[hb + 1]):
+                            s_beg = bucket_start[hb]
+                            s_end = bucket_start[hb + 1]
+                            if lv == li:
+                                # a bucket holds one level, in ascending index order
+                                # (counting sort): in the own level only j > i is wanted
+                                while s_end > s_beg and bucket_item[s_end - 1] > i:
+                                    s_end -= 1
+                                lo = s_end
+                                s_end = bucket_start[hb + 1]
+                            else:
+                                lo = s_beg
+                            for s in range(lo, s_end):
                                 j = bucket_item[s]
-                                if level[j] != lv:
-                                    continue
-                                if lv == li and j <= i:
-                                    continue
                                 if body[j] == bi:
                                     continue
                                 ex = position[j, 0] - xi
