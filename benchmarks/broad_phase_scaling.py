@@ -88,7 +88,7 @@ def main(argv=None):
         for n in args.sizes:
             pos, rad = gen(n, rng=rng)
             t_step, t_build, ppp, reb = measure(pos, rad, args.threads)
-            nb = int((rad == rad.max()).sum()) if family != "mono" else 0
+            nb = int((rad > 5 * rad.min()).sum())
             print(f"{family:12s} {len(rad):8d} {nb:5d} {1e9 * t_step / len(rad):10.1f} "
                   f"{1e9 * t_build / len(rad):11.1f} {ppp:8.2f} {reb:11d}", flush=True)
 
