@@ -203,7 +203,7 @@ class State:
         np.cumsum(n_pebbles, out=body_start[1:])
         body = np.repeat(np.arange(nb, dtype=np.int32), n_pebbles)
         q = np.ascontiguousarray(body_orientation, dtype=np.float64)
-        from dem_core.kernels.rotation import rotate_many, world_inertia_apply_many
+        from dem_core.kernels.rotation import world_inertia_apply_many
 
         angular_momentum = world_inertia_apply_many(q, body_inertia, body_angular_velocity)
         st = cls(
@@ -237,7 +237,6 @@ class State:
             st.velocity = st.body_velocity
             st.angular_velocity = st.body_angular_velocity
         st.refresh_particles()
-        del rotate_many
         return st
 
     @property
