@@ -42,6 +42,53 @@ def _damp(f, v, alpha):
     return f
 
 
+@jit(inline="always")
+def _damped(fx, fy, fz, mx, my, mz, vx, vy, vz, wx, wy, wz, alpha):
+    """Local damping of a body's force and moment (no-op for alpha = 0)."""
+    if alpha > 0.0:
+        fx = _damp(fx, vx, alpha)
+        fy = _damp(fy, vy, alpha)
+        fz = _damp(fz, vz, alpha)
+        mx = _damp(mx, wx, alpha)
+        my = _damp(my, wy, alpha)
+        mz = _damp(mz, wz, alpha)
+    return fx, fy, fz, mx, my, mz
+
+
+@jit(inline="always")
+def _constrain_translation(dof, b, vx, vy, vz, attached_wall, wall_velocity, prescribed_velocity):
+    """Fixed translational dofs take the attached wall's or the prescribed velocity."""
+    if dof & 0b111:
+        w = attached_wall[b]
+        if w >= 0:
+            cx = wall_velocity[w, 0]
+            cy = wall_velocity[w, 1]
+            cz = wall_velocity[w, 2]
+        else:
+            cx = prescribed_velocity[b, 0]
+            cy = prescribed_velocity[b, 1]
+            cz = prescribed_velocity[b, 2]
+        if dof & 0b001:
+            vx = cx
+        if dof & 0b010:
+            vy = cy
+        if dof & 0b100:
+            vz = cz
+    return vx, vy, vz
+
+
+@jit(inline="always")
+def _constrain_rotation(dof, b, wx, wy, wz, prescribed_angular_velocity):
+    """Fixed rotational dofs take the prescribed angular velocity."""
+    if dof & 0b001000:
+        wx = prescribed_angular_velocity[b, 0]
+    if dof & 0b010000:
+        wy = prescribed_angular_velocity[b, 1]
+    if dof & 0b100000:
+        wz = prescribed_angular_velocity[b, 2]
+    return wx, wy, wz
+
+
 @pjit
 def integrate_bodies(
     dt, gravity, alpha, chunks,
@@ -119,32 +166,12 @@ def integrate_bodies(
             wx = body_angular_velocity[b, 0]
             wy = body_angular_velocity[b, 1]
             wz = body_angular_velocity[b, 2]
-            if alpha > 0.0:
-                fx = _damp(fx, vx, alpha)
-                fy = _damp(fy, vy, alpha)
-                fz = _damp(fz, vz, alpha)
-                mx = _damp(mx, wx, alpha)
-                my = _damp(my, wy, alpha)
-                mz = _damp(mz, wz, alpha)
+            fx, fy, fz, mx, my, mz = _damped(fx, fy, fz, mx, my, mz, vx, vy, vz, wx, wy, wz, alpha)
             # --- translation ---
             inv_m = 1.0 / m
-            if dof & 0b111:
-                w_att = attached_wall[b]
-                if w_att >= 0:
-                    cx = wall_velocity[w_att, 0]
-                    cy = wall_velocity[w_att, 1]
-                    cz = wall_velocity[w_att, 2]
-                else:
-                    cx = prescribed_velocity[b, 0]
-                    cy = prescribed_velocity[b, 1]
-                    cz = prescribed_velocity[b, 2]
-                vx = cx if dof & 0b001 else vx + dt * fx * inv_m
-                vy = cy if dof & 0b010 else vy + dt * fy * inv_m
-                vz = cz if dof & 0b100 else vz + dt * fz * inv_m
-            else:
-                vx += dt * fx * inv_m
-                vy += dt * fy * inv_m
-                vz += dt * fz * inv_m
+            vx, vy, vz = _constrain_translation(
+                dof, b, vx + dt * fx * inv_m, vy + dt * fy * inv_m, vz + dt * fz * inv_m,
+                attached_wall, wall_velocity, prescribed_velocity)
             bx += dt * vx
             by += dt * vy
             bz += dt * vz
@@ -177,12 +204,7 @@ def integrate_bodies(
                     hw, hx, hy, hz = quat_advance(qw, qx, qy, qz, wx, wy, wz, 0.5 * dt)
                     wx, wy, wz = world_inertia_solve(hw, hx, hy, hz, i1, i2, i3, lx, ly, lz)
             if dof & 0b111000:
-                if dof & 0b001000:
-                    wx = prescribed_angular_velocity[b, 0]
-                if dof & 0b010000:
-                    wy = prescribed_angular_velocity[b, 1]
-                if dof & 0b100000:
-                    wz = prescribed_angular_velocity[b, 2]
+                wx, wy, wz = _constrain_rotation(dof, b, wx, wy, wz, prescribed_angular_velocity)
                 if isotropic:
                     lx = i1 * wx
                     ly = i1 * wy
@@ -389,13 +411,7 @@ def integrate_spheres(
             wx = angular_velocity[b, 0]
             wy = angular_velocity[b, 1]
             wz = angular_velocity[b, 2]
-            if alpha > 0.0:
-                fx = _damp(fx, vx, alpha)
-                fy = _damp(fy, vy, alpha)
-                fz = _damp(fz, vz, alpha)
-                mx = _damp(mx, wx, alpha)
-                my = _damp(my, wy, alpha)
-                mz = _damp(mz, wz, alpha)
+            fx, fy, fz, mx, my, mz = _damped(fx, fy, fz, mx, my, mz, vx, vy, vz, wx, wy, wz, alpha)
             inv_m = 1.0 / m
             inv_i = 1.0 / inertia[b, 0]
             vx += dt * fx * inv_m
@@ -408,29 +424,10 @@ def integrate_spheres(
             wy = ly * inv_i
             wz = lz * inv_i
             if dof != 0:
-                if dof & 0b111:
-                    w_att = attached_wall[b]
-                    if w_att >= 0:
-                        cx = wall_velocity[w_att, 0]
-                        cy = wall_velocity[w_att, 1]
-                        cz = wall_velocity[w_att, 2]
-                    else:
-                        cx = prescribed_velocity[b, 0]
-                        cy = prescribed_velocity[b, 1]
-                        cz = prescribed_velocity[b, 2]
-                    if dof & 0b001:
-                        vx = cx
-                    if dof & 0b010:
-                        vy = cy
-                    if dof & 0b100:
-                        vz = cz
+                vx, vy, vz = _constrain_translation(dof, b, vx, vy, vz, attached_wall,
+                                                    wall_velocity, prescribed_velocity)
                 if dof & 0b111000:
-                    if dof & 0b001000:
-                        wx = prescribed_angular_velocity[b, 0]
-                    if dof & 0b010000:
-                        wy = prescribed_angular_velocity[b, 1]
-                    if dof & 0b100000:
-                        wz = prescribed_angular_velocity[b, 2]
+                    wx, wy, wz = _constrain_rotation(dof, b, wx, wy, wz, prescribed_angular_velocity)
                     lx = wx * inertia[b, 0]
                     ly = wy * inertia[b, 0]
                     lz = wz * inertia[b, 0]
