@@ -42,18 +42,22 @@ class TimeStepTooLarge(ValueError):
 class _Binding:
     model: object
     model_id: int
-    pairs: list  # [(g1, g2, packed row)]
+    pairs: list  # [(between, packed row)]: between = list of (g1, g2) or None (all)
     table: np.ndarray | None = None
 
 
 @dataclass
 class _BondSet:
+    """A persistent list of bonded pairs under one model; every bond uses ``row``."""
+
     model: object
-    model_id: int
-    pairs: np.ndarray  # (m, 2) int32
-    hist: np.ndarray
-    chunks: np.ndarray
-    rows: list
+    pairs: np.ndarray  # (m, 2) int32, i < j
+    hist: np.ndarray  # (m, history width)
+    chunks: np.ndarray  # per-thread chunks of the bond list
+    row: np.ndarray  # packed coefficients
+    table: np.ndarray | None = None  # (G, G, n_coefficients), every entry = row
+    model_of: np.ndarray | None = None  # (G, G) zeros: model id 0 owns every bond
+    view: PairView | None = None
 
 
 class Simulation:
@@ -201,8 +205,8 @@ class Simulation:
             model = registry.load("contact_model", model)
         p = params if isinstance(params, model.Params) else model.Params(**params)
         pairs = np.ascontiguousarray(np.sort(np.asarray(pairs, dtype=np.int32), axis=1))
-        bs = _BondSet(model, 0, pairs, np.zeros((len(pairs), max(1, model.history_width))),
-                      ki.even_chunks(len(pairs), self.threads), [np.asarray(model.pack(p))])
+        bs = _BondSet(model, pairs, np.zeros((len(pairs), max(1, model.history_width))),
+                      ki.even_chunks(len(pairs), self.threads), np.asarray(model.pack(p), float))
         self._bonds.append(bs)
         self._prepared = False
         return len(self._bonds) - 1
@@ -243,9 +247,12 @@ class Simulation:
         self.row_chunks = ki.even_chunks(n, T)
         # bonds: exclusion lists (CSR, sorted partners)
         self._build_bond_exclusion()
+        G = self.n_groups
         for b in self._bonds:
-            b.model_id = next((k.model_id for k in self._bindings if k.model is b.model), -1)
-            b.table, b.model_of = self._bond_table(b)
+            b.table = np.broadcast_to(b.row, (G, G, b.row.shape[0])).copy()
+            b.model_of = np.zeros((G, G), dtype=np.int32)
+            b.view = PairView(np.ascontiguousarray(b.pairs[:, 0]),
+                              np.ascontiguousarray(b.pairs[:, 1]), b.hist, b.chunks)
         # broad phase
         self.level, self.level_rmax = kn.assign_levels(st.radius)
         self._scratch = np.zeros((n, 16), dtype=np.int32)
@@ -306,12 +313,6 @@ class Simulation:
                     self.model_of[g1, g2] = b.model_id
                     self.model_of[g2, g1] = b.model_id
 
-    def _bond_table(self, b: _BondSet):
-        G = self.n_groups
-        table = np.zeros((G, G, b.model.n_coefficients))
-        table[:, :] = b.rows[0]
-        return table, np.zeros((G, G), dtype=np.int32)
-
     def _build_bond_exclusion(self):
         n = self.state.n_particles
         if self._bonds:
@@ -329,8 +330,7 @@ class Simulation:
 
     @staticmethod
     def _empty_table(cap, H):
-        n_rows = 0
-        return dict(row_start=np.zeros(n_rows + 1, dtype=np.int64),
+        return dict(row_start=np.zeros(1, dtype=np.int64),
                     pair_i=np.zeros(cap, dtype=np.int32), pair_j=np.zeros(cap, dtype=np.int32),
                     hist=np.zeros((cap, H)))
 
@@ -384,7 +384,7 @@ class Simulation:
                             w_r = max(kb_, kt_) * (inv_I[s] + iIj)
                             omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r))))
         for bs in self._bonds:
-            row = bs.rows[0]
+            row = bs.row
             i, j = bs.pairs[:, 0], bs.pairs[:, 1]
             for ri in np.unique(st.radius[i]):
                 kn_, ks_, kb_, kt_ = bs.model.stiffness(row, float(ri), float(ri))
@@ -485,9 +485,6 @@ class Simulation:
                                    self.wall_group)
         self._out = ForceOutput(self.force_buf, self.torque_buf, self.wall_force_buf,
                                 self.wall_stiffness_buf, self.contact_stats)
-        self._bond_views = [PairView(np.ascontiguousarray(b.pairs[:, 0]),
-                                     np.ascontiguousarray(b.pairs[:, 1]), b.hist, b.chunks)
-                            for b in self._bonds]
 
     # ------------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> None:
@@ -513,8 +510,8 @@ class Simulation:
                 if has_walls and self.n_wall_pairs and b.model.wall_kernel is not None:
                     b.model.wall_kernel(self._wall_pair_view, pv, self._wall_view, b.table,
                                         self.model_of, b.model_id, dt, out)
-            for b, view in zip(self._bonds, self._bond_views):
-                b.model.pair_kernel(view, pv, b.table, b.model_of, 0, dt, out)
+            for b in self._bonds:
+                b.model.pair_kernel(b.view, pv, b.table, b.model_of, 0, dt, out)
             for h in hooks_post:
                 h(self)
             if st.spheres_only:

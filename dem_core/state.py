@@ -249,10 +249,9 @@ class State:
         (call after editing body arrays or constraints from Python)."""
         from dem_core.kernels.integrate import update_particles
 
-        free = self.fixed_dof == 0
-        inv_body = np.where(free, 1.0 / self.body_mass, 0.0)
-        # a body with only rotations fixed still moves under forces: keep its mass
-        inv_body = np.where((self.fixed_dof & DOF_TRANSLATION) == 0, 1.0 / self.body_mass, inv_body)
+        # a body whose translation is free moves under contact forces (even with its
+        # rotation fixed); one with fixed translation acts as infinitely heavy
+        inv_body = np.where((self.fixed_dof & DOF_TRANSLATION) == 0, 1.0 / self.body_mass, 0.0)
         self.inv_mass[:] = inv_body[self.body]
         update_particles(
             self.body_start, self.body_position, self.body_velocity, self.body_angular_velocity,

@@ -336,3 +336,22 @@ def test_changing_friction_between_stages_keeps_contacts_and_history():
     _, _, h2 = sim.particle_pairs()
     np.testing.assert_array_equal(h2, before)
     assert sim._bindings[0].table[0, 0, le.C_MU] == 0.1
+
+
+def test_bonded_pairs_are_excluded_from_detection_and_act_once():
+    """Membrane neighbours overlap and carry the bond only: the pair never enters the
+    contact table, and the bond set's kernel applies its force exactly once."""
+    b = SceneBuilder()
+    b.add_spheres([[0, 0, 0], [0.018, 0, 0], [0.036, 0, 0]], 0.01, density=1000.0)
+    sim = Simulation(b.build(), dt=1e-6)
+    sim.add_contact_model("linear_elastic", linear(1e3))
+    sim.add_bonds("linear_elastic", linear(5e3), [[1, 0]])  # order within a pair is free
+    sim.prepare()
+    i, j, _ = sim.particle_pairs()
+    assert {(int(a), int(c)) for a, c in zip(i, j)} == {(1, 2)}
+    sim.step(1)
+    f = sim.state.body_force
+    # sphere 0: bond (5e3 N/m) over 2 mm only; sphere 2: contact (1e3 N/m) over 2 mm only
+    assert f[0, 0] == pytest.approx(-5e3 * 0.002, rel=1e-9)
+    assert f[2, 0] == pytest.approx(1e3 * 0.002, rel=1e-9)
+    assert f[1, 0] == pytest.approx(5e3 * 0.002 - 1e3 * 0.002, rel=1e-9)
