@@ -20,7 +20,7 @@ from dem_core.kernels.pairs import (
     WallPairView,
     WallView,
 )
-from dem_core.kernels.walls import KIND_NAMES
+from dem_core.kernels.walls import KIND_NAMES, pair_gaps
 from dem_core.state import State
 
 HOOKS = ("pre_force", "post_force", "post_integrate")
@@ -600,14 +600,15 @@ class Simulation:
             k = int(np.argmax(ov))
             best, who = float(ov[k]), int(st.body[i[k]])
         wt = self._wtab[self._wcur]
-        from dem_core.kernels.walls import wall_gap
-        for k in range(wt["count"]):
-            w, p = wt["wall"][k], wt["particle"][k]
-            gap = wall_gap.py_func(self.wall_kind[w], self.wall_point[w], self.wall_axis[w],
-                                   self.wall_radius[w], self.wall_extent[w], *st.position[p],
-                                   st.radius[p])[0]
-            if -gap / st.radius[p] > best:
-                best, who = -gap / st.radius[p], int(st.body[p])
+        if wt["count"]:
+            gaps = pair_gaps(wt["wall"], wt["particle"], wt["count"], self.wall_kind,
+                             self.wall_point, self.wall_axis, self.wall_radius,
+                             self.wall_extent, st.position, st.radius)
+            p = wt["particle"][: wt["count"]]
+            ov = -gaps / st.radius[p]
+            k = int(np.argmax(ov))
+            if ov[k] > best:
+                best, who = float(ov[k]), int(st.body[p[k]])
         return who, best
 
     # ------------------------------------------------------------------ measures

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from dem_core.config import jit
 
 PLANE = 0
@@ -67,3 +69,15 @@ def wall_gap(kind, point, axis, wall_radius, extent, x, y, z, r):
     if rho == 0.0:
         return wall_radius - r, 1.0, 0.0, 0.0
     return wall_radius - rho - r, rx / rho, ry / rho, rz / rho
+
+
+@jit
+def pair_gaps(wall, particle, count, kind, point, axis, wall_radius, extent, position, radius):
+    """Gap [m] of each of the first ``count`` (wall, particle) pairs (diagnostics)."""
+    out = np.empty(count)
+    for k in range(count):
+        w = wall[k]
+        p = particle[k]
+        out[k] = wall_gap(kind[w], point[w], axis[w], wall_radius[w], extent[w],
+                          position[p, 0], position[p, 1], position[p, 2], radius[p])[0]
+    return out

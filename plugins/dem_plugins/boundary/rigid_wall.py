@@ -74,6 +74,7 @@ class ServoWall:
         self.params = params
         self.servo = params.servo
         self.sigma = 0.0
+        self._height = (0.0, -1)  # (contact height [m], neighbour build it was taken at)
 
     def area(self) -> float:
         sim, w, p = self.sim, self.index, self.params
@@ -87,13 +88,20 @@ class ServoWall:
         raise ValueError("plane wall: give an area to measure stress")
 
     def _contact_height(self) -> float:
+        """Axial extent of the particles near the cylinder [m], taken once per neighbour
+        build (not every step)."""
         sim, w = self.sim, self.index
+        if self._height[1] == sim.n_rebuilds:
+            return self._height[0]
         walls, parts, _ = sim.wall_pairs()
         sel = parts[walls == w]
         if len(sel) == 0:
-            return 1.0
-        z = sim.state.position[sel] @ sim.wall_axis[w]
-        return max(float(z.max() - z.min()), float(2 * sim.state.radius[sel].max()))
+            h = 1.0
+        else:
+            z = sim.state.position[sel] @ sim.wall_axis[w]
+            h = max(float(z.max() - z.min()), float(2 * sim.state.radius[sel].max()))
+        self._height = (h, sim.n_rebuilds)
+        return h
 
     def stress(self) -> float:
         """Normal stress on the wall [Pa] (compression positive)."""
@@ -108,11 +116,12 @@ class ServoWall:
         """post_integrate hook: new wall velocity from the stress error."""
         s = self.servo
         w = self.index
-        self.sigma = self.stress()
+        area = self.area()
+        self.sigma = float(sim.wall_normal_force[w]) / area
         k = float(sim.wall_stiffness[w])
         err = s.target_stress - self.sigma
         if k > 0.0:
-            v = s.relaxation * self.area() * err / (k * sim.dt)
+            v = s.relaxation * area * err / (k * sim.dt)
         else:
             v = s.max_speed if err > 0 else 0.0
         v = max(-s.max_speed, min(s.max_speed, v))
