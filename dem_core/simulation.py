@@ -93,13 +93,16 @@ class Simulation:
     skin: Verlet skin [m]; default 0.2 x the smallest radius.
     threads: numba threads (results are reproducible for a fixed count).
     force_time_step: accept an explicit dt above the critical estimate.
+    record_body_forces: keep each body's net force and moment of the last step in
+        ``state.body_force`` / ``state.body_torque`` [N, N m] (costs memory traffic every
+        step, so off unless asked for; can be switched at any time).
     """
 
     def __init__(self, state: State, *, dt: float | None = None, gravity=(0.0, 0.0, 0.0),
                  local_damping: float = 0.0, skin: float | None = None,
                  threads: int | None = None, safety_factor: float = 0.25,
                  force_time_step: bool = False, max_overlap_ratio: float = 0.5,
-                 max_step_ratio: float = 0.25):
+                 max_step_ratio: float = 0.25, record_body_forces: bool = False):
         if not 0.0 <= local_damping < 1.0:
             raise ValueError(f"local_damping must be in [0, 1), got {local_damping}")
         if not 0.0 < safety_factor <= 1.0:
@@ -115,6 +118,7 @@ class Simulation:
         self.force_time_step = bool(force_time_step)
         self.max_overlap_ratio = float(max_overlap_ratio)
         self.max_step_ratio = float(max_step_ratio)
+        self.record_body_forces = bool(record_body_forces)
         self._requested_dt = dt
         self.dt = float("nan")
         self.time = 0.0
@@ -521,7 +525,8 @@ class Simulation:
                     st.body_orientation, st.body_mass, st.body_inertia, st.fixed_dof,
                     st.prescribed_velocity, st.prescribed_angular_velocity, st.attached_wall,
                     self.wall_velocity, st.body_force, st.body_torque, st.radius,
-                    st.reference_position, self.force_buf, self.torque_buf, self.body_stats)
+                    st.reference_position, self.force_buf, self.torque_buf, self.body_stats,
+                    self.record_body_forces)
             else:
                 ki.integrate_bodies(
                     dt, self.gravity, self.local_damping, self.body_chunks,
@@ -530,7 +535,8 @@ class Simulation:
                     st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
                     st.attached_wall, self.wall_velocity, st.body_force, st.body_torque,
                     st.offset, st.radius, st.position, st.velocity, st.angular_velocity,
-                    st.reference_position, self.force_buf, self.torque_buf, self.body_stats)
+                    st.reference_position, self.force_buf, self.torque_buf, self.body_stats,
+                    self.record_body_forces)
             ki.finish_step(dt, self.body_stats, self.contact_stats, self.wall_force_buf,
                            self.wall_stiffness_buf, self.wall_force, self.wall_stiffness,
                            self.wall_normal_force, self.wall_point, self.wall_velocity, self.wall_radius,

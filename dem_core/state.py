@@ -169,7 +169,8 @@ class State:
     prescribed_velocity: np.ndarray  # (nb, 3) [m/s]
     prescribed_angular_velocity: np.ndarray  # (nb, 3) [rad/s]
     attached_wall: np.ndarray  # (nb,) int32, -1 if none
-    body_force: np.ndarray  # (nb, 3) [N] last net force (contacts + gravity, before damping)
+    body_force: np.ndarray  # (nb, 3) [N] last net force (contacts + gravity, before damping),
+    #                         kept when Simulation(record_body_forces=True)
     body_torque: np.ndarray  # (nb, 3) [N m]
     # --- per particle, since the last neighbour-list build ---
     reference_position: np.ndarray  # (n, 3) [m]

@@ -276,7 +276,8 @@ def test_sphere_integrator_matches_reference(threads):
     b.add_spheres(rng.uniform(0, 1, (n, 3)), rng.uniform(0.01, 0.02, n), density=2000.0,
                   velocity=rng.normal(0, 0.1, (n, 3)), angular_velocity=rng.normal(0, 1, (n, 3)))
     st = b.build()
-    sim = Simulation(st, dt=1e-4, gravity=(0, 0, -9.81), local_damping=0.3, threads=threads)
+    sim = Simulation(st, dt=1e-4, gravity=(0, 0, -9.81), local_damping=0.3, threads=threads,
+                     record_body_forces=True)
     sim.add_contact_model("linear_elastic", linear(1.0))
     sim.prepare()
     F = rng.normal(0, 1, (n, 3))
@@ -343,7 +344,7 @@ def test_bonded_pairs_are_excluded_from_detection_and_act_once():
     contact table, and the bond set's kernel applies its force exactly once."""
     b = SceneBuilder()
     b.add_spheres([[0, 0, 0], [0.018, 0, 0], [0.036, 0, 0]], 0.01, density=1000.0)
-    sim = Simulation(b.build(), dt=1e-6)
+    sim = Simulation(b.build(), dt=1e-6, record_body_forces=True)
     sim.add_contact_model("linear_elastic", linear(1e3))
     sim.add_bonds("linear_elastic", linear(5e3), [[1, 0]])  # order within a pair is free
     sim.prepare()

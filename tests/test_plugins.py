@@ -85,7 +85,7 @@ from dem_core import registry, SceneBuilder, Simulation
 info = {p.name: p.distribution for p in registry.list_plugins('contact_model')}
 b = SceneBuilder()
 b.add_spheres([[0, 0, 0], [0.0199, 0, 0]], 0.01, density=1000.0)
-sim = Simulation(b.build(), dt=1e-5)
+sim = Simulation(b.build(), dt=1e-5, record_body_forces=True)
 sim.add_contact_model('demo_hertz_free', dict(stiffness=100.0))
 sim.step(1)
 print(json.dumps({'info': info, 'fx': float(sim.state.body_force[1, 0])}))

@@ -4,7 +4,8 @@ One fused pass over bodies per step (no per-step allocation):
 
 1. sum the per-thread particle force/torque buffers of the body's pebbles (lever arms
    added for clumps) and zero the buffers for the next step;
-2. add gravity ``m g``; record the net force (for the unbalanced-force ratio);
+2. add gravity ``m g``; sum |net force| for the unbalanced-force ratio, and store the net
+   force and moment in ``body_force``/``body_torque`` when ``record_forces`` is set;
 3. Cundall local damping on each component of force and moment:
    ``F_k <- F_k - alpha |F_k| sign(v_k)`` (PFC's "local damping");
 4. leapfrog (central difference, second order): ``v(t+dt/2) = v(t-dt/2) + dt F/m``,
@@ -96,7 +97,7 @@ def integrate_bodies(
     body_orientation, body_mass, body_inertia, fixed_dof, prescribed_velocity,
     prescribed_angular_velocity, attached_wall, wall_velocity, body_force, body_torque,
     offset, radius, position, velocity, angular_velocity, reference_position,
-    force_buf, torque_buf, stats,
+    force_buf, torque_buf, stats, record_forces,
 ):
     """Advance every body by one time step ``dt`` [s] (see module docstring)."""
     n_threads = force_buf.shape[0]
@@ -150,12 +151,13 @@ def integrate_bodies(
             fx += m * gx
             fy += m * gy
             fz += m * gz
-            body_force[b, 0] = fx
-            body_force[b, 1] = fy
-            body_force[b, 2] = fz
-            body_torque[b, 0] = mx
-            body_torque[b, 1] = my
-            body_torque[b, 2] = mz
+            if record_forces:
+                body_force[b, 0] = fx
+                body_force[b, 1] = fy
+                body_force[b, 2] = fz
+                body_torque[b, 0] = mx
+                body_torque[b, 1] = my
+                body_torque[b, 2] = mz
             dof = fixed_dof[b]
             if dof == 0:
                 s_unbal += math.sqrt(fx * fx + fy * fy + fz * fz)
@@ -361,10 +363,12 @@ def integrate_spheres(
     dt, gravity, alpha, chunks, position, velocity, angular_momentum, angular_velocity,
     orientation, mass, inertia, fixed_dof, prescribed_velocity, prescribed_angular_velocity,
     attached_wall, wall_velocity, body_force, body_torque, radius, reference_position,
-    force_buf, torque_buf, stats,
+    force_buf, torque_buf, stats, record_forces,
 ):
     """:func:`integrate_bodies` for scenes whose bodies are all single spheres (body and
-    particle arrays are then the same memory): no pebble placement, no lever arms."""
+    particle arrays are then the same memory): no pebble placement, no lever arms.
+    ``record_forces``: write the net force and moment of each body to ``body_force`` and
+    ``body_torque`` (96 bytes of memory traffic per sphere and step; off by default)."""
     n_threads = force_buf.shape[0]
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
     for t in numba.prange(chunks.shape[0] - 1):
@@ -395,12 +399,13 @@ def integrate_spheres(
             fx += m * gx
             fy += m * gy
             fz += m * gz
-            body_force[b, 0] = fx
-            body_force[b, 1] = fy
-            body_force[b, 2] = fz
-            body_torque[b, 0] = mx
-            body_torque[b, 1] = my
-            body_torque[b, 2] = mz
+            if record_forces:
+                body_force[b, 0] = fx
+                body_force[b, 1] = fy
+                body_force[b, 2] = fz
+                body_torque[b, 0] = mx
+                body_torque[b, 1] = my
+                body_torque[b, 2] = mz
             dof = fixed_dof[b]
             if dof == 0:
                 s_unbal += math.sqrt(fx * fx + fy * fy + fz * fz)
