@@ -457,15 +457,20 @@ class Simulation:
         # walls
         wold = self._wtab[self._wcur]
         wnew = self._wtab[1 - self._wcur]
-        while True:
-            cnt = kn.build_wall_list(st.position, st.radius, self.wall_kind, self.wall_point,
-                                     self.wall_axis, self.wall_radius, self.wall_extent, self.skin,
-                                     wnew["wall"], wnew["particle"], wnew["hist"], wold["wall"],
-                                     wold["particle"], wold["count"], wold["hist"])
-            if cnt <= wnew["wall"].shape[0]:
-                break
+        counts = np.zeros(self.threads, dtype=np.int64)
+        kn.count_wall_candidates(st.position, st.radius, self.wall_kind, self.wall_point,
+                                 self.wall_axis, self.wall_radius, self.wall_extent, self.skin,
+                                 self.row_chunks, counts)
+        offsets = np.zeros(self.threads + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        cnt = int(offsets[-1])
+        if cnt > wnew["wall"].shape[0]:
             wnew = self._wtab[1 - self._wcur] = self._empty_wall_table(int(cnt * 1.3) + 16,
                                                                        self.history_width)
+        kn.fill_wall_list(st.position, st.radius, self.wall_kind, self.wall_point, self.wall_axis,
+                          self.wall_radius, self.wall_extent, self.skin, self.row_chunks, offsets,
+                          wnew["wall"], wnew["particle"], wnew["hist"], wold["wall"],
+                          wold["particle"], wold["count"], wold["hist"])
         wnew["count"] = cnt
         self._wcur = 1 - self._wcur
         self.n_wall_pairs = cnt

@@ -356,3 +356,29 @@ def test_bonded_pairs_are_excluded_from_detection_and_act_once():
     assert f[0, 0] == pytest.approx(-5e3 * 0.002, rel=1e-9)
     assert f[2, 0] == pytest.approx(1e3 * 0.002, rel=1e-9)
     assert f[1, 0] == pytest.approx(5e3 * 0.002 - 1e3 * 0.002, rel=1e-9)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_wall_history_survives_rebuild(threads):
+    rng = np.random.default_rng(2)
+    n = 400
+    pos = np.c_[rng.uniform(0, 0.2, (n, 2)), rng.uniform(0.0095, 0.012, n)]
+    b = SceneBuilder()
+    b.add_spheres(pos, 0.01, density=1000.0)
+    sim = Simulation(b.build(), dt=1e-6, threads=threads, skin=0.002)
+    sim.add_contact_model("linear_elastic", linear(1e3))
+    sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    sim.add_wall("plane", (0, 0, 0), (1, 0, 0))
+    sim.prepare()
+    w, p, h = sim.wall_pairs()
+    key = p.astype(np.int64) * 2 + w
+    assert np.all(np.diff(key) > 0)  # sorted by (particle, wall)
+    expected = {(0, int(q)) for q in np.flatnonzero(pos[:, 2] - 0.01 < sim.skin)}
+    expected |= {(1, int(q)) for q in np.flatnonzero(pos[:, 0] - 0.01 < sim.skin)}
+    assert {(int(a), int(c)) for a, c in zip(w, p)} == expected
+    h[:] = rng.normal(size=h.shape)
+    before = {(int(a), int(c)): h[k].copy() for k, (a, c) in enumerate(zip(w, p))}
+    sim._rebuild()
+    w2, p2, h2 = sim.wall_pairs()
+    for k, (a, c) in enumerate(zip(w2, p2)):
+        np.testing.assert_array_equal(h2[k], before[(int(a), int(c))])

@@ -208,35 +208,48 @@ def compact_and_merge(scratch, row_count, row_start, pair_i, pair_j, hist,
                 k += 1
 
 
-@jit
-def build_wall_list(position, radius, wall_kind, wall_point, wall_axis, wall_radius,
-                    wall_extent, skin, out_wall, out_particle, hist, old_wall,
-                    old_particle, old_count, old_hist):
-    """Candidate (wall, particle) pairs within ``skin`` of contact, sorted by (wall,
-    particle), history merged from the old list.  Returns the count (may exceed capacity:
-    then nothing beyond capacity was written and the caller grows the arrays)."""
-    cap = out_wall.shape[0]
+@pjit
+def count_wall_candidates(position, radius, wall_kind, wall_point, wall_axis, wall_radius,
+                          wall_extent, skin, chunks, counts):
+    """Number of (particle, wall) candidates within ``skin`` per chunk of particles."""
+    for t in numba.prange(chunks.shape[0] - 1):
+        c = 0
+        for p in range(chunks[t], chunks[t + 1]):
+            for w in range(wall_kind.shape[0]):
+                gap = wall_gap(wall_kind[w], wall_point[w], wall_axis[w], wall_radius[w],
+                               wall_extent[w], position[p, 0], position[p, 1], position[p, 2],
+                               radius[p])[0]
+                if gap < skin:
+                    c += 1
+        counts[t] = c
+
+
+@pjit
+def fill_wall_list(position, radius, wall_kind, wall_point, wall_axis, wall_radius,
+                   wall_extent, skin, chunks, offsets, out_wall, out_particle, hist, old_wall,
+                   old_particle, old_count, old_hist):
+    """Write the candidates sorted by (particle, wall) from ``offsets[t]`` on, carrying
+    history over from the old list (also sorted by (particle, wall))."""
     width = hist.shape[1]
-    k = 0
-    o = 0
-    for w in range(wall_kind.shape[0]):
-        for p in range(position.shape[0]):
-            gap, nx, ny, nz = wall_gap(wall_kind[w], wall_point[w], wall_axis[w], wall_radius[w],
-                                       wall_extent[w], position[p, 0], position[p, 1],
-                                       position[p, 2], radius[p])
-            if gap >= skin:
-                continue
-            if k < cap:
+    for t in numba.prange(chunks.shape[0] - 1):
+        k = offsets[t]
+        o = np.searchsorted(old_particle[:old_count], chunks[t])
+        for p in range(chunks[t], chunks[t + 1]):
+            for w in range(wall_kind.shape[0]):
+                gap = wall_gap(wall_kind[w], wall_point[w], wall_axis[w], wall_radius[w],
+                               wall_extent[w], position[p, 0], position[p, 1], position[p, 2],
+                               radius[p])[0]
+                if gap >= skin:
+                    continue
                 out_wall[k] = w
                 out_particle[k] = p
-                while o < old_count and (old_wall[o] < w or (old_wall[o] == w and old_particle[o] < p)):
+                while o < old_count and (old_particle[o] < p or (old_particle[o] == p and old_wall[o] < w)):
                     o += 1
-                if o < old_count and old_wall[o] == w and old_particle[o] == p:
+                if o < old_count and old_particle[o] == p and old_wall[o] == w:
                     for h in range(width):
                         hist[k, h] = old_hist[o, h]
                     o += 1
                 else:
                     for h in range(width):
                         hist[k, h] = 0.0
-            k += 1
-    return k
+                k += 1
