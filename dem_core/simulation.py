@@ -68,7 +68,8 @@ class Simulation:
     1. neighbour list: rebuilt only when a pebble may have moved by more than half the
        Verlet skin (or a wall by the rest of it) since the last build; contact history
        is carried over by merging the sorted tables;
-    2. ``pre_force`` hooks (boundary plugins);
+    2. ``pre_force`` hooks (boundary plugins); a hook that applies forces adds them to
+       ``force_buf[0]`` / ``torque_buf[0]``;
     3. contact forces: for each contact model, its pair kernel over the particle pair
        table and its wall kernel over the particle-wall table; then each bond set's kernel
        over its persistent pair list (forces per thread, no races);
@@ -219,6 +220,8 @@ class Simulation:
         if when not in HOOKS:
             raise ValueError(f"hook must be one of {HOOKS}, got {when!r}")
         self.hooks[when].append(fn)
+        if self._prepared and when in ("pre_force", "post_force"):
+            self.buf_lo[0], self.buf_hi[0] = 0, self.state.n_particles
 
     # ------------------------------------------------------------------ prepare
     def prepare(self) -> None:
@@ -479,7 +482,32 @@ class Simulation:
         self.wall_displacement[:] = 0.0
         self._needs_rebuild = False
         self.n_rebuilds += 1
+        self._buffer_ranges()
         self._make_views()
+
+    def _buffer_ranges(self) -> None:
+        """Index range of particles each thread's force buffer can receive: the union over
+        the pair, wall-pair and bond lists of what its chunk holds.  Hooks write into
+        buffer 0, which then covers every particle."""
+        n, T = self.state.n_particles, self.threads
+        lo = np.full(T, n, dtype=np.int64)
+        hi = np.zeros(T, dtype=np.int64)
+        tab = self._tab[self._cur]
+        wt = self._wtab[self._wcur]
+        lists = [(self.pair_chunks, (tab["pair_i"], tab["pair_j"])),
+                 (self.wall_pair_chunks, (wt["particle"],))]
+        lists += [(b.chunks, (b.pairs[:, 0], b.pairs[:, 1])) for b in self._bonds]
+        for chunks, arrays in lists:
+            for t in range(T):
+                a, c = chunks[t], chunks[t + 1]
+                if c > a:
+                    for arr in arrays:
+                        seg = arr[a:c]
+                        lo[t] = min(lo[t], int(seg.min()))
+                        hi[t] = max(hi[t], int(seg.max()) + 1)
+        if self.hooks["pre_force"] or self.hooks["post_force"]:
+            lo[0], hi[0] = 0, n
+        self.buf_lo, self.buf_hi = lo, hi
 
     def _make_views(self):
         st = self.state
@@ -530,8 +558,8 @@ class Simulation:
                     st.body_orientation, st.body_mass, st.body_inertia, st.fixed_dof,
                     st.prescribed_velocity, st.prescribed_angular_velocity, st.attached_wall,
                     self.wall_velocity, st.body_force, st.body_torque, st.radius,
-                    st.reference_position, self.force_buf, self.torque_buf, self.body_stats,
-                    self.record_body_forces)
+                    st.reference_position, self.force_buf, self.torque_buf, self.buf_lo,
+                    self.buf_hi, self.body_stats, self.record_body_forces)
             else:
                 ki.integrate_bodies(
                     dt, self.gravity, self.local_damping, self.body_chunks,
@@ -540,8 +568,8 @@ class Simulation:
                     st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
                     st.attached_wall, self.wall_velocity, st.body_force, st.body_torque,
                     st.offset, st.radius, st.position, st.velocity, st.angular_velocity,
-                    st.reference_position, self.force_buf, self.torque_buf, self.body_stats,
-                    self.record_body_forces)
+                    st.reference_position, self.force_buf, self.torque_buf, self.buf_lo,
+                    self.buf_hi, self.body_stats, self.record_body_forces)
             ki.finish_step(dt, self.body_stats, self.contact_stats, self.wall_force_buf,
                            self.wall_stiffness_buf, self.wall_force, self.wall_stiffness,
                            self.wall_normal_force, self.wall_point, self.wall_velocity, self.wall_radius,

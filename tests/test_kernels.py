@@ -283,12 +283,15 @@ def test_sphere_integrator_matches_reference(threads):
     F = rng.normal(0, 1, (n, 3))
     Tq = rng.normal(0, 1e-3, (n, 3))
     x, v, w, Fn = _naive_step(st, F, Tq, sim.dt, sim.gravity, 0.3)
-    sim.force_buf[:] = 0
-    sim.torque_buf[:] = 0
-    sim.force_buf[0] = F  # thread buffers are summed
-    sim.torque_buf[-1] = Tq
-    # integrate only (no contacts: spheres are far apart)
+    # integrate only (no contacts: spheres are far apart); the forces arrive the way a
+    # boundary plugin applies them, through a post_force hook into buffer 0
     sim._bindings.clear()
+
+    def apply(s):
+        s.force_buf[0] += F
+        s.torque_buf[0] += Tq
+
+    sim.add_hook("post_force", apply)
     sim.step(1)
     np.testing.assert_allclose(st.body_position, x, rtol=1e-12)
     np.testing.assert_allclose(st.body_velocity, v, rtol=1e-12)
@@ -382,3 +385,31 @@ def test_wall_history_survives_rebuild(threads):
     w2, p2, h2 = sim.wall_pairs()
     for k, (a, c) in enumerate(zip(w2, p2)):
         np.testing.assert_array_equal(h2[k], before[(int(a), int(c))])
+
+
+def _settle(threads, steps=400):
+    rng = np.random.default_rng(4)
+    k = 10
+    g = (np.arange(k) + 0.5) * 0.0205
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    pos += rng.uniform(-1e-3, 1e-3, pos.shape)
+    b = SceneBuilder()
+    b.add_spheres(pos, rng.uniform(0.008, 0.0105, len(pos)), density=2500.0,
+                  velocity=rng.normal(0, 0.05, pos.shape))
+    sim = Simulation(b.build(), threads=threads, gravity=(0, 0, -9.81), safety_factor=0.2)
+    sim.add_contact_model("linear_elastic", linear(1e4, e=0.5))
+    sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    sim.add_wall("cylinder", (0.1, 0.1, 0), (0, 0, 1), radius=0.16)
+    sim.step(steps)
+    return sim
+
+
+def test_two_threads_give_the_single_thread_trajectory():
+    """Per-thread buffers, their index ranges and the chunked reductions lose nothing:
+    the 2-thread run follows the 1-thread run to round-off (sums in another order)."""
+    a, b = _settle(1), _settle(2)
+    assert a.n_contacts > 200
+    scale = np.abs(a.state.body_velocity).max()
+    np.testing.assert_allclose(b.state.body_position, a.state.body_position, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.state.body_velocity, a.state.body_velocity, rtol=0,
+                               atol=1e-9 * scale)

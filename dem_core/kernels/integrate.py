@@ -3,7 +3,9 @@
 One fused pass over bodies per step (no per-step allocation):
 
 1. sum the per-thread particle force/torque buffers of the body's pebbles (lever arms
-   added for clumps) and zero the buffers for the next step;
+   added for clumps) and zero them for the next step.  Thread ``t``'s buffer is read
+   only for particles in ``[buf_lo[t], buf_hi[t])``, the index range its contact chunks
+   can touch (set at each neighbour build), so 2 threads do not double the traffic;
 2. add gravity ``m g``; sum |net force| for the unbalanced-force ratio, and store the net
    force and moment in ``body_force``/``body_torque`` when ``record_forces`` is set;
 3. Cundall local damping on each component of force and moment:
@@ -97,7 +99,7 @@ def integrate_bodies(
     body_orientation, body_mass, body_inertia, fixed_dof, prescribed_velocity,
     prescribed_angular_velocity, attached_wall, wall_velocity, body_force, body_torque,
     offset, radius, position, velocity, angular_velocity, reference_position,
-    force_buf, torque_buf, stats, record_forces,
+    force_buf, torque_buf, buf_lo, buf_hi, stats, record_forces,
 ):
     """Advance every body by one time step ``dt`` [s] (see module docstring)."""
     n_threads = force_buf.shape[0]
@@ -125,6 +127,8 @@ def integrate_bodies(
                 pfy = 0.0
                 pfz = 0.0
                 for tt in range(n_threads):
+                    if p < buf_lo[tt] or p >= buf_hi[tt]:
+                        continue
                     pfx += force_buf[tt, p, 0]
                     pfy += force_buf[tt, p, 1]
                     pfz += force_buf[tt, p, 2]
@@ -363,7 +367,7 @@ def integrate_spheres(
     dt, gravity, alpha, chunks, position, velocity, angular_momentum, angular_velocity,
     orientation, mass, inertia, fixed_dof, prescribed_velocity, prescribed_angular_velocity,
     attached_wall, wall_velocity, body_force, body_torque, radius, reference_position,
-    force_buf, torque_buf, stats, record_forces,
+    force_buf, torque_buf, buf_lo, buf_hi, stats, record_forces,
 ):
     """:func:`integrate_bodies` for scenes whose bodies are all single spheres (body and
     particle arrays are then the same memory): no pebble placement, no lever arms.
@@ -378,20 +382,21 @@ def integrate_spheres(
         max_step = 0.0
         n_bad = 0.0
         for b in range(chunks[t], chunks[t + 1]):
-            fx = force_buf[0, b, 0]
-            fy = force_buf[0, b, 1]
-            fz = force_buf[0, b, 2]
-            mx = torque_buf[0, b, 0]
-            my = torque_buf[0, b, 1]
-            mz = torque_buf[0, b, 2]
-            for tt in range(1, n_threads):
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            mx = 0.0
+            my = 0.0
+            mz = 0.0
+            for tt in range(n_threads):
+                if b < buf_lo[tt] or b >= buf_hi[tt]:
+                    continue
                 fx += force_buf[tt, b, 0]
                 fy += force_buf[tt, b, 1]
                 fz += force_buf[tt, b, 2]
                 mx += torque_buf[tt, b, 0]
                 my += torque_buf[tt, b, 1]
                 mz += torque_buf[tt, b, 2]
-            for tt in range(n_threads):
                 for c in range(3):
                     force_buf[tt, b, c] = 0.0
                     torque_buf[tt, b, c] = 0.0

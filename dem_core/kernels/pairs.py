@@ -13,7 +13,9 @@ over ``chunks`` (one contiguous chunk of pairs per thread, ``numba.prange``), wr
 the thread's own rows of the output buffers (``out.force[t]``, ``out.torque[t]``,
 ``out.wall_force[t]``, and ``out.wall_stiffness[t, w, :]`` = (sum of normal stiffness
 [N/m], sum of normal force pressing the wall [N]) for servo control), and adds its statistics to ``out.stats[t]`` (see ``STAT_*``).
-Bonded pairs (persistent lists) use :class:`PairView` too.
+A kernel writes only to the particles of the pairs it is given (the core reads thread
+``t``'s buffer only over the index range of thread ``t``'s pairs).  Bonded pairs
+(persistent lists) use :class:`PairView` too.
 
 Unpack every field you use into a local variable *before* the ``prange`` loop: numba
 (0.6x) silently drops writes made through a namedtuple attribute inside a parallel loop
