@@ -477,7 +477,8 @@ class Simulation:
         wnew["count"] = cnt
         self._wcur = 1 - self._wcur
         self.n_wall_pairs = cnt
-        self.wall_pair_chunks = ki.even_chunks(cnt, self.threads)
+        # split where the particle rows are split, so each thread touches one index range
+        self.wall_pair_chunks = offsets
         st.reference_position[:] = st.position
         self.wall_displacement[:] = 0.0
         self._needs_rebuild = False
