@@ -7,8 +7,8 @@ Two families of packings, each a jittered lattice at rest with contacts (linear_
 no gravity, small random velocities):
 
 * monodisperse: spheres of radius 5 mm;
-* bidisperse, radius ratio 20: pebbles of 25 mm and beads of 1.25 mm (the triaxial test
-  puts membrane beads of that size beside clasts) filling the space between the pebbles.
+* radius ratio 20, the triaxial geometry in miniature: pebbles of 25 mm in a cylinder
+  wrapped in a shell of 1.25 mm beads (where the membrane goes), a third pebbles by count.
 
 Prints, per N: the time of one step and of one neighbour-list build, both per particle
 [ns], the pairs per particle, and the rebuild interval the skin gives; a flat ns/particle
@@ -33,22 +33,30 @@ def monodisperse(n, r=0.005, rng=None):
 
 
 def bidisperse(n, R=0.025, ratio=20.0, rng=None):
+    """The triaxial geometry in miniature: pebbles of radius R on a jittered lattice in a
+    cylinder, wrapped in a touching shell of beads of radius R/ratio (where the membrane
+    goes), about a third of the particles pebbles and two thirds beads."""
     r = R / ratio
-    # beads on a lattice filling a cube, pebbles on a coarse lattice, beads inside removed
-    s = 2.0 * r * 0.999
-    # choose the cube so that about n beads remain (pebbles take ~ 30 % of the volume)
-    side = (n / 0.7) ** (1 / 3) * s
-    g = (np.arange(int(side / s)) + 0.5) * s
-    beads = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    gb = np.arange(R * 1.1, side - R, 2.6 * R)
-    big = np.stack(np.meshgrid(gb, gb, gb, indexing="ij"), -1).reshape(-1, 3)
-    if len(big):
-        from scipy.spatial import cKDTree
-
-        d, _ = cKDTree(big).query(beads)
-        beads = beads[d > R + r * 0.999]
-    beads += rng.uniform(-0.02 * r, 0.02 * r, beads.shape)
+    n_big = max(8, n // 3)
+    n_beads = n - n_big
+    # cylinder of height H = 2 Rc holding n_big pebbles at spacing 2R
+    s = 2.0 * R * 0.999
+    rc = (n_big * s**3 / (2.0 * np.pi)) ** (1 / 3)
+    k = int(np.ceil(2 * rc / s)) + 2
+    g = (np.arange(k) - k / 2 + 0.5) * s
+    lat = np.stack(np.meshgrid(g, g, (np.arange(k) + 0.5) * s, indexing="ij"), -1).reshape(-1, 3)
+    big = lat[np.hypot(lat[:, 0], lat[:, 1]) < rc][:n_big]
+    height = big[:, 2].max() + R
+    # shell radius and the bead lattice on it (spacing 2r along the arc and the axis)
+    rs = np.hypot(big[:, 0], big[:, 1]).max() + R + r
+    n_theta = int(2 * np.pi * rs / (2 * r))
+    n_z = max(1, n_beads // n_theta)
+    th = np.arange(n_theta) * 2 * np.pi / n_theta
+    zz = (np.arange(n_z) + 0.5) * height / n_z
+    T, Z = np.meshgrid(th, zz, indexing="ij")
+    beads = np.c_[rs * np.cos(T.ravel()), rs * np.sin(T.ravel()), Z.ravel()]
     pos = np.concatenate([big, beads])
+    pos += rng.uniform(-0.02 * r, 0.02 * r, pos.shape)
     rad = np.r_[np.full(len(big), R), np.full(len(beads), r)]
     return pos, rad
 
