@@ -425,16 +425,11 @@ class Simulation:
         n = st.n_particles
         L = self.level_rmax.shape[0]
         level_cell = 2.0 * self.level_rmax + self.skin
-        counts = np.bincount(self.level, minlength=L)
-        table_size = np.array([1 << max(4, int(math.ceil(math.log2(2 * max(c, 1))))) for c in counts],
-                              dtype=np.int64)
-        table_offset = np.zeros(L + 1, dtype=np.int64)
-        np.cumsum(table_size, out=table_offset[1:])
-        bucket_start, bucket_item = kn.build_hash(st.position, self.level, level_cell,
-                                                  table_offset, table_size)
+        bucket_start, bucket_item, table_offset, grid = kn.build_hash(
+            st.position, self.level, level_cell, L, self.row_chunks)
         while True:
             longest = kn.fill_rows(st.position, st.radius, self.level, st.body, level_cell,
-                                   table_offset, table_size, bucket_start, bucket_item,
+                                   table_offset, grid, bucket_start, bucket_item,
                                    self.bond_start, self.bond_partner, self.skin,
                                    self.row_chunks, self._scratch, self._row_count)
             if longest <= self._scratch.shape[1]:

@@ -413,3 +413,38 @@ def test_two_threads_give_the_single_thread_trajectory():
     np.testing.assert_allclose(b.state.body_position, a.state.body_position, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.state.body_velocity, a.state.body_velocity, rtol=0,
                                atol=1e-9 * scale)
+
+
+@pytest.mark.parametrize("dense", [True, False])
+@pytest.mark.parametrize("ratio", [1.0, 20.0])
+def test_neighbour_list_dense_grid_and_wrapped_table(dense, ratio):
+    """Compact packings use a dense cell grid, sparse ones a wrapped table; both must
+    find exactly the brute-force pairs (cells outside the grid, wrapped collisions)."""
+    from dem_core.kernels import neighbors as kn
+
+    rng = np.random.default_rng(int(ratio) + 3 * dense)
+    r = 0.005
+    g = (np.arange(12) + 0.5) * 2.05 * r
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    pos += rng.uniform(-0.1 * r, 0.1 * r, pos.shape)
+    rad = np.full(len(pos), r)
+    if ratio > 1:  # beads on the box faces, like a membrane around the pack
+        m = 2000
+        face = np.c_[rng.uniform(0, g[-1], (m, 2)), np.full(m, -r - r / ratio)]
+        pos = np.concatenate([pos, face])
+        rad = np.r_[rad, np.full(m, r / ratio)]
+    if not dense:  # a few stray particles far away make the bounding box sparse
+        pos = np.concatenate([pos, [[5.0, 5.0, 5.0], [-3.0, 2.0, 7.0]]])
+        rad = np.r_[rad, [r, r]]
+    b = SceneBuilder()
+    b.add_spheres(pos, rad, density=1000.0)
+    sim = Simulation(b.build(), dt=1e-6, skin=0.3 * r / ratio)
+    sim.add_contact_model("linear_elastic", linear(1e3))
+    sim.prepare()
+    _, _, _, grid = kn.build_hash(sim.state.position, sim.level, 2 * sim.level_rmax + sim.skin,
+                                  len(sim.level_rmax), sim.row_chunks)
+    assert bool(grid[-1, 6]) == dense  # the level of the large spheres
+    i, j, _ = sim.particle_pairs()
+    ours = {tuple(sorted(p)) for p in zip(i.tolist(), j.tolist())}
+    assert len(ours) == len(i)
+    assert ours == _brute_pairs(pos, rad, sim.skin)

@@ -2,8 +2,9 @@
 
 Levels
     Particles are put in *levels* by radius (a level spans at most a factor
-    ``LEVEL_RATIO`` in radius).  Level ``l`` is hashed on cells of size
-    ``2 rmax_l + skin``.  A particle searches the 27 cells around it in its own level and
+    ``LEVEL_RATIO`` in radius).  Level ``l`` is bucketed on cells of size
+    ``2 rmax_l + skin``: a dense grid over its bounding box when that is compact, else the
+    same linear cell index wrapped on a power-of-two table (see :func:`_cell_key`).  A particle searches the 27 cells around it in its own level and
     in every coarser level; a coarser cell is always at least as large as the search
     radius, so 27 cells suffice.  A pair is found exactly once: in its own level by the
     lower index, across levels by the smaller particle (its *owner*).  So the cost per
@@ -50,42 +51,119 @@ def assign_levels(radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return level, rmax
 
 
+#: a level is hashed on a dense grid over its bounding box when that grid has at most this
+#: many cells per particle (plus DENSE_SLACK); otherwise on a wrapped table of 2^k >= 2 n
+DENSE_CELLS_PER_PARTICLE = 4
+DENSE_SLACK = 64
+
+
 @jit(inline="always")
-def _hash(ix, iy, iz, mask):
-    h = (ix * 73856093) ^ (iy * 19349663) ^ (iz * 83492791)
-    return h & mask
+def _cell_key(ix, iy, iz, lv, grid, table_offset):
+    """Bucket of cell (ix, iy, iz) of level ``lv``, or -1 for a cell outside a dense grid.
+
+    The key is the cell's linear index in the level's bounding box, so that neighbouring
+    cells are neighbouring buckets (a scattering hash costs ~3x more here: every lookup
+    misses the cache).  A sparse level wraps that index on a power-of-two table;
+    collisions only add candidates, which the distance test rejects.
+    """
+    ox = ix - grid[lv, 0]
+    oy = iy - grid[lv, 1]
+    oz = iz - grid[lv, 2]
+    nx = grid[lv, 3]
+    ny = grid[lv, 4]
+    if grid[lv, 6]:
+        if ox < 0 or oy < 0 or oz < 0 or ox >= nx or oy >= ny or oz >= grid[lv, 5]:
+            return -1
+        return table_offset[lv] + ox + nx * (oy + ny * oz)
+    mask = table_offset[lv + 1] - table_offset[lv] - 1
+    return table_offset[lv] + ((ox + nx * (oy + ny * oz)) & mask)
 
 
-@jit
-def build_hash(position, level, level_cell, table_offset, table_size):
-    """Bucket particles of every level by cell hash.
+@pjit
+def build_hash(position, level, level_cell, n_levels, chunks):
+    """Bucket the particles of every level by cell (counting sort, so the particles of a
+    bucket are in ascending index order and a bucket holds one level only).
 
-    level_cell: (L,) cell size [m]; table_offset: (L+1,) start of each level's table;
-    table_size: (L,) power of two.  Returns bucket_start (table_offset[-1]+1,) and
-    bucket_item (n,) (particle indices grouped by bucket).
+    level_cell: (L,) cell size [m]; chunks: per-thread particle ranges (the bounding
+    boxes and keys are computed in parallel, the counting sort is serial).  Returns
+    ``bucket_start`` (n_buckets + 1,), ``bucket_item`` (n,), ``table_offset`` (L + 1,)
+    and ``grid`` (L, 7): min cell (3), cell counts (3), dense flag.
     """
     n = position.shape[0]
-    nb = table_offset[-1]
-    count = np.zeros(nb + 1, dtype=np.int64)
+    T = chunks.shape[0] - 1
+    big = np.iinfo(np.int64).max
+    lo = np.full((T, n_levels, 3), big, dtype=np.int64)
+    hi = np.full((T, n_levels, 3), -big, dtype=np.int64)
+    members = np.zeros((T, n_levels), dtype=np.int64)
+    for t in numba.prange(T):
+        # thread-local bounds, written once: per-particle updates of the shared arrays
+        # would bounce one cache line between the cores (measured 8x slower on 2 threads)
+        tlo = np.full((n_levels, 3), big, dtype=np.int64)
+        thi = np.full((n_levels, 3), -big, dtype=np.int64)
+        tm = np.zeros(n_levels, dtype=np.int64)
+        for p in range(chunks[t], chunks[t + 1]):
+            lv = level[p]
+            c = level_cell[lv]
+            tm[lv] += 1
+            for d in range(3):
+                v = np.int64(math.floor(position[p, d] / c))
+                if v < tlo[lv, d]:
+                    tlo[lv, d] = v
+                if v > thi[lv, d]:
+                    thi[lv, d] = v
+        lo[t] = tlo
+        hi[t] = thi
+        members[t] = tm
+    grid = np.zeros((n_levels, 7), dtype=np.int64)
+    table_offset = np.zeros(n_levels + 1, dtype=np.int64)
+    for lv in range(n_levels):
+        m = 0
+        for t in range(T):
+            m += members[t, lv]
+        if m == 0:
+            for d in range(3):
+                grid[lv, 3 + d] = 1
+            size = 16
+        else:
+            cells = 1.0
+            for d in range(3):
+                a = big
+                b = -big
+                for t in range(T):
+                    a = min(a, lo[t, lv, d])
+                    b = max(b, hi[t, lv, d])
+                grid[lv, d] = a
+                grid[lv, 3 + d] = b - a + 1
+                cells *= b - a + 1
+            if cells <= DENSE_CELLS_PER_PARTICLE * m + DENSE_SLACK:
+                grid[lv, 6] = 1
+                size = np.int64(cells)
+            else:
+                size = 16
+                while size < 2 * m:
+                    size *= 2
+        table_offset[lv + 1] = table_offset[lv] + size
     key = np.empty(n, dtype=np.int64)
+    for t in numba.prange(T):
+        for p in range(chunks[t], chunks[t + 1]):
+            lv = level[p]
+            c = level_cell[lv]
+            key[p] = _cell_key(np.int64(math.floor(position[p, 0] / c)),
+                               np.int64(math.floor(position[p, 1] / c)),
+                               np.int64(math.floor(position[p, 2] / c)), lv, grid, table_offset)
+    nb = table_offset[n_levels]
+    count = np.zeros(nb + 1, dtype=np.int64)
     for p in range(n):
-        lv = level[p]
-        c = level_cell[lv]
-        ix = np.int64(math.floor(position[p, 0] / c))
-        iy = np.int64(math.floor(position[p, 1] / c))
-        iz = np.int64(math.floor(position[p, 2] / c))
-        k = table_offset[lv] + _hash(ix, iy, iz, table_size[lv] - 1)
-        key[p] = k
-        count[k + 1] += 1
+        count[key[p] + 1] += 1
     for k in range(nb):
         count[k + 1] += count[k]
-    start = count.copy()
+    start = count[:-1].copy()
     item = np.empty(n, dtype=np.int32)
     for p in range(n):
         k = key[p]
         item[start[k]] = p
         start[k] += 1
-    return count, item
+    return count, item, table_offset, grid
 
 
 @jit(inline="always")
@@ -97,7 +175,7 @@ def _is_bonded(i, j, bond_start, bond_partner):
 
 
 @pjit
-def fill_rows(position, radius, level, body, level_cell, table_offset, table_size,
+def fill_rows(position, radius, level, body, level_cell, table_offset, grid,
               bucket_start, bucket_item, bond_start, bond_partner, skin, chunks,
               scratch, row_count):
     """Find each owner's partners into ``scratch[i, :]`` (sorted, unique).
@@ -124,12 +202,12 @@ def fill_rows(position, radius, level, body, level_cell, table_offset, table_siz
                 cx = np.int64(math.floor(xi / c))
                 cy = np.int64(math.floor(yi / c))
                 cz = np.int64(math.floor(zi / c))
-                mask = table_size[lv] - 1
-                base = table_offset[lv]
-                for dx in range(-1, 2):
+                for dz in range(-1, 2):
                     for dy in range(-1, 2):
-                        for dz in range(-1, 2):
-                            hb = base + _hash(cx + dx, cy + dy, cz + dz, mask)
+                        for dx in range(-1, 2):
+                            hb = _cell_key(cx + dx, cy + dy, cz + dz, lv, grid, table_offset)
+                            if hb < 0:
+                                continue
                             s_beg = bucket_start[hb]
                             s_end = bucket_start[hb + 1]
                             if lv == li:
