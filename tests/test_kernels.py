@@ -73,7 +73,10 @@ def test_history_survives_rebuild_and_pairs_within_a_body_are_excluded():
 
 
 def _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, dt):
-    """Straightforward NumPy version of the linear_elastic law (reference)."""
+    """Straightforward NumPy version of the linear_elastic law (reference).
+
+    hist rows: spring (3), k_n, k_t, c_n; k_n = 0 means the contact is born now and takes
+    its parameters from the table row."""
     n = len(rad)
     F = np.zeros((n, 3))
     T = np.zeros((n, 3))
@@ -87,18 +90,21 @@ def _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, dt):
             H[k] = 0
             continue
         nrm = d / dist
-        if mode == 1.0:
-            kn, ks = a, bb
-        else:
-            kn = math.pi * a * min(rad[i], rad[j]) ** 2 / (rad[i] + rad[j])
-            ks = kn / bb
+        if H[k, 3] == 0.0:
+            if mode == 1.0:
+                kn, ks = a, bb
+            else:
+                kn = math.pi * a * min(rad[i], rad[j]) ** 2 / (rad[i] + rad[j])
+                ks = kn / bb
+            meff = 1.0 / (inv_m[i] + inv_m[j])
+            H[k, 3:] = kn, ks, two_zeta * math.sqrt(kn * meff)
+        kn, ks, cn = H[k, 3:]
         li, lj = rad[i] - ov / 2, rad[j] - ov / 2
         vrel = (vel[j] + np.cross(omg[j], -lj * nrm)) - (vel[i] + np.cross(omg[i], li * nrm))
-        meff = 1.0 / (inv_m[i] + inv_m[j])
         vn = vrel @ nrm
-        fn = kn * ov - two_zeta * math.sqrt(kn * meff) * vn
+        fn = kn * ov - cn * vn
         vt = vrel - vn * nrm
-        h = H[k]
+        h = H[k, :3]
         if h @ h > 0:
             proj = h - (h @ nrm) * nrm
             h = proj * np.linalg.norm(h) / np.linalg.norm(proj)
@@ -108,7 +114,7 @@ def _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, dt):
         if np.linalg.norm(ft) > fmax:
             ft = ft * fmax / np.linalg.norm(ft)
             h = ft / ks
-        H[k] = h
+        H[k, :3] = h
         f = -fn * nrm + ft
         F[i] += f
         F[j] -= f
@@ -120,7 +126,11 @@ def _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, dt):
 def _random_contacts(rng, n=60):
     pos = rng.uniform(0, 0.05, (n, 3))
     rad = rng.uniform(0.004, 0.012, n)
-    pairs = np.array(sorted(_brute_pairs(pos, rad, 0.0)), dtype=np.int32).reshape(-1, 2)
+    touching = sorted(_brute_pairs(pos, rad, 0.0))
+    near = sorted(_brute_pairs(pos, rad, 0.004) - set(touching))[:20]  # in the list, apart
+    pairs = np.array(touching + near, dtype=np.int32).reshape(-1, 2)
+    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+    pairs = pairs[order]
     vel = rng.normal(0, 0.1, (n, 3))
     omg = rng.normal(0, 5.0, (n, 3))
     inv_m = rng.uniform(1.0, 50.0, n)
@@ -128,9 +138,16 @@ def _random_contacts(rng, n=60):
     # springs lie in the tangent plane of the previous step: tilt them by ~1e-3 rad
     nrm = pos[pairs[:, 1]] - pos[pairs[:, 0]]
     nrm /= np.linalg.norm(nrm, axis=1)[:, None]
-    hist = rng.normal(0, 1e-4, (len(pairs), 3))
-    hist -= (hist * nrm).sum(1)[:, None] * nrm
-    hist += 1e-3 * np.linalg.norm(hist, axis=1)[:, None] * nrm
+    hist = np.zeros((len(pairs), 6))
+    spring = rng.normal(0, 1e-4, (len(pairs), 3))
+    spring -= (spring * nrm).sum(1)[:, None] * nrm
+    spring += 1e-3 * np.linalg.norm(spring, axis=1)[:, None] * nrm
+    hist[:, :3] = spring
+    # half the contacts exist already, with cached parameters deliberately off the table
+    # value (the kernel must use the cached ones); the others are born now
+    old = rng.random(len(pairs)) < 0.5
+    hist[old, 3:] = [[2e4, 7e3, 0.5]] * int(old.sum())
+    hist[~old, :3] = 0.0
     return pos, rad, pairs, vel, omg, inv_m, hist
 
 
@@ -161,7 +178,10 @@ def test_linear_pair_kernel_matches_reference(by_modulus, threads):
     np.testing.assert_allclose(out.force.sum(0), F, rtol=1e-9, atol=1e-12 * abs(F).max())
     np.testing.assert_allclose(out.torque.sum(0), Tq, rtol=1e-9, atol=1e-12 * abs(Tq).max())
     np.testing.assert_allclose(H, Href, rtol=1e-9, atol=1e-15)
-    assert out.stats[:, 1].sum() == len(pairs)
+    n_touch = int(np.sum(np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)
+                         < rad[pairs[:, 0]] + rad[pairs[:, 1]]))
+    assert out.stats[:, 1].sum() == n_touch < len(pairs)
+    assert np.all(H[Href[:, 3] == 0] == 0.0)  # pairs apart forget their history
 
 
 @pytest.mark.parametrize("kind", ["plane", "disk", "cylinder"])
@@ -208,9 +228,12 @@ def test_wall_kernel_matches_reference(kind):
     F = np.zeros((n, 3))
     Tq = np.zeros((n, 3))
     Fw = np.zeros(3)
-    hist = rng.normal(0, 1e-4, (n, 3))
-    hist -= (hist * nrm).sum(1)[:, None] * nrm  # tangent plane, tilted by ~1e-3 rad
-    hist += 1e-3 * np.linalg.norm(hist, axis=1)[:, None] * nrm
+    hist = np.zeros((n, 6))
+    spring = rng.normal(0, 1e-4, (n, 3))
+    spring -= (spring * nrm).sum(1)[:, None] * nrm  # tangent plane, tilted by ~1e-3 rad
+    spring += 1e-3 * np.linalg.norm(spring, axis=1)[:, None] * nrm
+    hist[:, :3] = spring
+    hist[:, 3:5] = kn, ks  # existing contacts: cached parameters (no dashpot)
     Hn = np.zeros_like(hist)
     for p in touching:
         ov = -gap[p]
@@ -220,14 +243,15 @@ def test_wall_kernel_matches_reference(kind):
         vrel = surf - (vel[p] + np.cross(omg[p], li * nv))
         vn = vrel @ nv
         fn = kn * ov
-        h = hist[p]
+        h = hist[p, :3]
         proj = h - (h @ nv) * nv
         h = proj * np.linalg.norm(h) / np.linalg.norm(proj) + (vrel - vn * nv) * 1e-4
         ft = ks * h
         if np.linalg.norm(ft) > mu * fn:
             ft *= mu * fn / np.linalg.norm(ft)
             h = ft / ks
-        Hn[p] = h
+        Hn[p, :3] = h
+        Hn[p, 3:5] = kn, ks
         f = -fn * nv + ft
         F[p] += f
         Tq[p] += np.cross(li * nv, f)

@@ -76,10 +76,13 @@ def relative_velocity(velocity, angular_velocity, i, j, li, lj, nx, ny, nz):
     wjx = angular_velocity[j, 0]
     wjy = angular_velocity[j, 1]
     wjz = angular_velocity[j, 2]
-    # w x n
-    sx = -(li * (wiy * nz - wiz * ny) + lj * (wjy * nz - wjz * ny))
-    sy = -(li * (wiz * nx - wix * nz) + lj * (wjz * nx - wjx * nz))
-    sz = -(li * (wix * ny - wiy * nx) + lj * (wjx * ny - wjy * nx))
+    # -(li w_i + lj w_j) x n: the surface velocities of both spheres, one cross product
+    ax = li * wix + lj * wjx
+    ay = li * wiy + lj * wjy
+    az = li * wiz + lj * wjz
+    sx = -(ay * nz - az * ny)
+    sy = -(az * nx - ax * nz)
+    sz = -(ax * ny - ay * nx)
     return (velocity[j, 0] - velocity[i, 0] + sx,
             velocity[j, 1] - velocity[i, 1] + sy,
             velocity[j, 2] - velocity[i, 2] + sz)

@@ -11,7 +11,12 @@ effective modulus and stiffness ratio (Eq. 10-11)::
 or given directly (``normal_stiffness``, ``shear_stiffness``).  An optional normal viscous
 dashpot ``c_n = 2 zeta sqrt(k_n m_eff)`` is set by a coefficient of restitution ``e``
 (``zeta = -ln e / sqrt(pi^2 + ln^2 e)``), as LAMMPS/LIGGGHTS ``hooke`` do.
-History: the tangential spring vector (3 values per contact).
+History per contact (6 values): the tangential spring vector, then ``k_n``, ``k_t`` and
+the dashpot coefficient ``c_n`` [N s/m], computed once when the contact is born (YADE's
+split: contact parameters are set at creation; the radii and masses of a contact do not
+change while it lasts).  ``k_n = 0`` marks a pair that is not in contact.  The friction
+coefficient is read from the table every step, so changing it between stages acts at once
+on existing contacts; a new modulus applies to contacts formed after the change.
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ MODE_MODULUS = 0.0
 MODE_STIFFNESS = 1.0
 # coefficient row layout
 C_MODE, C_A, C_B, C_MU, C_TWO_ZETA = range(5)
+# history layout
+H_KN, H_KS, H_CN = 3, 4, 5
 
 
 class Params(BaseModel):
@@ -116,10 +123,10 @@ def _stiffness(mode, a, b, ri, rj):
 
 
 @jit(inline="always")
-def _law(row, kn, ks, overlap, vx, vy, vz, nx, ny, nz, meff, h0, h1, h2, dt):
+def _law(mu, kn, ks, cn, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt):
     """Force on particle i (j pushes i along -n) and the new spring (h0, h1, h2)."""
     vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
-    fn = kn * overlap - row[C_TWO_ZETA] * math.sqrt(kn * meff) * vn
+    fn = kn * overlap - cn * vn
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
@@ -128,7 +135,7 @@ def _law(row, kn, ks, overlap, vx, vy, vz, nx, ny, nz, meff, h0, h1, h2, dt):
     fty = ks * h1
     ftz = ks * h2
     ft2 = ftx * ftx + fty * fty + ftz * ftz
-    fmax = row[C_MU] * max(fn, 0.0)
+    fmax = mu * max(fn, 0.0)
     sliding = False
     if ft2 > fmax * fmax:
         sliding = True
@@ -173,21 +180,28 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
                 continue
             ov, nx, ny, nz = sphere_pair(pos, rad, i, j)
             if ov <= 0.0:
-                hist[k, 0] = 0.0
-                hist[k, 1] = 0.0
-                hist[k, 2] = 0.0
+                if hist[k, H_KN] != 0.0:  # the contact ends: forget it
+                    for h in range(6):
+                        hist[k, h] = 0.0
                 continue
             ri = rad[i]
             rj = rad[j]
-            row = table[gi, gj]
-            kn, ks = _stiffness(row[C_MODE], row[C_A], row[C_B], ri, rj)
+            kn = hist[k, H_KN]
+            if kn == 0.0:  # born this step
+                row = table[gi, gj]
+                kn, ks = _stiffness(row[C_MODE], row[C_A], row[C_B], ri, rj)
+                isum = invm[i] + invm[j]
+                meff = 1.0 / isum if isum > 0.0 else 0.0
+                hist[k, H_KN] = kn
+                hist[k, H_KS] = ks
+                hist[k, H_CN] = row[C_TWO_ZETA] * math.sqrt(kn * meff)
+            ks = hist[k, H_KS]
+            cn = hist[k, H_CN]
             li = ri - 0.5 * ov
             lj = rj - 0.5 * ov
             vx, vy, vz = relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
-            isum = invm[i] + invm[j]
-            meff = 1.0 / isum if isum > 0.0 else 0.0
-            fx, fy, fz, h0, h1, h2, sl = _law(row, kn, ks, ov, vx, vy, vz, nx, ny, nz, meff,
-                                             hist[k, 0], hist[k, 1], hist[k, 2], dt)
+            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gj, C_MU], kn, ks, cn, ov, vx, vy, vz,
+                                             nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
             hist[k, 0] = h0
             hist[k, 1] = h1
             hist[k, 2] = h2
@@ -247,13 +261,22 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             gap, nx, ny, nz = wall_gap(wkind[w], wpoint[w], waxis[w], wrad[w], wext[w],
                                        pos[i, 0], pos[i, 1], pos[i, 2], ri)
             if gap >= 0.0:
-                hist[k, 0] = 0.0
-                hist[k, 1] = 0.0
-                hist[k, 2] = 0.0
+                if hist[k, H_KN] != 0.0:
+                    for h in range(6):
+                        hist[k, h] = 0.0
                 continue
             ov = -gap
-            row = table[gi, gw]
-            kn, ks = _stiffness(row[C_MODE], row[C_A], row[C_B], ri, -1.0)
+            kn = hist[k, H_KN]
+            if kn == 0.0:
+                row = table[gi, gw]
+                kn, ks = _stiffness(row[C_MODE], row[C_A], row[C_B], ri, -1.0)
+                im = invm[i]
+                meff = 1.0 / im if im > 0.0 else 0.0
+                hist[k, H_KN] = kn
+                hist[k, H_KS] = ks
+                hist[k, H_CN] = row[C_TWO_ZETA] * math.sqrt(kn * meff)
+            ks = hist[k, H_KS]
+            cn = hist[k, H_CN]
             li = ri - 0.5 * ov
             # wall surface velocity (translation + radial motion of a cylinder)
             rr = wrate[w]
@@ -264,10 +287,8 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             ux = vel[i, 0] + li * (wv[i, 1] * nz - wv[i, 2] * ny)
             uy = vel[i, 1] + li * (wv[i, 2] * nx - wv[i, 0] * nz)
             uz = vel[i, 2] + li * (wv[i, 0] * ny - wv[i, 1] * nx)
-            im = invm[i]
-            meff = 1.0 / im if im > 0.0 else 0.0
-            fx, fy, fz, h0, h1, h2, sl = _law(row, kn, ks, ov, sx - ux, sy - uy, sz - uz,
-                                             nx, ny, nz, meff,
+            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gw, C_MU], kn, ks, cn, ov, sx - ux,
+                                             sy - uy, sz - uz, nx, ny, nz,
                                              hist[k, 0], hist[k, 1], hist[k, 2], dt)
             hist[k, 0] = h0
             hist[k, 1] = h1
@@ -302,7 +323,7 @@ class LinearElastic:
 
     name = "linear_elastic"
     Params = Params
-    history_width = 3
+    history_width = 6
     n_coefficients = 5
     pack = staticmethod(pack)
     stiffness = staticmethod(stiffness)
