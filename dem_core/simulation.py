@@ -264,6 +264,7 @@ class Simulation:
         self.level, self.level_rmax = kn.assign_levels(st.radius)
         self._scratch = np.zeros((n, 16), dtype=np.int32)
         self._row_count = np.zeros(n, dtype=np.int64)
+        self._row_touch = np.zeros(n, dtype=np.int64)
         cap = max(16, 4 * n)
         H = self.history_width
         self._tab = [self._empty_table(cap, H), self._empty_table(cap, H)]
@@ -431,7 +432,8 @@ class Simulation:
             longest = kn.fill_rows(st.position, st.radius, self.level, st.body, level_cell,
                                    table_offset, grid, bucket_start, bucket_item,
                                    self.bond_start, self.bond_partner, self.skin,
-                                   self.row_chunks, self._scratch, self._row_count)
+                                   self.row_chunks, self._scratch, self._row_count,
+                                   self._row_touch)
             if longest <= self._scratch.shape[1]:
                 break
             self._scratch = np.zeros((n, int(longest * 1.25) + 4), dtype=np.int32)
@@ -451,7 +453,7 @@ class Simulation:
                              self.row_chunks)
         self._cur = 1 - self._cur
         self.n_pairs = total
-        self.pair_chunks = ki.even_chunks(total, self.threads)
+        self.pair_chunks = self._split_rows(new["row_start"])
         # walls
         wold = self._wtab[self._wcur]
         wnew = self._wtab[1 - self._wcur]
@@ -472,14 +474,35 @@ class Simulation:
         wnew["count"] = cnt
         self._wcur = 1 - self._wcur
         self.n_wall_pairs = cnt
-        # split where the particle rows are split, so each thread touches one index range
-        self.wall_pair_chunks = offsets
+        # wall pairs are sorted by particle: cut them where the pair rows are cut, so that
+        # each thread's force buffer covers one index range
+        if self.threads == 1:
+            self.wall_pair_chunks = offsets
+        else:
+            cuts = np.searchsorted(wnew["particle"][:cnt], self._cut_rows)
+            self.wall_pair_chunks = np.concatenate([[0], cuts, [cnt]]).astype(np.int64)
         st.reference_position[:] = st.position
         self.wall_displacement[:] = 0.0
         self._needs_rebuild = False
         self.n_rebuilds += 1
         self._buffer_ranges()
         self._make_views()
+
+    #: cost of an overlapping pair (contact law) relative to a pair only tested for
+    #: distance, for splitting the pair table among threads (measured on P1: ~40 vs ~3 ns)
+    CONTACT_WORK = 12
+
+    def _split_rows(self, row_start: np.ndarray) -> np.ndarray:
+        """Thread chunks of the pair table, cut at row boundaries where the work (pairs
+        plus ``CONTACT_WORK`` per overlapping pair) is even.  A packed bed next to a
+        falling cloud has the same pair count per particle but far more contacts."""
+        T = self.threads
+        total = int(row_start[-1])
+        if T == 1:
+            return np.array([0, total], dtype=np.int64)
+        work = np.cumsum(self._row_count + self.CONTACT_WORK * self._row_touch)
+        self._cut_rows = np.searchsorted(work, work[-1] * np.arange(1, T) / T, side="right")
+        return np.concatenate([[0], row_start[self._cut_rows], [total]]).astype(np.int64)
 
     def _buffer_ranges(self) -> None:
         """Index range of particles each thread's force buffer can receive: the union over

@@ -177,11 +177,13 @@ def _is_bonded(i, j, bond_start, bond_partner):
 @pjit
 def fill_rows(position, radius, level, body, level_cell, table_offset, grid,
               bucket_start, bucket_item, bond_start, bond_partner, skin, chunks,
-              scratch, row_count):
+              scratch, row_count, row_touch):
     """Find each owner's partners into ``scratch[i, :]`` (sorted, unique).
 
     ``row_count[i]`` is the number found; if it exceeds ``scratch.shape[1]`` the row was
     truncated and the caller must grow the scratch (returns the largest row length).
+    ``row_touch[i]``: how many of them overlap now (they cost a contact law, the others
+    only a distance test), used to split the table among threads by work.
     """
     n_levels = level_cell.shape[0]
     width = scratch.shape[1]
@@ -197,6 +199,7 @@ def fill_rows(position, radius, level, body, level_cell, table_offset, grid,
             bi = body[i]
             has_bonds = bond_start[i + 1] > bond_start[i]
             cnt = 0
+            touch = 0
             for lv in range(li, n_levels):
                 c = level_cell[lv]
                 cx = np.int64(math.floor(xi / c))
@@ -226,8 +229,10 @@ def fill_rows(position, radius, level, body, level_cell, table_offset, grid,
                                 ex = position[j, 0] - xi
                                 ey = position[j, 1] - yi
                                 ez = position[j, 2] - zi
-                                cut = ri + radius[j] + skin
-                                if ex * ex + ey * ey + ez * ez >= cut * cut:
+                                rs = ri + radius[j]
+                                cut = rs + skin
+                                e2 = ex * ex + ey * ey + ez * ez
+                                if e2 >= cut * cut:
                                     continue
                                 if has_bonds and _is_bonded(i, j, bond_start, bond_partner):
                                     continue
@@ -249,7 +254,10 @@ def fill_rows(position, radius, level, body, level_cell, table_offset, grid,
                                     scratch[i, q] = scratch[i, q - 1]
                                 scratch[i, pos] = j
                                 cnt += 1
+                                if e2 < rs * rs:
+                                    touch += 1
             row_count[i] = cnt
+            row_touch[i] = touch
             if cnt > worst:
                 worst = cnt
         longest[t] = worst
