@@ -418,18 +418,20 @@ def integrate_spheres(
             vx = velocity[b, 0]
             vy = velocity[b, 1]
             vz = velocity[b, 2]
-            wx = angular_velocity[b, 0]
-            wy = angular_velocity[b, 1]
-            wz = angular_velocity[b, 2]
-            fx, fy, fz, mx, my, mz = _damped(fx, fy, fz, mx, my, mz, vx, vy, vz, wx, wy, wz, alpha)
-            inv_m = 1.0 / m
+            # the old angular velocity is L / I: not read from memory (bandwidth-bound loop)
             inv_i = 1.0 / inertia[b, 0]
+            lx = angular_momentum[b, 0]
+            ly = angular_momentum[b, 1]
+            lz = angular_momentum[b, 2]
+            fx, fy, fz, mx, my, mz = _damped(fx, fy, fz, mx, my, mz, vx, vy, vz,
+                                             lx * inv_i, ly * inv_i, lz * inv_i, alpha)
+            inv_m = 1.0 / m
             vx += dt * fx * inv_m
             vy += dt * fy * inv_m
             vz += dt * fz * inv_m
-            lx = angular_momentum[b, 0] + dt * mx
-            ly = angular_momentum[b, 1] + dt * my
-            lz = angular_momentum[b, 2] + dt * mz
+            lx += dt * mx
+            ly += dt * my
+            lz += dt * mz
             wx = lx * inv_i
             wy = ly * inv_i
             wz = lz * inv_i
