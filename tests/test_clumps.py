@@ -125,3 +125,18 @@ def test_bodies_attached_to_a_wall_move_with_it():
     z0, z1 = sim.state.body_position[:, 2]
     assert z0 == pytest.approx(0.1 - 0.3 * sim.time, rel=1e-12)  # follows the wall
     assert z1 == pytest.approx(0.1 - 0.5 * 9.81 * sim.time**2, rel=1e-3)  # falls freely
+
+
+def test_prescribed_velocity_body_pushes_through_contacts():
+    """A body with prescribed velocity keeps it whatever the contacts do (a loading
+    ram), and the free body it pushes picks up the contact force."""
+    b = SceneBuilder()
+    b.add_spheres([[0, 0, 0], [0.0205, 0, 0]], 0.01, density=1000.0)
+    sim = Simulation(b.build(), dt=1e-5, record_body_forces=True)
+    sim.add_contact_model("linear_elastic", linear(1e3))
+    sim.state.set_fixed([0], dof=DOF_ALL, velocity=(0.05, 0, 0), angular_velocity=(0, 0, 1.0))
+    sim.step(2000)
+    np.testing.assert_allclose(sim.state.body_velocity[0], [0.05, 0, 0], rtol=0, atol=0)
+    np.testing.assert_allclose(sim.state.body_angular_velocity[0], [0, 0, 1.0], rtol=0, atol=0)
+    assert sim.state.body_position[0, 0] == pytest.approx(0.05 * sim.time, rel=1e-12)
+    assert sim.state.body_velocity[1, 0] > 0.05  # the free sphere was pushed ahead of it
