@@ -92,6 +92,22 @@ def _constrain_rotation(dof, b, wx, wy, wz, prescribed_angular_velocity):
     return wx, wy, wz
 
 
+@jit(inline="always")
+def _net_force(b, m, gx, gy, gz, fx, fy, fz, mx, my, mz, record, body_force, body_torque):
+    """Add gravity to the contact force; keep force and moment when recording."""
+    fx += m * gx
+    fy += m * gy
+    fz += m * gz
+    if record:
+        body_force[b, 0] = fx
+        body_force[b, 1] = fy
+        body_force[b, 2] = fz
+        body_torque[b, 0] = mx
+        body_torque[b, 1] = my
+        body_torque[b, 2] = mz
+    return fx, fy, fz
+
+
 @pjit
 def integrate_bodies(
     dt, gravity, alpha, chunks,
@@ -152,16 +168,8 @@ def integrate_bodies(
                 fy += pfy
                 fz += pfz
             m = body_mass[b]
-            fx += m * gx
-            fy += m * gy
-            fz += m * gz
-            if record_forces:
-                body_force[b, 0] = fx
-                body_force[b, 1] = fy
-                body_force[b, 2] = fz
-                body_torque[b, 0] = mx
-                body_torque[b, 1] = my
-                body_torque[b, 2] = mz
+            fx, fy, fz = _net_force(b, m, gx, gy, gz, fx, fy, fz, mx, my, mz, record_forces,
+                                    body_force, body_torque)
             dof = fixed_dof[b]
             if dof == 0:
                 s_unbal += math.sqrt(fx * fx + fy * fy + fz * fz)
@@ -401,16 +409,8 @@ def integrate_spheres(
                     force_buf[tt, b, c] = 0.0
                     torque_buf[tt, b, c] = 0.0
             m = mass[b]
-            fx += m * gx
-            fy += m * gy
-            fz += m * gz
-            if record_forces:
-                body_force[b, 0] = fx
-                body_force[b, 1] = fy
-                body_force[b, 2] = fz
-                body_torque[b, 0] = mx
-                body_torque[b, 1] = my
-                body_torque[b, 2] = mz
+            fx, fy, fz = _net_force(b, m, gx, gy, gz, fx, fy, fz, mx, my, mz, record_forces,
+                                    body_force, body_torque)
             dof = fixed_dof[b]
             if dof == 0:
                 s_unbal += math.sqrt(fx * fx + fy * fy + fz * fz)
