@@ -1,0 +1,311 @@
+"""The core's scenario schema (pydantic v2, unknown keys rejected), SI units throughout.
+
+Validation runs in two stages (:func:`validate`): first these core fields, then each named
+plugin's own ``Params`` (boundaries, contact models, the protocol).  Every error is
+reported as ``FILE:LINE: key.path: what is wrong; what is allowed``.
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from dem_core import registry
+from dem_core.scenario.loader import ScenarioError
+
+Vector = tuple[float, float, float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+def _radius_scale(v: float, key: str) -> float:
+    if not (v > 0 and math.isfinite(v)):
+        raise ValueError(f"{key} must be a finite length > 0 [m]")
+    if v > 5.0:
+        raise ValueError(f"{key} = {v} m is larger than 5 m: scenarios are in SI units (metres); "
+                         f"if you meant millimetres write {v / 1000:g}")
+    return v
+
+
+def _density_scale(v: float) -> float:
+    if not (v > 0 and math.isfinite(v)):
+        raise ValueError("density must be > 0 [kg/m^3]")
+    if v < 50.0:
+        raise ValueError(f"density = {v} kg/m^3 is below 50: scenarios are in SI units; "
+                         f"if you meant g/cm^3 write {v * 1000:g}")
+    if v > 30000.0:
+        raise ValueError(f"density = {v} kg/m^3 is above any solid's (30000)")
+    return v
+
+
+class _ParticleBase(_Strict):
+    group: str = Field(..., description="group name (declared under 'groups')")
+    density: float = Field(..., description="[kg/m^3]")
+    velocity: Vector = Field((0.0, 0.0, 0.0), description="initial velocity [m/s]")
+
+    _density = field_validator("density")(lambda cls, v: _density_scale(v))
+
+
+class ExplicitParticles(_ParticleBase):
+    """Spheres at given centres."""
+
+    kind: Literal["explicit"]
+    positions: list[Vector] = Field(..., min_length=1, description="centres [m]")
+    radius: float = Field(..., description="[m]")
+    velocities: list[Vector] | None = Field(None, description="one per sphere [m/s]")
+
+    _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.velocities is not None and len(self.velocities) != len(self.positions):
+            raise ValueError(f"velocities has {len(self.velocities)} entries for "
+                             f"{len(self.positions)} positions")
+        return self
+
+
+class LatticeParticles(_ParticleBase):
+    """Spheres on a cubic lattice, optionally jittered (seeded)."""
+
+    kind: Literal["lattice"]
+    counts: tuple[int, int, int] = Field(..., description="spheres along x, y, z")
+    spacing: float = Field(..., description="centre distance [m]")
+    origin: Vector = Field((0.0, 0.0, 0.0), description="centre of the first sphere [m]")
+    radius: float = Field(..., description="[m]")
+    jitter: float = Field(0.0, ge=0, description="uniform jitter amplitude [m]")
+    seed: int = 0
+
+    _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
+
+    @model_validator(mode="after")
+    def _check(self):
+        if any(c < 1 for c in self.counts):
+            raise ValueError("counts must be >= 1 along every axis")
+        if self.spacing - 2 * self.jitter < 2 * self.radius * (1 - 1e-9):
+            raise ValueError(f"spacing {self.spacing} m minus twice the jitter is less than the "
+                             f"diameter {2 * self.radius} m: neighbouring spheres would overlap")
+        return self
+
+
+class FileParticles(_ParticleBase):
+    """Spheres read from a text file of ``x y z`` or ``x y z r`` lines [m]."""
+
+    kind: Literal["file"]
+    path: str = Field(..., description="relative to the scenario file")
+    radius: float | None = Field(None, description="[m], if the file has no radius column")
+
+
+ParticleSpec = Annotated[ExplicitParticles | LatticeParticles | FileParticles,
+                         Field(discriminator="kind")]
+
+
+class PluginSpec(_Strict):
+    type: str = Field(..., description="plugin name (entry point)")
+    params: dict = Field(default_factory=dict, description="the plugin's own parameters")
+
+
+class ContactSpec(PluginSpec):
+    between: list[tuple[str, str]] | Literal["all"] = Field(
+        "all", description="group pairs this model acts between")
+
+
+class StageSpec(_Strict):
+    name: str
+    steps: int | None = Field(None, gt=0, description="stop after this many steps")
+    time: float | None = Field(None, gt=0, description="stop after this simulated time [s]")
+    unbalanced_force_ratio: float | None = Field(
+        None, gt=0, description="stop once the unbalanced-force ratio is below this [-]")
+    gravity: Vector | None = Field(None, description="gravity during this stage [m/s^2]")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.steps is None and self.time is None:
+            raise ValueError("a stage needs a limit: 'steps' or 'time' (and optionally "
+                             "'unbalanced_force_ratio' to stop earlier)")
+        return self
+
+
+class Scenario(_Strict):
+    """A scene and the stages it runs through."""
+
+    name: str
+    description: str = ""
+    groups: list[str] = Field(..., min_length=1, description="group names; ids in this order")
+    time_step: float | Literal["auto"] = Field("auto", description="[s] or 'auto'")
+    safety_factor: float = Field(0.25, gt=0, le=1)
+    force_time_step: bool = False
+    gravity: Vector = Field((0.0, 0.0, 0.0), description="[m/s^2]")
+    local_damping: float = Field(0.0, ge=0, lt=1, description="Cundall alpha [-]")
+    threads: int = Field(1, ge=1)
+    skin: float | None = Field(None, gt=0, description="Verlet skin [m]")
+    particles: list[ParticleSpec] = Field(..., min_length=1)
+    boundaries: list[PluginSpec] = Field(default_factory=list)
+    contacts: list[ContactSpec] = Field(..., min_length=1)
+    stages: list[StageSpec] = Field(..., min_length=1)
+    protocol: PluginSpec | None = None
+
+    @field_validator("time_step")
+    @classmethod
+    def _dt(cls, v):
+        if v != "auto" and not (isinstance(v, float | int) and v > 0):
+            raise ValueError("time_step must be 'auto' or a time > 0 [s]")
+        return v
+
+    @model_validator(mode="after")
+    def _groups_known(self):
+        known = set(self.groups)
+        if len(known) != len(self.groups):
+            raise ValueError("group names must be unique")
+        for k, p in enumerate(self.particles):
+            if p.group not in known:
+                raise ValueError(f"particles.{k}.group {p.group!r} is not declared; "
+                                 f"groups: {', '.join(self.groups)}")
+        for k, c in enumerate(self.contacts):
+            if c.between != "all":
+                for pair in c.between:
+                    for g in pair:
+                        if g not in known:
+                            raise ValueError(f"contacts.{k}.between names group {g!r}, which "
+                                             f"is not declared; groups: {', '.join(self.groups)}")
+        return self
+
+
+# ---------------------------------------------------------------- error reporting
+def _resolve(loc, data):
+    """Map a pydantic error location to a path in the data (dropping union tags)."""
+    path, node = [], data
+    for el in loc:
+        if isinstance(node, dict) and el in node:
+            path.append(el)
+            node = node[el]
+        elif isinstance(node, list) and isinstance(el, int) and el < len(node):
+            path.append(el)
+            node = node[el]
+        elif isinstance(node, dict) and isinstance(el, str) and el not in node:
+            # a missing or unknown key, or a discriminated union's tag
+            if el in {str(node.get("kind")), str(node.get("type"))}:
+                continue
+            path.append(el)
+            node = None
+        else:
+            continue
+    return tuple(path)
+
+
+def _allowed_keys(model, loc):
+    """Field names allowed where ``loc`` points (for 'unknown key' errors)."""
+    tp = model
+    for el in loc[:-1]:
+        origin = typing.get_origin(tp)
+        if origin is Annotated:
+            tp = typing.get_args(tp)[0]
+            origin = typing.get_origin(tp)
+        if origin in (list, tuple):
+            tp = typing.get_args(tp)[0]
+            continue
+        if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+            members = [a for a in typing.get_args(tp) if isinstance(a, type) and issubclass(a, BaseModel)]
+            tag = [m for m in members if "kind" in m.model_fields
+                   and el in typing.get_args(m.model_fields["kind"].annotation)]
+            if tag:
+                tp = tag[0]
+                continue
+            if len(members) == 1:
+                tp = members[0]
+        if isinstance(tp, type) and issubclass(tp, BaseModel):
+            if el in tp.model_fields:
+                tp = tp.model_fields[el].annotation
+                if typing.get_origin(tp) is typing.Union:
+                    args = [a for a in typing.get_args(tp) if a is not type(None)]
+                    tp = args[0] if len(args) == 1 else tp
+    origin = typing.get_origin(tp)
+    if origin is Annotated:
+        tp = typing.get_args(tp)[0]
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return sorted(tp.model_fields)
+    return None
+
+
+def format_errors(err: ValidationError, data, lines, source, model, prefix=()) -> str:
+    out = []
+    for e in err.errors():
+        loc = tuple(prefix) + tuple(e["loc"])
+        path = _resolve(loc, data)
+        line = None
+        for k in range(len(path), -1, -1):
+            if path[:k] in lines:
+                line = lines[path[:k]]
+                break
+        key = ".".join(map(str, path)) or "(top level)"
+        msg = e["msg"].removeprefix("Value error, ")
+        if e["type"] == "extra_forbidden":
+            allowed = _allowed_keys(model, tuple(e["loc"]))
+            msg = "unknown key" + (f"; allowed here: {', '.join(allowed)}" if allowed else "")
+        elif e["type"] == "missing":
+            msg = "required key is missing"
+        elif e["type"] == "union_tag_invalid":
+            msg = f"unknown kind {e.get('input', {}).get('kind')!r}; " + e["msg"].split(";")[0] \
+                if isinstance(e.get("input"), dict) else msg
+        out.append(f"{source}:{line if line else '?'}: {key}: {msg}")
+    return "\n".join(out)
+
+
+def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scenario, dict]:
+    """Two-stage validation.  Returns the core model and the validated plugin parameters
+    ({key path: Params instance}); raises :class:`ScenarioError` with every problem."""
+    try:
+        sc = Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(format_errors(err, data, lines, source, Scenario)) from None
+    problems, plugin_params = [], {}
+    specs = [("boundaries", k, "boundary", s) for k, s in enumerate(sc.boundaries)]
+    specs += [("contacts", k, "contact_model", s) for k, s in enumerate(sc.contacts)]
+    if sc.protocol is not None:
+        specs.append(("protocol", None, "protocol", sc.protocol))
+    for section, k, category, spec in specs:
+        base = (section,) if k is None else (section, k)
+        try:
+            plugin = registry.load(category, spec.type)
+        except registry.PluginError as exc:
+            line = lines.get(base + ("type",), lines.get(base, "?"))
+            problems.append(f"{source}:{line}: {'.'.join(map(str, base + ('type',)))}: {exc}")
+            continue
+        params = dict(spec.params)
+        if "group" in params and isinstance(params["group"], str):
+            if params["group"] not in sc.groups:
+                line = lines.get(base + ("params", "group"), "?")
+                problems.append(f"{source}:{line}: {'.'.join(map(str, base))}.params.group: group "
+                                f"{params['group']!r} is not declared; groups: {', '.join(sc.groups)}")
+                continue
+            params["group"] = sc.groups.index(params["group"])
+        try:
+            plugin_params[base] = plugin.Params.model_validate(params)
+        except ValidationError as err:
+            problems.append(format_errors(err, data, lines, source, plugin.Params,
+                                          prefix=base + ("params",)))
+    if problems:
+        raise ScenarioError("\n".join(problems))
+    return sc, plugin_params
+
+
+def check_file(path: str | Path, overrides: list[str] = ()) -> tuple[Scenario, dict]:
+    """Load, override and validate a scenario file (nothing runs)."""
+    from dem_core.scenario.loader import apply_overrides, load_file
+
+    data, lines = load_file(path)
+    apply_overrides(data, list(overrides))
+    sc, params = validate(data, lines, str(path))
+    for k, p in enumerate(sc.particles):
+        if isinstance(p, FileParticles):
+            f = Path(path).parent / p.path
+            if not f.is_file():
+                line = lines.get(("particles", k, "path"), "?")
+                raise ScenarioError(f"{path}:{line}: particles.{k}.path: file {str(f)!r} does not "
+                                    "exist (paths are relative to the scenario file)")
+    return sc, params

@@ -1,0 +1,163 @@
+"""Scenario files: every shipped one validates; broken ones give a clear error naming the
+key (issue 3, items 1-2; in progress)."""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from dem_core.cli import main
+from dem_core.scenario import ScenarioError, apply_overrides, check_file, load_text, validate
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
+BASE = yaml.safe_load((ROOT / "scenarios" / "two_sphere_impact.yaml").read_text())
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
+def test_shipped_scenarios_validate(path):
+    sc, _ = check_file(path)
+    assert sc.stages
+
+
+def _broken(edit):
+    d = copy.deepcopy(BASE)
+    edit(d)
+    return d
+
+
+def _set(path, value):
+    def edit(d):
+        node = d
+        for k in path[:-1]:
+            node = node[k]
+        node[path[-1]] = value
+    return edit
+
+
+def _delete(path):
+    def edit(d):
+        node = d
+        for k in path[:-1]:
+            node = node[k]
+        del node[path[-1]]
+    return edit
+
+
+# (id, edit, words the message must contain)
+BROKEN = [
+    ("unknown_top_key", _set(["gravityy"], [0, 0, -9.81]), ["gravityy", "unknown key", "gravity"]),
+    ("unknown_stage_key", _set(["stages", 0, "stepz"], 5), ["stages.0.stepz", "unknown key", "steps"]),
+    ("unknown_particle_key", _set(["particles", 0, "radious"], 0.01), ["particles.0.radious", "radius"]),
+    ("wrong_type_radius", _set(["particles", 0, "radius"], "ten"), ["particles.0.radius", "number"]),
+    ("radius_in_mm", _set(["particles", 0, "radius"], 10.0), ["particles.0.radius", "millimetres"]),
+    ("density_in_g_cm3", _set(["particles", 0, "density"], 2.5), ["particles.0.density", "g/cm^3"]),
+    ("negative_radius", _set(["particles", 0, "radius"], -0.01), ["particles.0.radius", "> 0"]),
+    ("negative_friction", _set(["contacts", 0, "params", "friction_coefficient"], -0.1),
+     ["contacts.0.params.friction_coefficient", "greater than or equal to 0"]),
+    ("unknown_contact_plugin", _set(["contacts", 0, "type"], "linear_elastik"),
+     ["contacts.0.type", "linear_elastic"]),
+    ("unknown_boundary_plugin", _set(["boundaries"], [{"type": "rigid_wal", "params": {}}]),
+     ["boundaries.0.type", "rigid_wall"]),
+    ("empty_stage_list", _set(["stages"], []), ["stages", "at least 1"]),
+    ("stage_without_limit", _set(["stages", 0], {"name": "x"}), ["stages.0", "'steps' or 'time'"]),
+    ("unknown_group", _set(["particles", 0, "group"], "rocks"), ["rocks", "not declared"]),
+    ("bad_particle_kind", _set(["particles", 0, "kind"], "hexagonal"), ["particles.0", "kind"]),
+    ("missing_contacts", _delete(["contacts"]), ["contacts", "missing"]),
+    ("missing_name", _delete(["name"]), ["name", "missing"]),
+    ("time_step_text", _set(["time_step"], "fast"), ["time_step"]),
+    ("contact_param_unknown", _set(["contacts", 0, "params", "youngs_modulus"], 1e9),
+     ["contacts.0.params.youngs_modulus", "unknown key"]),
+    ("both_stiffness_forms", _set(["contacts", 0, "params", "effective_modulus"], 1e9),
+     ["contacts.0.params", "not both"]),
+    ("velocities_count", _set(["particles", 0, "velocities"], [[0, 0, 0]]), ["velocities", "2 positions"]),
+    ("damping_above_one", _set(["local_damping"], 1.5), ["local_damping", "less than 1"]),
+    ("threads_zero", _set(["threads"], 0), ["threads"]),
+    ("restitution_zero", _set(["contacts", 0, "params", "restitution_coefficient"], 0.0),
+     ["restitution_coefficient"]),
+    ("between_unknown_group", _set(["contacts", 0, "between"], [["spheres", "walls"]]), ["walls", "not declared"]),
+    ("wall_missing_radius", _set(["boundaries"], [{"type": "rigid_wall", "params":
+                                                  {"shape": "disk", "point": [0, 0, 0], "normal": [0, 0, 1]}}]),
+     ["boundaries.0.params", "radius"]),
+    ("wall_bad_shape", _set(["boundaries"], [{"type": "rigid_wall", "params":
+                                             {"shape": "sphere", "point": [0, 0, 0], "normal": [0, 0, 1]}}]),
+     ["boundaries.0.params.shape", "plane"]),
+    ("wall_unknown_group", _set(["boundaries"], [{"type": "rigid_wall", "params":
+                                                 {"shape": "plane", "point": [0, 0, 0], "normal": [0, 0, 1],
+                                                  "group": "steel"}}]),
+     ["boundaries.0.params.group", "steel", "spheres"]),
+    ("lattice_overlap", _set(["particles", 0], {"kind": "lattice", "group": "spheres", "density": 2500.0,
+                                               "counts": [2, 2, 2], "spacing": 0.015, "radius": 0.01}),
+     ["particles.0", "overlap"]),
+    ("groups_empty", _set(["groups"], []), ["groups", "at least 1"]),
+    ("gravity_two_components", _set(["gravity"], [0, -9.81]), ["gravity"]),
+]
+
+
+@pytest.mark.parametrize("case", BROKEN, ids=[c[0] for c in BROKEN])
+def test_broken_scenarios_name_the_key(case, tmp_path, capsys):
+    _, edit, words = case
+    f = tmp_path / "broken.yaml"
+    f.write_text(yaml.safe_dump(_broken(edit), sort_keys=False))
+    assert main([str(f), "--check"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert f"{f}:" in err  # file (and line) named
+    for w in words:
+        assert w in err, (w, err)
+
+
+def test_errors_carry_the_line_of_the_key():
+    text = (ROOT / "scenarios" / "two_sphere_impact.yaml").read_text()
+    text = text.replace("      friction_coefficient: 0.5", "      friction_coefficient: -0.5")
+    data, lines = load_text(text, "x.yaml")
+    with pytest.raises(ScenarioError) as e:
+        validate(data, lines, "x.yaml")
+    line = next(k for k, l in enumerate(text.splitlines(), 1) if "friction_coefficient" in l)
+    assert str(e.value).startswith(f"x.yaml:{line}: contacts.0.params.friction_coefficient:")
+
+
+def test_yaml_cannot_execute_code_and_duplicates_are_refused():
+    for text in ("name: !!python/object/apply:os.system ['echo hi']\n",
+                 "name: !!python/name:os.system\n"):
+        with pytest.raises(ScenarioError, match="not valid YAML|not allowed"):
+            load_text(text)
+    with pytest.raises(ScenarioError, match="appears twice"):
+        load_text("name: a\nname: b\n")
+
+
+def test_overrides_apply_before_validation_and_get_the_same_checks(tmp_path, capsys):
+    f = ROOT / "scenarios" / "two_sphere_impact.yaml"
+    sc, _ = check_file(f, ["stages.0.time=0.005", "threads=2"])
+    assert sc.stages[0].time == 0.005 and sc.threads == 2
+    assert main([str(f), "--check", "--set", "particles.0.radius=25"]) == 2
+    assert "millimetres" in capsys.readouterr().err
+    with pytest.raises(ScenarioError, match="index"):
+        apply_overrides(copy.deepcopy(BASE), ["stages.3.steps=1"])
+
+
+def test_missing_particle_file_is_named(tmp_path, capsys):
+    d = copy.deepcopy(BASE)
+    d["particles"] = [{"kind": "file", "group": "spheres", "density": 2500.0, "path": "pack.txt",
+                       "radius": 0.01}]
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    assert main([str(f), "--check"]) == 2
+    assert "pack.txt" in capsys.readouterr().err
+
+
+def test_check_compiles_no_kernel():
+    """--check validates (plugin parameter models included) without compiling anything."""
+    code = ("from dem_core.cli import main; "
+            f"rc = main([{str(ROOT / 'scenarios' / 'two_sphere_impact.yaml')!r}, '--check']); "
+            "from dem_plugins.contact import linear_elastic as le; "
+            "print(rc, len(le.pair_kernel.signatures) + len(le.wall_kernel.signatures))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    rc, compiled = out.stdout.split()[-2:]
+    assert rc == "0"
+    assert compiled == "0"
