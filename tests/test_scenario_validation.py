@@ -161,3 +161,30 @@ def test_check_compiles_no_kernel():
     rc, compiled = out.stdout.split()[-2:]
     assert rc == "0"
     assert compiled == "0"
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
+def test_shipped_scenarios_run_a_short_version(path, capsys):
+    assert main([str(path), "--no-progress", "--set", "stages.0.steps=200"]) == 0
+    out = capsys.readouterr().out
+    assert "stage" in out and "200 steps" in out
+
+
+def test_overlapping_explicit_particles_are_refused_before_running(tmp_path, capsys):
+    d = copy.deepcopy(BASE)
+    d["particles"][0]["positions"] = [[0, 0, 0], [0.015, 0, 0]]  # r = 0.01: 5 mm overlap
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    assert main([str(f), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "overlap" in err and "particles.0" in err and "Traceback" not in err
+
+
+def test_time_step_above_critical_is_refused_before_running(tmp_path, capsys):
+    d = copy.deepcopy(BASE)
+    d["time_step"] = 0.01
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    assert main([str(f), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "time_step" in err and "above the critical time step" in err

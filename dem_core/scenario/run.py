@@ -1,0 +1,143 @@
+"""Build a :class:`~dem_core.Simulation` from a validated scenario and run its stages."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dem_core import registry
+from dem_core.scenario.loader import ScenarioError
+from dem_core.scenario.models import ExplicitParticles, FileParticles, LatticeParticles, Scenario
+
+
+@dataclass
+class Run:
+    """What a scenario built: the simulation, boundary handles and stage results."""
+
+    scenario: Scenario
+    sim: object
+    boundaries: list = field(default_factory=list)
+    stages: list = field(default_factory=list)
+
+
+def _particle_arrays(spec, base_dir: Path):
+    if isinstance(spec, ExplicitParticles):
+        pos = np.asarray(spec.positions, dtype=float)
+        rad = np.full(len(pos), spec.radius)
+        vel = np.asarray(spec.velocities, float) if spec.velocities else np.tile(spec.velocity, (len(pos), 1))
+    elif isinstance(spec, LatticeParticles):
+        nx, ny, nz = spec.counts
+        idx = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"),
+                       -1).reshape(-1, 3)
+        idx = idx[np.lexsort((idx[:, 0], idx[:, 1], idx[:, 2]))]  # layer by layer
+        pos = np.asarray(spec.origin) + idx * spec.spacing
+        if spec.jitter:
+            pos += np.random.default_rng(spec.seed).uniform(-spec.jitter, spec.jitter, pos.shape)
+        rad = np.full(len(pos), spec.radius)
+        vel = np.tile(spec.velocity, (len(pos), 1))
+    elif isinstance(spec, FileParticles):
+        table = np.atleast_2d(np.loadtxt(base_dir / spec.path, comments="#"))
+        if table.shape[1] == 3:
+            if spec.radius is None:
+                raise ScenarioError(f"{spec.path}: the file has x y z only; give 'radius' [m]")
+            rad = np.full(len(table), spec.radius)
+        elif table.shape[1] == 4:
+            rad = table[:, 3]
+        else:
+            raise ScenarioError(f"{spec.path}: expected 3 (x y z) or 4 (x y z r) columns, "
+                                f"found {table.shape[1]}")
+        pos = table[:, :3]
+        vel = np.tile(spec.velocity, (len(pos), 1))
+    else:  # pragma: no cover - the schema admits no other kind
+        raise ScenarioError(f"unknown particle kind {spec.kind!r}")
+    return pos, rad, vel
+
+
+def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
+    """Create the simulation a scenario describes (checks that need the geometry, such
+    as overlapping explicit particles and the time step, are made here, before any run)."""
+    from dem_core import SceneBuilder, Simulation, TimeStepTooLarge
+
+    base_dir = Path(source).parent
+    b = SceneBuilder()
+    ranges = []
+    for k, spec in enumerate(sc.particles):
+        pos, rad, vel = _particle_arrays(spec, base_dir)
+        first = sum(len(r) for r in ranges)
+        ranges.append(range(first, first + len(pos)))
+        b.add_spheres(pos, rad, density=spec.density, group=sc.groups.index(spec.group),
+                      velocity=vel)
+    sim = Simulation(b.build(), dt=None if sc.time_step == "auto" else float(sc.time_step),
+                     gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
+                     skin=sc.skin, safety_factor=sc.safety_factor,
+                     force_time_step=sc.force_time_step)
+    run = Run(sc, sim)
+    for k, spec in enumerate(sc.boundaries):
+        plugin = registry.load("boundary", spec.type)
+        run.boundaries.append(plugin.setup(sim, plugin_params[("boundaries", k)]))
+    for k, spec in enumerate(sc.contacts):
+        between = None if spec.between == "all" else [
+            (sc.groups.index(a), sc.groups.index(c)) for a, c in spec.between]
+        sim.add_contact_model(spec.type, plugin_params[("contacts", k)], between=between)
+    try:
+        sim.prepare()
+    except TimeStepTooLarge as exc:
+        raise ScenarioError(f"{source}: time_step: {exc}") from None
+    # overlapping particles as given (more than 1 % of the smaller radius)
+    st = sim.state
+    i, j, _ = sim.particle_pairs()
+    if len(i):
+        d = np.linalg.norm(st.position[j] - st.position[i], axis=1)
+        ov = st.radius[i] + st.radius[j] - d
+        bad = np.flatnonzero(ov > 0.01 * np.minimum(st.radius[i], st.radius[j]))
+        if len(bad):
+            p, q = int(i[bad[0]]), int(j[bad[0]])
+            spec_of = [next(k for k, r in enumerate(ranges) if x in r) for x in (p, q)]
+            raise ScenarioError(
+                f"{source}: particles.{spec_of[0]} / particles.{spec_of[1]}: {len(bad)} pair(s) of "
+                f"spheres overlap at the start, e.g. spheres {p} and {q} by "
+                f"{ov[bad[0]]:.3g} m; move them apart (a generated packing needs a larger "
+                "spacing or a smaller radius)")
+    return run
+
+
+def run_stages(run: Run, progress: bool = True, out=sys.stderr) -> list[dict]:
+    """Run every stage to its limit; returns one summary dict per stage."""
+    from tqdm import tqdm
+
+    sim = run.sim
+    results = []
+    for stage in run.scenario.stages:
+        if stage.gravity is not None:
+            sim.gravity[:] = stage.gravity
+        if stage.steps is not None:
+            total = stage.steps
+        else:
+            total = max(1, int(math.ceil(stage.time / sim.dt)))
+        chunk = max(1, min(1000, total // 200 or 1))
+        done = 0
+        reason = "steps" if stage.steps is not None else "time"
+        t0 = time.perf_counter()
+        bar = tqdm(total=total, desc=stage.name, unit="step", disable=not progress, file=out,
+                   dynamic_ncols=True)
+        while done < total:
+            k = min(chunk, total - done)
+            sim.step(k)
+            done += k
+            bar.update(k)
+            if (stage.unbalanced_force_ratio is not None
+                    and sim.unbalanced_force_ratio < stage.unbalanced_force_ratio):
+                reason = "unbalanced_force_ratio"
+                break
+        bar.close()
+        wall = time.perf_counter() - t0
+        results.append(dict(stage=stage.name, steps=done, time=sim.time, stopped_by=reason,
+                            wall_s=wall, unbalanced_force_ratio=sim.unbalanced_force_ratio,
+                            contacts=sim.n_contacts))
+    run.stages = results
+    return results
