@@ -25,6 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a key before validation, e.g. --set stages.0.steps=100")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the results of an earlier run in the output directory")
     parser.add_argument("--list-plugins", action="store_true",
                         help="list installed plugins (name, distribution, version); imports nothing")
     args = parser.parse_args(argv)
@@ -50,34 +53,76 @@ def main(argv: list[str] | None = None) -> int:
     return _run(args)
 
 
+class _Terminated(Exception):
+    """SIGTERM, turned into an exception so that the run stops cleanly."""
+
+
 def _run(args) -> int:
+    import signal
+    from pathlib import Path
+
+    import yaml
+
     from dem_core import NumericalBlowUp
+    from dem_core.io.results import OutputExists, ResultsWriter
     from dem_core.scenario import ScenarioError, check_file
     from dem_core.scenario.run import build, run_stages
 
     try:
         sc, params = check_file(args.scenario, args.overrides)
-        run = build(sc, params, args.scenario)
+        out_dir = Path(args.out) if args.out else Path("runs") / sc.name
+        if (out_dir / "results.h5").exists() and not args.overwrite:
+            raise OutputExists(f"{out_dir / 'results.h5'} exists: choose another --out "
+                               "directory, or pass --overwrite to replace it")
+        run = build(sc, params, args.scenario)  # every check before any file is written
+        writer = ResultsWriter(out_dir, yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False),
+                               overwrite=args.overwrite, flush_seconds=sc.outputs.flush_seconds)
     except ScenarioError as exc:
         print(f"demrun: the scenario cannot be used:\n{exc}", file=sys.stderr)
         return 2
+    except OutputExists as exc:
+        print(f"demrun: {exc}", file=sys.stderr)
+        return 2
     sim = run.sim
     print(f"{sc.name}: {sim.state.n_particles} particles, {sim.n_walls} walls, dt = {sim.dt:.4g} s "
-          f"(critical {sim.dt_critical:.4g} s), {sim.threads} thread(s)")
+          f"(critical {sim.dt_critical:.4g} s), {sim.threads} thread(s); results in {writer.path}")
+
+    def on_term(signum, frame):
+        raise _Terminated()
+
+    previous = signal.signal(signal.SIGTERM, on_term)
     try:
-        results = run_stages(run, progress=not args.no_progress)
+        results = run_stages(run, progress=not args.no_progress, writer=writer)
     except NumericalBlowUp as exc:
-        print(f"demrun: stopped: {exc}", file=sys.stderr)
+        writer.snapshot(sim)
+        writer.close("blew_up", str(exc))
+        print(f"demrun: stopped: {exc}\nThe state at detection and the time series so far are "
+              f"in {writer.dir}.", file=sys.stderr)
         return 3
-    except KeyboardInterrupt:
-        print(f"demrun: interrupted at step {sim.step_count} (t = {sim.time:.6g} s)", file=sys.stderr)
+    except (KeyboardInterrupt, _Terminated) as exc:
+        what = "terminated (SIGTERM)" if isinstance(exc, _Terminated) else "interrupted (Ctrl-C)"
+        writer.record(sim)
+        writer.snapshot(sim)
+        writer.close("interrupted", f"{what} at step {sim.step_count}, t = {sim.time:.6g} s")
+        print(f"demrun: {what} at step {sim.step_count} (t = {sim.time:.6g} s); what was computed "
+              f"is in {writer.dir}", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    last = results[-1]
+    writer.set_result("final_time", last["time"], "s")
+    writer.set_result("final_unbalanced_force_ratio", last["unbalanced_force_ratio"], "1")
+    writer.set_result("final_contacts", last["contacts"], "1")
+    writer.close("completed")
     for r in results:
         print(f"  stage {r['stage']}: {r['steps']} steps to t = {r['time']:.6g} s, stopped by "
               f"{r['stopped_by']}, unbalanced-force ratio {r['unbalanced_force_ratio']:.3g}, "
               f"{r['contacts']} contacts, {r['wall_s']:.2f} s wall")
+    print("results:")
+    for name, (value, units) in writer.results.items():
+        print(f"  {name} = {value:.6g} [{units}]")
+    print(f"written: {writer.path}")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

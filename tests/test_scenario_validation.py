@@ -164,8 +164,9 @@ def test_check_compiles_no_kernel():
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
-def test_shipped_scenarios_run_a_short_version(path, capsys):
-    assert main([str(path), "--no-progress", "--set", "stages.0.steps=200"]) == 0
+def test_shipped_scenarios_run_a_short_version(path, capsys, tmp_path):
+    assert main([str(path), "--no-progress", "--out", str(tmp_path), "--set",
+                 "stages.0.steps=200"]) == 0
     out = capsys.readouterr().out
     assert "stage" in out and "200 steps" in out
 
@@ -175,7 +176,8 @@ def test_overlapping_explicit_particles_are_refused_before_running(tmp_path, cap
     d["particles"][0]["positions"] = [[0, 0, 0], [0.015, 0, 0]]  # r = 0.01: 5 mm overlap
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(d))
-    assert main([str(f), "--no-progress"]) == 2
+    assert main([str(f), "--no-progress", "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()  # refused before any file is written
     err = capsys.readouterr().err
     assert "overlap" in err and "particles.0" in err and "Traceback" not in err
 
@@ -185,6 +187,6 @@ def test_time_step_above_critical_is_refused_before_running(tmp_path, capsys):
     d["time_step"] = 0.01
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(d))
-    assert main([str(f), "--no-progress"]) == 2
+    assert main([str(f), "--no-progress", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "time_step" in err and "above the critical time step" in err

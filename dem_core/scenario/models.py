@@ -131,6 +131,13 @@ class StageSpec(_Strict):
         return self
 
 
+class OutputSpec(_Strict):
+    record_every: int = Field(100, gt=0, description="steps between time-series records")
+    snapshot_every: int = Field(0, ge=0, description="steps between snapshots (0: stage ends only)")
+    contact_forces: bool = Field(False, description="store contact pairs and history in snapshots")
+    flush_seconds: float = Field(10.0, gt=0, description="longest wall time between file writes [s]")
+
+
 class Scenario(_Strict):
     """A scene and the stages it runs through."""
 
@@ -149,6 +156,7 @@ class Scenario(_Strict):
     contacts: list[ContactSpec] = Field(..., min_length=1)
     stages: list[StageSpec] = Field(..., min_length=1)
     protocol: PluginSpec | None = None
+    outputs: OutputSpec = Field(default_factory=OutputSpec)
 
     @field_validator("time_step")
     @classmethod

@@ -106,11 +106,15 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     return run
 
 
-def run_stages(run: Run, progress: bool = True, out=sys.stderr) -> list[dict]:
-    """Run every stage to its limit; returns one summary dict per stage."""
+def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None) -> list[dict]:
+    """Run every stage to its limit; returns one summary dict per stage.  With a
+    :class:`~dem_core.io.results.ResultsWriter`, the time series is recorded every
+    ``outputs.record_every`` steps and a snapshot written every ``outputs.snapshot_every``
+    steps and at the end of each stage."""
     from tqdm import tqdm
 
     sim = run.sim
+    o = run.scenario.outputs
     results = []
     for stage in run.scenario.stages:
         if stage.gravity is not None:
@@ -119,7 +123,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr) -> list[dict]:
             total = stage.steps
         else:
             total = max(1, int(math.ceil(stage.time / sim.dt)))
-        chunk = max(1, min(1000, total // 200 or 1))
+        chunk = max(1, min(o.record_every, total // 200 or 1))
         done = 0
         reason = "steps" if stage.steps is not None else "time"
         t0 = time.perf_counter()
@@ -130,14 +134,24 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr) -> list[dict]:
             sim.step(k)
             done += k
             bar.update(k)
+            if writer is not None:
+                if sim.step_count % o.record_every < k:
+                    writer.record(sim)
+                if o.snapshot_every and sim.step_count % o.snapshot_every < k:
+                    writer.snapshot(sim, o.contact_forces)
             if (stage.unbalanced_force_ratio is not None
                     and sim.unbalanced_force_ratio < stage.unbalanced_force_ratio):
                 reason = "unbalanced_force_ratio"
                 break
         bar.close()
         wall = time.perf_counter() - t0
-        results.append(dict(stage=stage.name, steps=done, time=sim.time, stopped_by=reason,
-                            wall_s=wall, unbalanced_force_ratio=sim.unbalanced_force_ratio,
-                            contacts=sim.n_contacts))
+        summary = dict(stage=stage.name, steps=done, time=sim.time, stopped_by=reason,
+                       wall_s=wall, unbalanced_force_ratio=sim.unbalanced_force_ratio,
+                       contacts=sim.n_contacts)
+        results.append(summary)
+        if writer is not None:
+            writer.record(sim)
+            writer.snapshot(sim, o.contact_forces)
+            writer.add_stage(summary)
     run.stages = results
     return results

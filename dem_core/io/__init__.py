@@ -1,0 +1,1 @@
+"""Input and output: HDF5 results (crash-safe), later checkpoints."""

@@ -1,0 +1,155 @@
+"""Crash-safe HDF5 results.
+
+Layout of ``OUT/results.h5`` (h5py, every dataset with a ``units`` attribute):
+
+* attributes: ``scenario`` (the resolved scenario as YAML), ``versions`` (JSON of the
+  library versions), ``status`` (``running``, ``completed``, ``interrupted``,
+  ``blew_up``), ``message``;
+* ``/time_series/<name>``: one row per record (``time`` [s], ``step``,
+  ``kinetic_energy`` [J], ``unbalanced_force_ratio`` [-], ``contacts``, ``wall_force``
+  [N] of shape (records, walls, 3));
+* ``/stages``: one row per finished stage;
+* ``/results/<name>``: the headline results of a protocol (scalars and curves), printed
+  by ``demrun`` at the end.
+
+Snapshots go to ``OUT/snapshots/snapshot_<step>.h5`` (``position`` [m], ``velocity``
+[m/s], ``radius`` [m], ``orientation``, optionally contact pairs and forces [N]).
+
+Crash safety: a file is never modified in place.  It is written whole to
+``NAME.tmp`` and moved over ``NAME`` with ``os.replace`` (atomic on POSIX), so a crash or
+a kill at any moment leaves the previous complete file.  ``results.h5`` is small (time
+series and results), so rewriting it at each flush is cheap.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+SERIES_UNITS = {
+    "time": "s", "step": "1", "kinetic_energy": "J", "unbalanced_force_ratio": "1",
+    "contacts": "1", "wall_force": "N",
+}
+
+
+def versions() -> dict:
+    import numba
+    import pydantic
+
+    import dem_core
+
+    return {"dem_geomech": dem_core.__version__, "numpy": np.__version__,
+            "numba": numba.__version__, "h5py": h5py.__version__,
+            "pydantic": pydantic.__version__, "python": platform.python_version()}
+
+
+def _atomic_h5(path: Path, fill) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        fill(f)
+    os.replace(tmp, path)
+
+
+class OutputExists(FileExistsError):
+    pass
+
+
+class ResultsWriter:
+    """Collects a run's records in memory and writes them atomically (see module doc)."""
+
+    def __init__(self, out_dir: str | Path, scenario_text: str, overwrite: bool = False,
+                 flush_seconds: float = 10.0):
+        self.dir = Path(out_dir)
+        self.path = self.dir / "results.h5"
+        if self.path.exists() and not overwrite:
+            raise OutputExists(
+                f"{self.path} exists: choose another --out directory, or pass --overwrite to "
+                "replace it")
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.scenario_text = scenario_text
+        self.flush_seconds = float(flush_seconds)
+        self.series: dict[str, list] = {k: [] for k in SERIES_UNITS}
+        self.stages: list[dict] = []
+        self.results: dict[str, tuple[object, str]] = {}
+        self.status = "running"
+        self.message = ""
+        self._last_flush = 0.0
+        self.flush()
+
+    def record(self, sim) -> None:
+        s = self.series
+        s["time"].append(sim.time)
+        s["step"].append(sim.step_count)
+        s["kinetic_energy"].append(sim.state.kinetic_energy())
+        s["unbalanced_force_ratio"].append(sim.unbalanced_force_ratio)
+        s["contacts"].append(sim.n_contacts)
+        s["wall_force"].append(sim.wall_force.copy())
+        if time.monotonic() - self._last_flush > self.flush_seconds:
+            self.flush()
+
+    def snapshot(self, sim, contacts: bool = False) -> Path:
+        st = sim.state
+        path = self.dir / "snapshots" / f"snapshot_{sim.step_count:010d}.h5"
+        path.parent.mkdir(exist_ok=True)
+
+        def fill(f):
+            f.attrs["time"] = sim.time
+            f.attrs["step"] = sim.step_count
+            for name, arr, unit in (("position", st.position, "m"), ("velocity", st.velocity, "m/s"),
+                                    ("radius", st.radius, "m"), ("group", st.group, "1"),
+                                    ("orientation", st.body_orientation, "1")):
+                d = f.create_dataset(name, data=arr)
+                d.attrs["units"] = unit
+            if contacts:
+                i, j, h = sim.particle_pairs()
+                f.create_dataset("contact_pairs", data=np.c_[i, j])
+                f.create_dataset("contact_history", data=h)
+
+        _atomic_h5(path, fill)
+        return path
+
+    def add_stage(self, summary: dict) -> None:
+        self.stages.append(summary)
+        self.flush()
+
+    def set_result(self, name: str, value, units: str) -> None:
+        self.results[name] = (value, units)
+
+    def close(self, status: str, message: str = "") -> None:
+        self.status, self.message = status, message
+        self.flush()
+
+    def flush(self) -> None:
+        def fill(f):
+            f.attrs["scenario"] = self.scenario_text
+            f.attrs["versions"] = json.dumps(versions())
+            f.attrs["status"] = self.status
+            f.attrs["message"] = self.message
+            g = f.create_group("time_series")
+            for name, rows in self.series.items():
+                if name == "wall_force":
+                    data = np.array(rows) if rows else np.zeros((0, 0, 3))
+                else:
+                    data = np.asarray(rows, dtype=np.int64 if name in ("step", "contacts") else float)
+                d = g.create_dataset(name, data=data)
+                d.attrs["units"] = SERIES_UNITS[name]
+            sg = f.create_group("stages")
+            for key in self.stages[0] if self.stages else ():
+                vals = [st[key] for st in self.stages]
+                if isinstance(vals[0], str):
+                    sg.create_dataset(key, data=np.array(vals, dtype=h5py.string_dtype()))
+                else:
+                    sg.create_dataset(key, data=np.asarray(vals, dtype=float))
+            rg = f.create_group("results")
+            for name, (value, units) in self.results.items():
+                d = rg.create_dataset(name, data=value)
+                d.attrs["units"] = units
+
+        _atomic_h5(self.path, fill)
+        self._last_flush = time.monotonic()

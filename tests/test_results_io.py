@@ -1,0 +1,89 @@
+"""HDF5 results: layout and units, never overwritten silently, valid after a kill
+(issue 3, items 3-4; checkpoint and restart are still to come)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import pytest
+
+from dem_core.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+DEPOSITION = ROOT / "scenarios" / "gravity_deposition.yaml"
+
+
+def test_completed_run_writes_results_with_units(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([str(DEPOSITION), "--no-progress", "--out", str(out),
+                 "--set", "stages.0.steps=1000", "--set", "outputs.record_every=100"]) == 0
+    printed = capsys.readouterr().out
+    assert "final_contacts" in printed and str(out / "results.h5") in printed
+    with h5py.File(out / "results.h5") as f:
+        assert f.attrs["status"] == "completed"
+        assert "gravity_deposition" in f.attrs["scenario"]
+        assert "numba" in f.attrs["versions"]
+        ts = f["time_series"]
+        assert ts["time"].attrs["units"] == "s" and ts["wall_force"].attrs["units"] == "N"
+        assert len(ts["step"]) == 11 and ts["step"][-1] == 1000
+        assert ts["wall_force"].shape == (11, 5, 3)
+        assert f["results/final_time"].attrs["units"] == "s"
+        assert f["stages/stopped_by"][0].decode() == "steps"
+    snaps = sorted((out / "snapshots").glob("*.h5"))
+    with h5py.File(snaps[-1]) as s:
+        assert s["position"].shape == (640, 3) and s["position"].attrs["units"] == "m"
+        assert s.attrs["step"] == 1000
+    # a second run into the same folder is refused, nothing is touched
+    before = (out / "results.h5").stat().st_mtime_ns
+    assert main([str(DEPOSITION), "--no-progress", "--out", str(out), "--set", "stages.0.steps=10"]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert (out / "results.h5").stat().st_mtime_ns == before
+
+
+def _start(out: Path):
+    cmd = [sys.executable, "-m", "dem_core.cli", str(DEPOSITION), "--no-progress", "--out", str(out),
+           "--set", "stages.0.steps=100000000", "--set", "stages.0.unbalanced_force_ratio=1e-30",
+           "--set", "outputs.record_every=20", "--set", "outputs.flush_seconds=0.05"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            with h5py.File(out / "results.h5") as f:
+                if len(f["time_series/step"]) > 3:
+                    return proc
+        except (OSError, KeyError):
+            pass
+        time.sleep(0.2)
+    proc.kill()
+    pytest.fail("the run never wrote its time series")
+
+
+def test_killed_run_leaves_a_valid_file(tmp_path):
+    out = tmp_path / "killed"
+    proc = _start(out)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    with h5py.File(out / "results.h5") as f:  # opens: never a half-written file
+        assert f.attrs["status"] == "running"
+        assert len(f["time_series/time"]) > 3
+    assert not any(p.suffix == ".tmp" and p.stat().st_size == 0 for p in out.iterdir())
+
+
+def test_sigterm_stops_cleanly_and_says_so(tmp_path):
+    out = tmp_path / "termed"
+    proc = _start(out)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "terminated (SIGTERM)" in err and str(out) in err
+    with h5py.File(out / "results.h5") as f:
+        assert f.attrs["status"] == "interrupted"
+        assert "SIGTERM" in f.attrs["message"]
+    assert list((out / "snapshots").glob("*.h5"))
