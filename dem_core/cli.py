@@ -24,6 +24,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="validate only (fast), run nothing")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a key before validation, e.g. --set stages.0.steps=100")
+    parser.add_argument("--sweep", metavar="KEY=V1,V2,...",
+                        help="run one independent scene per value (each in OUT/KEY=V), through "
+                             "the executor (a local process pool)")
+    parser.add_argument("--workers", type=int, default=None, help="processes for --sweep")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
     parser.add_argument("--overwrite", action="store_true",
@@ -50,7 +54,51 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         print(f"{args.scenario}: valid scenario {sc.name!r} ({len(sc.stages)} stage(s))")
         return 0
+    if args.sweep:
+        return _sweep(args, sc.name)
     return _run(args)
+
+
+def _sweep_one(argv: list[str]) -> int:
+    return main(argv)
+
+
+def _sweep(args, name: str) -> int:
+    """Independent runs over the values of one key, validated first, then mapped."""
+    from pathlib import Path
+
+    from dem_core.executor import default_executor
+    from dem_core.scenario import ScenarioError, check_file
+
+    if "=" not in args.sweep:
+        print("demrun: --sweep takes KEY=V1,V2,... e.g. contacts.0.params.friction_coefficient=0.3,0.5",
+              file=sys.stderr)
+        return 2
+    key, values = args.sweep.split("=", 1)
+    values = [v for v in values.split(",") if v]
+    base = Path(args.out) if args.out else Path("runs") / name
+    jobs = []
+    for v in values:
+        overrides = args.overrides + [f"{key}={v}"]
+        try:  # every variant is checked before any runs
+            check_file(args.scenario, overrides)
+        except ScenarioError as exc:
+            print(f"demrun: sweep value {key}={v}:\n{exc}", file=sys.stderr)
+            return 2
+        argv = [args.scenario, "--no-progress", "--out", str(base / f"{key}={v}")]
+        for o in overrides:
+            argv += ["--set", o]
+        if args.overwrite:
+            argv.append("--overwrite")
+        jobs.append(argv)
+    ex = default_executor(args.workers)
+    try:
+        codes = ex.map(_sweep_one, jobs)
+    finally:
+        ex.close()
+    for v, c in zip(values, codes):
+        print(f"  {key}={v}: {'ok' if c == 0 else f'failed (exit {c})'} -> {base / f'{key}={v}'}")
+    return 0 if all(c == 0 for c in codes) else 1
 
 
 class _Terminated(Exception):

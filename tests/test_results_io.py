@@ -87,3 +87,22 @@ def test_sigterm_stops_cleanly_and_says_so(tmp_path):
         assert f.attrs["status"] == "interrupted"
         assert "SIGTERM" in f.attrs["message"]
     assert list((out / "snapshots").glob("*.h5"))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sweep_runs_independent_scenes_through_the_executor(tmp_path, workers, capsys):
+    out = tmp_path / "sweep"
+    assert main([str(DEPOSITION), "--out", str(out), "--workers", str(workers),
+                 "--set", "stages.0.steps=300",
+                 "--sweep", "contacts.0.params.friction_coefficient=0.2,0.6"]) == 0
+    for mu in ("0.2", "0.6"):
+        with h5py.File(out / f"contacts.0.params.friction_coefficient={mu}" / "results.h5") as f:
+            assert f.attrs["status"] == "completed"
+            assert f"friction_coefficient: {mu}" in f.attrs["scenario"]
+
+
+def test_sweep_checks_every_value_first(tmp_path, capsys):
+    assert main([str(DEPOSITION), "--out", str(tmp_path / "s"),
+                 "--sweep", "contacts.0.params.friction_coefficient=0.2,-1"]) == 2
+    assert "=-1" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
