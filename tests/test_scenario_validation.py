@@ -4,6 +4,7 @@ key (issue 3, items 1-2; in progress)."""
 from __future__ import annotations
 
 import copy
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -190,3 +191,44 @@ def test_time_step_above_critical_is_refused_before_running(tmp_path, capsys):
     assert main([str(f), "--no-progress", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "time_step" in err and "above the critical time step" in err
+
+
+REFERENCE = ROOT / "tests" / "reference" / "scenarios.yaml"
+REGENERATE = os.environ.get("DEM_REGENERATE_REFERENCES") == "1"
+SHORT_STEPS = 3000
+
+
+def _headline(path, tmp_path):
+    import h5py
+
+    out = tmp_path / path.stem
+    assert main([str(path), "--no-progress", "--out", str(out), "--set",
+                 f"stages.0.steps={SHORT_STEPS}", "--set", "threads=1"]) == 0
+    with h5py.File(out / "results.h5") as f:
+        ts = f["time_series"]
+        return {"time": float(ts["time"][-1]), "kinetic_energy": float(ts["kinetic_energy"][-1]),
+                "contacts": int(ts["contacts"][-1]),
+                "wall_force_z": float(ts["wall_force"][-1, :, 2].sum()) if ts["wall_force"].shape[1] else 0.0}
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
+def test_shipped_scenarios_match_reference_values(path, tmp_path):
+    """Headline numbers of a short run (3000 steps, 1 thread) against tests/reference/
+    scenarios.yaml.  Regenerate after an intended change of physics with
+    ``DEM_REGENERATE_REFERENCES=1 python -m pytest tests/test_scenario_validation.py -k reference``
+    and review the diff.  Tolerances (stated in the file): the run is deterministic on one
+    machine; across CPUs and compilers the last bits differ and 3000 steps of a packing
+    amplify them, so energies and forces compare to 1e-6 relative and contacts to +-2."""
+    got = _headline(path, tmp_path)
+    ref_all = yaml.safe_load(REFERENCE.read_text()) if REFERENCE.exists() else {}
+    if REGENERATE:
+        ref_all.setdefault("tolerance", {"relative": 1e-6, "contacts": 2})
+        ref_all.setdefault("values", {})[path.name] = got
+        REFERENCE.write_text(yaml.safe_dump(ref_all, sort_keys=True))
+        pytest.skip("reference regenerated")
+    ref = ref_all["values"][path.name]
+    tol = ref_all["tolerance"]
+    assert got["time"] == pytest.approx(ref["time"], rel=1e-12)
+    assert got["kinetic_energy"] == pytest.approx(ref["kinetic_energy"], rel=tol["relative"])
+    assert got["wall_force_z"] == pytest.approx(ref["wall_force_z"], rel=tol["relative"], abs=1e-12)
+    assert abs(got["contacts"] - ref["contacts"]) <= tol["contacts"]

@@ -1,0 +1,19 @@
+tolerance:
+  contacts: 2
+  relative: 1.0e-06
+values:
+  gravity_deposition.yaml:
+    contacts: 277
+    kinetic_energy: 0.029482935131810117
+    time: 0.05836481472408645
+    wall_force_z: -8.483365206889394
+  servo_compression.yaml:
+    contacts: 26
+    kinetic_energy: 0.003101314420831264
+    time: 0.029452466304685967
+    wall_force_z: 24.620927918088935
+  two_sphere_impact.yaml:
+    contacts: 0
+    kinetic_energy: 0.002617978776546332
+    time: 0.015855555553256406
+    wall_force_z: 0.0
