@@ -232,3 +232,50 @@ def test_shipped_scenarios_match_reference_values(path, tmp_path):
     assert got["kinetic_energy"] == pytest.approx(ref["kinetic_energy"], rel=tol["relative"])
     assert got["wall_force_z"] == pytest.approx(ref["wall_force_z"], rel=tol["relative"], abs=1e-12)
     assert abs(got["contacts"] - ref["contacts"]) <= tol["contacts"]
+
+
+def _deposition_with_stages(stages):
+    d = yaml.safe_load((ROOT / "scenarios" / "gravity_deposition.yaml").read_text())
+    d["stages"] = stages
+    return d
+
+
+def test_stages_change_friction_and_remove_and_add_walls(tmp_path):
+    from dem_core.scenario.run import build, run_stages
+
+    d = _deposition_with_stages([
+        {"name": "settle", "steps": 6000},
+        {"name": "open_side", "steps": 4000, "remove_boundaries": [1],
+         "contact_params": {0: {"friction_coefficient": 0.05}}},
+        {"name": "lid", "steps": 10, "add_boundaries": [
+            {"type": "rigid_wall", "params": {"shape": "plane", "point": [0, 0, 0.2],
+                                              "normal": [0, 0, -1], "group": "walls"}}]},
+    ])
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d, sort_keys=False))
+    sc, params = check_file(f)
+    run = build(sc, params, str(f))
+    sim = run.sim
+    run_stages(run, progress=False)
+    assert sim.wall_kind[1] == -1  # the x = 0 wall is gone ...
+    assert (sim.state.position[:, 0] < 0).sum() > 10  # ... and spheres left through it
+    assert sim._bindings[0].table[0, 0, 3] == 0.05  # friction lowered (column C_MU)
+    assert sim.n_walls == 6 and sim.wall_point[5, 2] == 0.2
+
+
+@pytest.mark.parametrize("stage, words", [
+    ({"name": "x", "steps": 1, "contact_params": {3: {"friction_coefficient": 0.1}}},
+     ["stages.0.contact_params", "no contacts.3"]),
+    ({"name": "x", "steps": 1, "remove_boundaries": [9]}, ["remove_boundaries", "boundary 9"]),
+    ({"name": "x", "steps": 1, "contact_params": {0: {"friction_coefficient": -2}}},
+     ["stages.0.contact_params.0.friction_coefficient", "greater than or equal to 0"]),
+    ({"name": "x", "steps": 1, "add_boundaries": [{"type": "rigid_wall", "params": {"shape": "cone"}}]},
+     ["stages.0.add_boundaries.0.params.shape"]),
+])
+def test_stage_changes_are_validated(stage, words, tmp_path, capsys):
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(_deposition_with_stages([stage]), sort_keys=False))
+    assert main([str(f), "--check"]) == 2
+    err = capsys.readouterr().err
+    for w in words:
+        assert w in err, (w, err)

@@ -28,8 +28,9 @@ def _construct(node, path, lines, loader):
         out = {}
         for knode, vnode in node.value:
             key = loader.construct_object(knode, deep=True)
-            if not isinstance(key, str):
-                raise ScenarioError(f"line {knode.start_mark.line + 1}: keys must be text, got {key!r}")
+            if not isinstance(key, str | int) or isinstance(key, bool):
+                raise ScenarioError(f"line {knode.start_mark.line + 1}: keys must be text (or an "
+                                    f"index, as in contact_params), got {key!r}")
             if key in out:
                 raise ScenarioError(f"line {knode.start_mark.line + 1}: key {'.'.join(map(str, path + (key,)))!r} "
                                     "appears twice")

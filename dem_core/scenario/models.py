@@ -121,7 +121,17 @@ class StageSpec(_Strict):
     time: float | None = Field(None, gt=0, description="stop after this simulated time [s]")
     unbalanced_force_ratio: float | None = Field(
         None, gt=0, description="stop once the unbalanced-force ratio is below this [-]")
-    gravity: Vector | None = Field(None, description="gravity during this stage [m/s^2]")
+    gravity: Vector | None = Field(None, description="gravity from this stage on [m/s^2]")
+    contact_params: dict[int, dict] = Field(
+        default_factory=dict,
+        description="from this stage on, contacts.N gets these parameters (merged into its "
+                    "params, checked by the plugin), e.g. {0: {friction_coefficient: 0.1}}")
+    add_boundaries: list[PluginSpec] = Field(default_factory=list,
+                                             description="boundaries added at the stage start")
+    remove_boundaries: list[int] = Field(
+        default_factory=list,
+        description="indices of boundaries removed at the stage start (the scenario's "
+                    "'boundaries' first, then those added by stages, in order)")
 
     @model_validator(mode="after")
     def _check(self):
@@ -174,6 +184,20 @@ class Scenario(_Strict):
             if p.group not in known:
                 raise ValueError(f"particles.{k}.group {p.group!r} is not declared; "
                                  f"groups: {', '.join(self.groups)}")
+        n_boundaries = len(self.boundaries)
+        removed: set[int] = set()
+        for k, st in enumerate(self.stages):
+            for n in st.contact_params:
+                if not 0 <= n < len(self.contacts):
+                    raise ValueError(f"stages.{k}.contact_params: there is no contacts.{n} "
+                                     f"(the scenario has {len(self.contacts)} contact entries)")
+            for n in st.remove_boundaries:
+                if not 0 <= n < n_boundaries or n in removed:
+                    raise ValueError(f"stages.{k}.remove_boundaries: boundary {n} does not exist "
+                                     f"at that stage (0..{n_boundaries - 1}, removed: "
+                                     f"{sorted(removed) or 'none'})")
+                removed.add(n)
+            n_boundaries += len(st.add_boundaries)
         for k, c in enumerate(self.contacts):
             if c.between != "all":
                 for pair in c.between:
@@ -272,12 +296,17 @@ def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scena
     except ValidationError as err:
         raise ScenarioError(format_errors(err, data, lines, source, Scenario)) from None
     problems, plugin_params = [], {}
-    specs = [("boundaries", k, "boundary", s) for k, s in enumerate(sc.boundaries)]
-    specs += [("contacts", k, "contact_model", s) for k, s in enumerate(sc.contacts)]
+    specs = [(("boundaries", k), "boundary", s) for k, s in enumerate(sc.boundaries)]
+    specs += [(("contacts", k), "contact_model", s) for k, s in enumerate(sc.contacts)]
+    for k, st in enumerate(sc.stages):
+        specs += [(("stages", k, "add_boundaries", m), "boundary", s)
+                  for m, s in enumerate(st.add_boundaries)]
+        for n, extra in st.contact_params.items():
+            merged = PluginSpec(type=sc.contacts[n].type, params={**sc.contacts[n].params, **extra})
+            specs.append((("stages", k, "contact_params", n), "contact_model", merged))
     if sc.protocol is not None:
-        specs.append(("protocol", None, "protocol", sc.protocol))
-    for section, k, category, spec in specs:
-        base = (section,) if k is None else (section, k)
+        specs.append((("protocol",), "protocol", sc.protocol))
+    for base, category, spec in specs:
         try:
             plugin = registry.load(category, spec.type)
         except registry.PluginError as exc:
@@ -295,8 +324,9 @@ def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scena
         try:
             plugin_params[base] = plugin.Params.model_validate(params)
         except ValidationError as err:
-            problems.append(format_errors(err, data, lines, source, plugin.Params,
-                                          prefix=base + ("params",)))
+            # stage contact_params are merged into contacts.N: report them where they stand
+            prefix = base if base[0] == "stages" and base[2] == "contact_params" else base + ("params",)
+            problems.append(format_errors(err, data, lines, source, plugin.Params, prefix=prefix))
     if problems:
         raise ScenarioError("\n".join(problems))
     return sc, plugin_params

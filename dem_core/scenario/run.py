@@ -21,6 +21,7 @@ class Run:
 
     scenario: Scenario
     sim: object
+    plugin_params: dict = field(default_factory=dict)
     boundaries: list = field(default_factory=list)
     stages: list = field(default_factory=list)
 
@@ -76,7 +77,7 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
                      gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
                      skin=sc.skin, safety_factor=sc.safety_factor,
                      force_time_step=sc.force_time_step)
-    run = Run(sc, sim)
+    run = Run(sc, sim, plugin_params)
     for k, spec in enumerate(sc.boundaries):
         plugin = registry.load("boundary", spec.type)
         run.boundaries.append(plugin.setup(sim, plugin_params[("boundaries", k)]))
@@ -106,6 +107,30 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     return run
 
 
+def _apply_stage_changes(run: Run, k: int, stage) -> None:
+    """What a stage changes at its start: gravity, contact parameters (contacts and their
+    history are kept), boundaries removed and added."""
+    sim, sc = run.sim, run.scenario
+    if stage.gravity is not None:
+        sim.gravity[:] = stage.gravity
+    for n in stage.contact_params:
+        c = sc.contacts[n]
+        between = None if c.between == "all" else [
+            (sc.groups.index(a), sc.groups.index(b)) for a, b in c.between]
+        sim.add_contact_model(c.type, run.plugin_params[("stages", k, "contact_params", n)],
+                              between=between)
+    for n in stage.remove_boundaries:
+        handle = run.boundaries[n]
+        for hooks in sim.hooks.values():
+            for h in list(hooks):
+                if getattr(h, "__self__", None) is handle:
+                    hooks.remove(h)
+        sim.remove_wall(handle.index)
+    for m, spec in enumerate(stage.add_boundaries):
+        plugin = registry.load("boundary", spec.type)
+        run.boundaries.append(plugin.setup(sim, run.plugin_params[("stages", k, "add_boundaries", m)]))
+
+
 def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None) -> list[dict]:
     """Run every stage to its limit; returns one summary dict per stage.  With a
     :class:`~dem_core.io.results.ResultsWriter`, the time series is recorded every
@@ -116,9 +141,9 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None) -> 
     sim = run.sim
     o = run.scenario.outputs
     results = []
-    for stage in run.scenario.stages:
-        if stage.gravity is not None:
-            sim.gravity[:] = stage.gravity
+    sc = run.scenario
+    for k_stage, stage in enumerate(sc.stages):
+        _apply_stage_changes(run, k_stage, stage)
         if stage.steps is not None:
             total = stage.steps
         else:
