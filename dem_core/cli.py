@@ -101,10 +101,6 @@ def _sweep(args, name: str) -> int:
     return 0 if all(c == 0 for c in codes) else 1
 
 
-class _Terminated(Exception):
-    """SIGTERM, turned into an exception so that the run stops cleanly."""
-
-
 def _run(args) -> int:
     import signal
     from pathlib import Path
@@ -114,7 +110,7 @@ def _run(args) -> int:
     from dem_core import NumericalBlowUp
     from dem_core.io.results import OutputExists, ResultsWriter
     from dem_core.scenario import ScenarioError, check_file
-    from dem_core.scenario.run import build, run_stages
+    from dem_core.scenario.run import STOP, StopRequested, build, run_stages
 
     try:
         sc, params = check_file(args.scenario, args.overrides)
@@ -135,10 +131,13 @@ def _run(args) -> int:
     print(f"{sc.name}: {sim.state.n_particles} particles, {sim.n_walls} walls, dt = {sim.dt:.4g} s "
           f"(critical {sim.dt_critical:.4g} s), {sim.threads} thread(s); results in {writer.path}")
 
-    def on_term(signum, frame):
-        raise _Terminated()
+    def on_signal(signum, frame):
+        if signum == signal.SIGINT and STOP["requested"]:
+            raise KeyboardInterrupt  # a second Ctrl-C: stop now
+        STOP["requested"] = "terminated (SIGTERM)" if signum == signal.SIGTERM else "interrupted (Ctrl-C)"
 
-    previous = signal.signal(signal.SIGTERM, on_term)
+    STOP["requested"] = None
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         results = run_stages(run, progress=not args.no_progress, writer=writer)
     except NumericalBlowUp as exc:
@@ -147,8 +146,8 @@ def _run(args) -> int:
         print(f"demrun: stopped: {exc}\nThe state at detection and the time series so far are "
               f"in {writer.dir}.", file=sys.stderr)
         return 3
-    except (KeyboardInterrupt, _Terminated) as exc:
-        what = "terminated (SIGTERM)" if isinstance(exc, _Terminated) else "interrupted (Ctrl-C)"
+    except (KeyboardInterrupt, StopRequested) as exc:
+        what = exc.what if isinstance(exc, StopRequested) else "interrupted (second Ctrl-C, mid-step)"
         writer.record(sim)
         writer.snapshot(sim)
         writer.close("interrupted", f"{what} at step {sim.step_count}, t = {sim.time:.6g} s")
@@ -156,7 +155,8 @@ def _run(args) -> int:
               f"is in {writer.dir}", file=sys.stderr)
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, h in previous.items():
+            signal.signal(sig, h)
     last = results[-1]
     writer.set_result("final_time", last["time"], "s")
     writer.set_result("final_unbalanced_force_ratio", last["unbalanced_force_ratio"], "1")

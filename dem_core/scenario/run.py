@@ -131,6 +131,19 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
         run.boundaries.append(plugin.setup(sim, run.plugin_params[("stages", k, "add_boundaries", m)]))
 
 
+class StopRequested(Exception):
+    """A stop (Ctrl-C, SIGTERM) was requested and honoured between steps."""
+
+    def __init__(self, what: str):
+        super().__init__(what)
+        self.what = what
+
+
+#: set by signal handlers; the stage loop checks it between chunks of steps, so a run always
+#: stops on a step boundary (never between the force and integration kernels of a step)
+STOP: dict = {"requested": None}
+
+
 def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None) -> list[dict]:
     """Run every stage to its limit; returns one summary dict per stage.  With a
     :class:`~dem_core.io.results.ResultsWriter`, the time series is recorded every
@@ -159,6 +172,9 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None) -> 
             sim.step(k)
             done += k
             bar.update(k)
+            if STOP["requested"]:
+                bar.close()
+                raise StopRequested(STOP["requested"])
             if writer is not None:
                 if sim.step_count % o.record_every < k:
                     writer.record(sim)
