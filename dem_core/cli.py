@@ -28,6 +28,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="run one independent scene per value (each in OUT/KEY=V), through "
                              "the executor (a local process pool)")
     parser.add_argument("--workers", type=int, default=None, help="processes for --sweep")
+    parser.add_argument("--restart", metavar="CHECKPOINT",
+                        help="continue a stopped run from its checkpoint (same numbers as an "
+                             "uninterrupted run)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
     parser.add_argument("--overwrite", action="store_true",
@@ -41,6 +44,12 @@ def main(argv: list[str] | None = None) -> int:
         for p in list_plugins():
             print(f"{p.category:14s} {p.name:20s} {p.distribution} {p.version}  ({p.target})")
         return 0
+    if args.restart:
+        if args.scenario or args.overrides or args.sweep:
+            print("demrun: --restart continues the stored scenario; give no scenario, --set "
+                  "or --sweep with it", file=sys.stderr)
+            return 2
+        return _run(args)
     if not args.scenario:
         parser.print_help()
         return 0
@@ -112,21 +121,46 @@ def _run(args) -> int:
     from dem_core.scenario import ScenarioError, check_file
     from dem_core.scenario.run import STOP, StopRequested, build, run_stages
 
+    from dem_core.io import checkpoint as ckpt
+
+    resume = None
     try:
-        sc, params = check_file(args.scenario, args.overrides)
-        out_dir = Path(args.out) if args.out else Path("runs") / sc.name
-        if (out_dir / "results.h5").exists() and not args.overwrite:
-            raise OutputExists(f"{out_dir / 'results.h5'} exists: choose another --out "
-                               "directory, or pass --overwrite to replace it")
-        run = build(sc, params, args.scenario)  # every check before any file is written
-        writer = ResultsWriter(out_dir, yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False),
-                               overwrite=args.overwrite, flush_seconds=sc.outputs.flush_seconds)
+        if args.restart:
+            from dem_core.scenario import load_text, validate
+            from dem_core.scenario.run import apply_changes_until
+
+            text, k_stage, done, _ = ckpt.read_scenario(args.restart)
+            data, lines = load_text(text, args.restart)
+            sc, params = validate(data, lines, args.restart)
+            out_dir = Path(args.out) if args.out else Path(args.restart).parent
+            run = build(sc, params, ckpt.read_source(args.restart))
+            apply_changes_until(run, k_stage)
+            ckpt.restore(args.restart, run)
+            writer = ResultsWriter.resume(out_dir, flush_seconds=sc.outputs.flush_seconds)
+            resume = (k_stage, done)
+            source = ckpt.read_source(args.restart)
+        else:
+            sc, params = check_file(args.scenario, args.overrides)
+            out_dir = Path(args.out) if args.out else Path("runs") / sc.name
+            if (out_dir / "results.h5").exists() and not args.overwrite:
+                raise OutputExists(f"{out_dir / 'results.h5'} exists: choose another --out "
+                                   "directory, or pass --overwrite to replace it")
+            run = build(sc, params, args.scenario)  # every check before any file is written
+            text = yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False)
+            writer = ResultsWriter(out_dir, text, overwrite=args.overwrite,
+                                   flush_seconds=sc.outputs.flush_seconds)
+            source = str(Path(args.scenario).resolve())
     except ScenarioError as exc:
         print(f"demrun: the scenario cannot be used:\n{exc}", file=sys.stderr)
         return 2
-    except OutputExists as exc:
+    except (OutputExists, OSError, ValueError) as exc:
         print(f"demrun: {exc}", file=sys.stderr)
         return 2
+    ckpt_path = out_dir / "checkpoint.h5"
+
+    def save_checkpoint(stage_index, stage_done):
+        ckpt.save(ckpt_path, run, stage_index, stage_done, text, source)
+
     sim = run.sim
     print(f"{sc.name}: {sim.state.n_particles} particles, {sim.n_walls} walls, dt = {sim.dt:.4g} s "
           f"(critical {sim.dt_critical:.4g} s), {sim.threads} thread(s); results in {writer.path}")
@@ -139,20 +173,27 @@ def _run(args) -> int:
     STOP["requested"] = None
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
-        results = run_stages(run, progress=not args.no_progress, writer=writer)
+        results = run_stages(run, progress=not args.no_progress, writer=writer, resume=resume,
+                             checkpoint=save_checkpoint)
     except NumericalBlowUp as exc:
         writer.snapshot(sim)
         writer.close("blew_up", str(exc))
+        hint = (f" The last good checkpoint is {ckpt_path} (continue from it with a smaller "
+                f"time step by editing the scenario)." if ckpt_path.exists() else "")
         print(f"demrun: stopped: {exc}\nThe state at detection and the time series so far are "
-              f"in {writer.dir}.", file=sys.stderr)
+              f"in {writer.dir}.{hint}", file=sys.stderr)
         return 3
     except (KeyboardInterrupt, StopRequested) as exc:
         what = exc.what if isinstance(exc, StopRequested) else "interrupted (second Ctrl-C, mid-step)"
         writer.record(sim)
         writer.snapshot(sim)
+        cont = ""
+        if isinstance(exc, StopRequested):  # on a step boundary: safe to continue from
+            save_checkpoint(exc.stage_index, exc.stage_done)
+            cont = f"; continue with: demrun --restart {ckpt_path}"
         writer.close("interrupted", f"{what} at step {sim.step_count}, t = {sim.time:.6g} s")
         print(f"demrun: {what} at step {sim.step_count} (t = {sim.time:.6g} s); what was computed "
-              f"is in {writer.dir}", file=sys.stderr)
+              f"is in {writer.dir}{cont}", file=sys.stderr)
         return 130
     finally:
         for sig, h in previous.items():

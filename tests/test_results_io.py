@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from dem_core.cli import main
@@ -46,10 +47,13 @@ def test_completed_run_writes_results_with_units(tmp_path, capsys):
     assert (out / "results.h5").stat().st_mtime_ns == before
 
 
-def _start(out: Path):
+LONG = ["--set", "stages.0.unbalanced_force_ratio=1e-30", "--set", "outputs.record_every=20",
+        "--set", "outputs.flush_seconds=0.05"]
+
+
+def _start(out: Path, steps: int = 100_000_000):
     cmd = [sys.executable, "-m", "dem_core.cli", str(DEPOSITION), "--no-progress", "--out", str(out),
-           "--set", "stages.0.steps=100000000", "--set", "stages.0.unbalanced_force_ratio=1e-30",
-           "--set", "outputs.record_every=20", "--set", "outputs.flush_seconds=0.05"]
+           "--set", f"stages.0.steps={steps}"] + LONG
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -106,3 +110,30 @@ def test_sweep_checks_every_value_first(tmp_path, capsys):
                  "--sweep", "contacts.0.params.friction_coefficient=0.2,-1"]) == 2
     assert "=-1" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+def test_restart_gives_the_uninterrupted_numbers_bit_for_bit(tmp_path, capsys):
+    """Stopped by SIGTERM mid-run and continued with --restart, the run ends in exactly the
+    state of an uninterrupted one (contact history and order, neighbour-list references,
+    walls and statistics are all in the checkpoint)."""
+    steps = 20000
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main([str(DEPOSITION), "--no-progress", "--out", str(a),
+                 "--set", f"stages.0.steps={steps}"] + LONG) == 0
+    proc = _start(b, steps)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "demrun --restart" in err
+    with h5py.File(b / "checkpoint.h5") as f:
+        stopped_at = int(f.attrs["step_count"])
+    assert 0 < stopped_at < steps
+    assert main(["--restart", str(b / "checkpoint.h5"), "--no-progress"]) == 0
+    last = f"snapshot_{steps:010d}.h5"
+    with h5py.File(a / "snapshots" / last) as fa, h5py.File(b / "snapshots" / last) as fb:
+        for name in ("position", "velocity", "orientation"):
+            assert np.array_equal(fa[name][()], fb[name][()]), name
+    with h5py.File(a / "results.h5") as fa, h5py.File(b / "results.h5") as fb:
+        assert fb.attrs["status"] == "completed"
+        for name in ("final_time", "final_unbalanced_force_ratio", "final_contacts"):
+            assert fa["results"][name][()] == fb["results"][name][()]

@@ -64,7 +64,7 @@ class ResultsWriter:
     """Collects a run's records in memory and writes them atomically (see module doc)."""
 
     def __init__(self, out_dir: str | Path, scenario_text: str, overwrite: bool = False,
-                 flush_seconds: float = 10.0):
+                 flush_seconds: float = 10.0, _initial=None):
         self.dir = Path(out_dir)
         self.path = self.dir / "results.h5"
         if self.path.exists() and not overwrite:
@@ -76,11 +76,29 @@ class ResultsWriter:
         self.flush_seconds = float(flush_seconds)
         self.series: dict[str, list] = {k: [] for k in SERIES_UNITS}
         self.stages: list[dict] = []
+        if _initial is not None:
+            self.series, self.stages = _initial
         self.results: dict[str, tuple[object, str]] = {}
         self.status = "running"
         self.message = ""
         self._last_flush = 0.0
         self.flush()
+
+    @classmethod
+    def resume(cls, out_dir: str | Path, flush_seconds: float = 10.0) -> ResultsWriter:
+        """Continue the results of an interrupted run (its records are read back)."""
+        path = Path(out_dir) / "results.h5"
+        with h5py.File(path, "r") as f:
+            text = str(f.attrs["scenario"])
+            series = {k: list(f["time_series"][k][()]) for k in SERIES_UNITS}
+            stages = []
+            sg = f["stages"]
+            keys = list(sg)
+            for r in range(len(sg[keys[0]]) if keys else 0):
+                stages.append({k: (sg[k][r].decode() if isinstance(sg[k][r], bytes) else sg[k][r])
+                               for k in keys})
+        w = cls(out_dir, text, overwrite=True, flush_seconds=flush_seconds, _initial=(series, stages))
+        return w
 
     def record(self, sim) -> None:
         s = self.series

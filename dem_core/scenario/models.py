@@ -146,6 +146,8 @@ class OutputSpec(_Strict):
     snapshot_every: int = Field(0, ge=0, description="steps between snapshots (0: stage ends only)")
     contact_forces: bool = Field(False, description="store contact pairs and history in snapshots")
     flush_seconds: float = Field(10.0, gt=0, description="longest wall time between file writes [s]")
+    checkpoint_every: int = Field(0, ge=0, description="steps between checkpoints (0: only when "
+                                                      "a run is stopped)")
 
 
 class Scenario(_Strict):

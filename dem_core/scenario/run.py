@@ -132,11 +132,12 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
 
 
 class StopRequested(Exception):
-    """A stop (Ctrl-C, SIGTERM) was requested and honoured between steps."""
+    """A stop (Ctrl-C, SIGTERM) was requested and honoured between steps; ``stage_index``
+    and ``stage_done`` say where the run stands (for the checkpoint)."""
 
-    def __init__(self, what: str):
+    def __init__(self, what: str, stage_index: int = 0, stage_done: int = 0):
         super().__init__(what)
-        self.what = what
+        self.what, self.stage_index, self.stage_done = what, stage_index, stage_done
 
 
 #: set by signal handlers; the stage loop checks it between chunks of steps, so a run always
@@ -144,7 +145,14 @@ class StopRequested(Exception):
 STOP: dict = {"requested": None}
 
 
-def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None) -> list[dict]:
+def apply_changes_until(run: Run, stage_index: int) -> None:
+    """Re-apply what stages 0..stage_index changed (for a restart, before restoring)."""
+    for k in range(stage_index + 1):
+        _apply_stage_changes(run, k, run.scenario.stages[k])
+
+
+def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
+               resume: tuple[int, int] | None = None, checkpoint=None) -> list[dict]:
     """Run every stage to its limit; returns one summary dict per stage.  With a
     :class:`~dem_core.io.results.ResultsWriter`, the time series is recorded every
     ``outputs.record_every`` steps and a snapshot written every ``outputs.snapshot_every``
@@ -155,18 +163,22 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None) -> 
     o = run.scenario.outputs
     results = []
     sc = run.scenario
+    first, first_done = resume if resume else (0, 0)
     for k_stage, stage in enumerate(sc.stages):
-        _apply_stage_changes(run, k_stage, stage)
+        if k_stage < first:
+            continue
+        if not (resume and k_stage == first):
+            _apply_stage_changes(run, k_stage, stage)
         if stage.steps is not None:
             total = stage.steps
         else:
             total = max(1, int(math.ceil(stage.time / sim.dt)))
         chunk = max(1, min(o.record_every, total // 200 or 1))
-        done = 0
+        done = first_done if (resume and k_stage == first) else 0
         reason = "steps" if stage.steps is not None else "time"
         t0 = time.perf_counter()
-        bar = tqdm(total=total, desc=stage.name, unit="step", disable=not progress, file=out,
-                   dynamic_ncols=True)
+        bar = tqdm(total=total, initial=done, desc=stage.name, unit="step", disable=not progress,
+                   file=out, dynamic_ncols=True)
         while done < total:
             k = min(chunk, total - done)
             sim.step(k)
@@ -174,12 +186,14 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None) -> 
             bar.update(k)
             if STOP["requested"]:
                 bar.close()
-                raise StopRequested(STOP["requested"])
+                raise StopRequested(STOP["requested"], k_stage, done)
             if writer is not None:
                 if sim.step_count % o.record_every < k:
                     writer.record(sim)
                 if o.snapshot_every and sim.step_count % o.snapshot_every < k:
                     writer.snapshot(sim, o.contact_forces)
+            if checkpoint is not None and o.checkpoint_every and sim.step_count % o.checkpoint_every < k:
+                checkpoint(k_stage, done)
             if (stage.unbalanced_force_ratio is not None
                     and sim.unbalanced_force_ratio < stage.unbalanced_force_ratio):
                 reason = "unbalanced_force_ratio"

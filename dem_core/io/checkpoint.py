@@ -1,0 +1,130 @@
+"""Checkpoints: everything a run needs to continue exactly where it stopped.
+
+A checkpoint (HDF5, written whole and moved into place atomically) holds the resolved
+scenario, the position in the stage list, and every array the next step reads: the
+particle and body state (with the neighbour-list reference positions), the walls, the
+contact tables with their history and order, the thread splits and buffer ranges, the
+step statistics, bond histories and gravity.  Restoring it into a freshly built scene of
+the same scenario gives the same numbers, bit for bit, as the uninterrupted run (for the
+same number of threads).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from dem_core.io.results import _atomic_h5
+
+FORMAT = 1
+SIM_ARRAYS = ("wall_kind", "wall_point", "wall_axis", "wall_radius", "wall_extent",
+              "wall_velocity", "wall_radius_rate", "wall_group", "wall_displacement",
+              "wall_force", "wall_stiffness", "wall_normal_force", "gravity", "summary",
+              "pair_chunks", "wall_pair_chunks", "buf_lo", "buf_hi", "row_chunks",
+              "_row_count", "_row_touch")
+SIM_SCALARS = ("time", "step_count", "dt", "dt_critical", "n_rebuilds", "n_pairs",
+               "n_wall_pairs", "_needs_rebuild")
+
+
+def save(path: str | Path, run, stage_index: int, stage_done: int, scenario_text: str,
+         source: str = "") -> Path:
+    sim = run.sim
+    st = sim.state
+    path = Path(path)
+
+    def fill(f):
+        f.attrs["format"] = FORMAT
+        f.attrs["scenario"] = scenario_text
+        f.attrs["source"] = source  # the scenario file (particle files are relative to it)
+        f.attrs["stage_index"] = stage_index
+        f.attrs["stage_done"] = stage_done
+        f.attrs["threads"] = sim.threads
+        for name in SIM_SCALARS:
+            f.attrs[name] = getattr(sim, name)
+        g = f.create_group("state")
+        for name, arr in vars(st).items():
+            if isinstance(arr, np.ndarray):
+                g.create_dataset(name, data=arr)
+        g = f.create_group("simulation")
+        for name in SIM_ARRAYS:
+            g.create_dataset(name, data=getattr(sim, name))
+        if hasattr(sim, "_cut_rows"):
+            g.create_dataset("_cut_rows", data=sim._cut_rows)
+        tab = sim._tab[sim._cur]
+        n = sim.n_pairs
+        g = f.create_group("pairs")
+        g.create_dataset("row_start", data=tab["row_start"])
+        for k in ("pair_i", "pair_j", "hist"):
+            g.create_dataset(k, data=tab[k][:n])
+        wt = sim._wtab[sim._wcur]
+        c = wt["count"]
+        g = f.create_group("wall_pairs")
+        for k in ("wall", "particle", "hist"):
+            g.create_dataset(k, data=wt[k][:c])
+        g = f.create_group("bonds")
+        for k, b in enumerate(sim._bonds):
+            g.create_dataset(str(k), data=b.hist)
+
+    _atomic_h5(path, fill)
+    return path
+
+
+def read_scenario(path: str | Path) -> tuple[str, int, int, int]:
+    """(scenario YAML, stage index, steps done in that stage, threads) of a checkpoint."""
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != FORMAT:
+            raise ValueError(f"{path}: not a dem-geomech checkpoint (format {FORMAT})")
+        return (str(f.attrs["scenario"]), int(f.attrs["stage_index"]),
+                int(f.attrs["stage_done"]), int(f.attrs["threads"]))
+
+
+def read_source(path: str | Path) -> str:
+    with h5py.File(path, "r") as f:
+        return str(f.attrs.get("source", ""))
+
+
+def restore(path: str | Path, run) -> None:
+    """Copy a checkpoint into a freshly built scene of the same scenario (in place, so
+    arrays that share memory keep sharing it)."""
+    sim = run.sim
+    st = sim.state
+    with h5py.File(path, "r") as f:
+        for name in SIM_SCALARS:
+            v = f.attrs[name]
+            setattr(sim, name, type(getattr(sim, name))(v))
+        for name, arr in vars(st).items():
+            if isinstance(arr, np.ndarray):
+                data = f["state"][name][()]
+                if data.shape != arr.shape:
+                    raise ValueError(f"{path}: state.{name} has shape {data.shape}, the scene "
+                                     f"{arr.shape}: the checkpoint belongs to another scene")
+                arr[...] = data
+        g = f["simulation"]
+        for name in SIM_ARRAYS:
+            cur = getattr(sim, name)
+            data = g[name][()]
+            if isinstance(cur, np.ndarray) and cur.shape == data.shape:
+                cur[...] = data
+            else:
+                setattr(sim, name, data)
+        if "_cut_rows" in g:
+            sim._cut_rows = g["_cut_rows"][()]
+        n = sim.n_pairs
+        tab = sim._tab[sim._cur]
+        if tab["pair_i"].shape[0] < n:
+            tab = sim._tab[sim._cur] = sim._empty_table(int(n * 1.3) + 16, sim.history_width)
+        tab["row_start"] = f["pairs/row_start"][()]
+        for k in ("pair_i", "pair_j", "hist"):
+            tab[k][:n] = f["pairs"][k][()]
+        c = sim.n_wall_pairs
+        wt = sim._wtab[sim._wcur]
+        if wt["wall"].shape[0] < c:
+            wt = sim._wtab[sim._wcur] = sim._empty_wall_table(int(c * 1.3) + 16, sim.history_width)
+        for k in ("wall", "particle", "hist"):
+            wt[k][:c] = f["wall_pairs"][k][()]
+        wt["count"] = c
+        for k, b in enumerate(sim._bonds):
+            b.hist[...] = f["bonds"][str(k)][()]
+    sim._make_views()
