@@ -136,7 +136,8 @@ def _run(args) -> int:
             run = build(sc, params, ckpt.read_source(args.restart))
             apply_changes_until(run, k_stage)
             ckpt.restore(args.restart, run)
-            writer = ResultsWriter.resume(out_dir, flush_seconds=sc.outputs.flush_seconds)
+            writer = ResultsWriter.resume(out_dir, flush_seconds=sc.outputs.flush_seconds,
+                                          upto_step=run.sim.step_count)
             resume = (k_stage, done)
             source = ckpt.read_source(args.restart)
         else:

@@ -32,8 +32,8 @@ def test_completed_run_writes_results_with_units(tmp_path, capsys):
         assert "numba" in f.attrs["versions"]
         ts = f["time_series"]
         assert ts["time"].attrs["units"] == "s" and ts["wall_force"].attrs["units"] == "N"
-        assert len(ts["step"]) == 11 and ts["step"][-1] == 1000
-        assert ts["wall_force"].shape == (11, 5, 3)
+        assert list(ts["step"][()]) == list(range(100, 1001, 100))  # each step once
+        assert ts["wall_force"].shape == (10, 5, 3)
         assert f["results/final_time"].attrs["units"] == "s"
         assert f["stages/stopped_by"][0].decode() == "steps"
     snaps = sorted((out / "snapshots").glob("*.h5"))
@@ -137,3 +137,34 @@ def test_restart_gives_the_uninterrupted_numbers_bit_for_bit(tmp_path, capsys):
         assert fb.attrs["status"] == "completed"
         for name in ("final_time", "final_unbalanced_force_ratio", "final_contacts"):
             assert fa["results"][name][()] == fb["results"][name][()]
+
+
+def test_killed_run_restarts_from_its_last_checkpoint_bit_for_bit(tmp_path):
+    steps = 20000
+    a, b = tmp_path / "a", tmp_path / "b"
+    every = ["--set", "outputs.checkpoint_every=1000"]
+    assert main([str(DEPOSITION), "--no-progress", "--out", str(a),
+                 "--set", f"stages.0.steps={steps}"] + LONG + every) == 0
+    cmd = [sys.executable, "-m", "dem_core.cli", str(DEPOSITION), "--no-progress", "--out", str(b),
+           "--set", f"stages.0.steps={steps}"] + LONG + every
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (b / "checkpoint.h5").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    with h5py.File(b / "checkpoint.h5") as f:  # the last complete one
+        at = int(f.attrs["step_count"])
+    if at >= steps:
+        pytest.skip("the run finished before it could be killed")
+    assert main(["--restart", str(b / "checkpoint.h5"), "--no-progress"]) == 0
+    last = f"snapshot_{steps:010d}.h5"
+    with h5py.File(a / "snapshots" / last) as fa, h5py.File(b / "snapshots" / last) as fb:
+        for name in ("position", "velocity", "orientation"):
+            assert np.array_equal(fa[name][()], fb[name][()]), name
+    with h5py.File(a / "results.h5") as fa, h5py.File(b / "results.h5") as fb:
+        ta, tb = fa["time_series/step"][()], fb["time_series/step"][()]
+        assert np.all(np.diff(tb) > 0)  # no record twice, none going back
+        assert np.array_equal(fa["time_series/kinetic_energy"][()][-5:],
+                              fb["time_series/kinetic_energy"][()][-5:])
+        assert ta[-1] == tb[-1] == steps

@@ -85,12 +85,17 @@ class ResultsWriter:
         self.flush()
 
     @classmethod
-    def resume(cls, out_dir: str | Path, flush_seconds: float = 10.0) -> ResultsWriter:
-        """Continue the results of an interrupted run (its records are read back)."""
+    def resume(cls, out_dir: str | Path, flush_seconds: float = 10.0,
+               upto_step: int | None = None) -> ResultsWriter:
+        """Continue the results of an interrupted run (its records are read back; those
+        after ``upto_step``, the checkpoint's step, are dropped: a killed run may have
+        recorded past its last checkpoint)."""
         path = Path(out_dir) / "results.h5"
         with h5py.File(path, "r") as f:
             text = str(f.attrs["scenario"])
-            series = {k: list(f["time_series"][k][()]) for k in SERIES_UNITS}
+            steps = f["time_series"]["step"][()]
+            keep = len(steps) if upto_step is None else int(np.searchsorted(steps, upto_step, "right"))
+            series = {k: list(f["time_series"][k][()][:keep]) for k in SERIES_UNITS}
             stages = []
             sg = f["stages"]
             keys = list(sg)
@@ -101,7 +106,10 @@ class ResultsWriter:
         return w
 
     def record(self, sim) -> None:
+        """Append one row (a second record of the same step is ignored)."""
         s = self.series
+        if s["step"] and s["step"][-1] == sim.step_count:
+            return
         s["time"].append(sim.time)
         s["step"].append(sim.step_count)
         s["kinetic_energy"].append(sim.state.kinetic_energy())
