@@ -279,3 +279,44 @@ def test_stage_changes_are_validated(stage, words, tmp_path, capsys):
     err = capsys.readouterr().err
     for w in words:
         assert w in err, (w, err)
+
+
+@pytest.mark.parametrize("kind", ["random_box", "random_cylinder"])
+def test_random_fills_are_non_overlapping_inside_and_seeded(kind):
+    import numpy as np
+
+    from dem_core.scenario.models import Scenario
+    from dem_core.scenario.run import _particle_arrays
+
+    region = ({"box_min": [0, 0, 0], "box_max": [0.1, 0.1, 0.2]} if kind == "random_box" else
+              {"center": [0.05, 0.05], "cylinder_radius": 0.05, "z_min": 0.0, "z_max": 0.2})
+    spec = {"kind": kind, "group": "g", "density": 2700.0, "count": 800, "radius_min": 0.003,
+            "radius_max": 0.006, "seed": 7, **region}
+    d = copy.deepcopy(BASE)
+    d["groups"] = ["g"]
+    d["particles"] = [spec]
+    sc = Scenario.model_validate(d)
+    pos, rad, _ = _particle_arrays(sc.particles[0], ROOT)
+    assert len(pos) == 800
+    gap = np.linalg.norm(pos[:, None] - pos[None], axis=2) - (rad[:, None] + rad[None])
+    np.fill_diagonal(gap, 1.0)
+    assert gap.min() >= 0.0
+    if kind == "random_box":
+        assert np.all(pos - rad[:, None] >= -1e-12) and np.all(pos + rad[:, None] <= [0.1, 0.1, 0.2])
+    else:
+        rr = np.hypot(pos[:, 0] - 0.05, pos[:, 1] - 0.05)
+        assert np.all(rr + rad <= 0.05 + 1e-12)
+    pos2, _, _ = _particle_arrays(sc.particles[0], ROOT)
+    assert np.array_equal(pos, pos2)  # seeded
+
+
+def test_random_fill_that_cannot_fit_says_why(tmp_path, capsys):
+    d = copy.deepcopy(BASE)
+    d["particles"] = [{"kind": "random_box", "group": "spheres", "density": 2700.0, "count": 5000,
+                       "radius_min": 0.01, "radius_max": 0.01, "box_min": [0, 0, 0],
+                       "box_max": [0.1, 0.1, 0.1], "attempts": 200}]
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    assert main([str(f), "--no-progress", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "found room" in err and "count" in err and "Traceback" not in err

@@ -101,8 +101,55 @@ class FileParticles(_ParticleBase):
     radius: float | None = Field(None, description="[m], if the file has no radius column")
 
 
-ParticleSpec = Annotated[ExplicitParticles | LatticeParticles | FileParticles,
-                         Field(discriminator="kind")]
+class _RandomFill(_ParticleBase):
+    count: int = Field(..., gt=0, description="number of spheres")
+    radius_min: float = Field(..., description="[m]")
+    radius_max: float = Field(..., description="[m] (radii uniform in [min, max])")
+    seed: int = 0
+    attempts: int = Field(2000, gt=0, description="tries per sphere before giving up")
+
+    _r1 = field_validator("radius_min")(lambda cls, v: _radius_scale(v, "radius_min"))
+    _r2 = field_validator("radius_max")(lambda cls, v: _radius_scale(v, "radius_max"))
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.radius_max < self.radius_min:
+            raise ValueError("radius_max must be >= radius_min")
+        return self
+
+
+class RandomBoxParticles(_RandomFill):
+    """Non-overlapping spheres at random in a box (random sequential addition, seeded)."""
+
+    kind: Literal["random_box"]
+    box_min: Vector = Field(..., description="[m]")
+    box_max: Vector = Field(..., description="[m]")
+
+    @model_validator(mode="after")
+    def _box(self):
+        if any(b - a < 2 * self.radius_max for a, b in zip(self.box_min, self.box_max)):
+            raise ValueError("the box is thinner than the largest diameter along some axis")
+        return self
+
+
+class RandomCylinderParticles(_RandomFill):
+    """Non-overlapping spheres at random in a vertical cylinder (seeded)."""
+
+    kind: Literal["random_cylinder"]
+    center: tuple[float, float] = Field((0.0, 0.0), description="axis position (x, y) [m]")
+    cylinder_radius: float = Field(..., gt=0, description="[m]")
+    z_min: float = Field(..., description="[m]")
+    z_max: float = Field(..., description="[m]")
+
+    @model_validator(mode="after")
+    def _cyl(self):
+        if self.cylinder_radius < self.radius_max or self.z_max - self.z_min < 2 * self.radius_max:
+            raise ValueError("the cylinder is smaller than the largest sphere")
+        return self
+
+
+ParticleSpec = Annotated[ExplicitParticles | LatticeParticles | FileParticles | RandomBoxParticles
+                         | RandomCylinderParticles, Field(discriminator="kind")]
 
 
 class PluginSpec(_Strict):
@@ -146,8 +193,9 @@ class OutputSpec(_Strict):
     snapshot_every: int = Field(0, ge=0, description="steps between snapshots (0: stage ends only)")
     contact_forces: bool = Field(False, description="store contact pairs and history in snapshots")
     flush_seconds: float = Field(10.0, gt=0, description="longest wall time between file writes [s]")
-    checkpoint_every: int = Field(0, ge=0, description="steps between checkpoints (0: only when "
-                                                      "a run is stopped)")
+    checkpoint_every: int = Field(10000, ge=0, description="steps between checkpoints (0: only "
+                                                          "when a run is stopped); a run that "
+                                                          "blows up keeps the last one")
 
 
 class Scenario(_Strict):

@@ -12,7 +12,14 @@ import numpy as np
 
 from dem_core import registry
 from dem_core.scenario.loader import ScenarioError
-from dem_core.scenario.models import ExplicitParticles, FileParticles, LatticeParticles, Scenario
+from dem_core.scenario.models import (
+    ExplicitParticles,
+    FileParticles,
+    LatticeParticles,
+    RandomBoxParticles,
+    RandomCylinderParticles,
+    Scenario,
+)
 
 
 @dataclass
@@ -53,6 +60,27 @@ def _particle_arrays(spec, base_dir: Path):
             raise ScenarioError(f"{spec.path}: expected 3 (x y z) or 4 (x y z r) columns, "
                                 f"found {table.shape[1]}")
         pos = table[:, :3]
+        vel = np.tile(spec.velocity, (len(pos), 1))
+    elif isinstance(spec, RandomBoxParticles | RandomCylinderParticles):
+        from dem_core.kernels.packing import random_fill
+
+        rng = np.random.default_rng(spec.seed)
+        radii = np.sort(rng.uniform(spec.radius_min, spec.radius_max, spec.count))[::-1].copy()
+        cyl = isinstance(spec, RandomCylinderParticles)
+        if cyl:
+            c, R = spec.center, spec.cylinder_radius
+            lo = np.array([c[0] - R, c[1] - R, spec.z_min])
+            hi = np.array([c[0] + R, c[1] + R, spec.z_max])
+        else:
+            c, R = (0.0, 0.0), 0.0
+            lo, hi = np.asarray(spec.box_min, float), np.asarray(spec.box_max, float)
+        pos, placed = random_fill(radii, lo, hi, cyl, c[0], c[1], R, spec.seed, spec.attempts)
+        if placed < spec.count:
+            raise ScenarioError(
+                f"particles ({spec.kind}): only {placed} of {spec.count} spheres found room "
+                f"({spec.attempts} tries each); a random fill reaches ~30-35 % solid fraction: "
+                "lower 'count', enlarge the region, or use several layers")
+        rad = radii
         vel = np.tile(spec.velocity, (len(pos), 1))
     else:  # pragma: no cover - the schema admits no other kind
         raise ScenarioError(f"unknown particle kind {spec.kind!r}")
