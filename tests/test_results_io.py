@@ -112,6 +112,13 @@ def test_sweep_checks_every_value_first(tmp_path, capsys):
     assert not (tmp_path / "s").exists()
 
 
+def _assert_same_final_state(a: Path, b: Path, steps: int) -> None:
+    last = f"snapshot_{steps:010d}.h5"
+    with h5py.File(a / "snapshots" / last) as fa, h5py.File(b / "snapshots" / last) as fb:
+        for name in ("position", "velocity", "orientation"):
+            assert np.array_equal(fa[name][()], fb[name][()]), name
+
+
 def test_restart_gives_the_uninterrupted_numbers_bit_for_bit(tmp_path, capsys):
     """Stopped by SIGTERM mid-run and continued with --restart, the run ends in exactly the
     state of an uninterrupted one (contact history and order, neighbour-list references,
@@ -129,10 +136,7 @@ def test_restart_gives_the_uninterrupted_numbers_bit_for_bit(tmp_path, capsys):
         stopped_at = int(f.attrs["step_count"])
     assert 0 < stopped_at < steps
     assert main(["--restart", str(b / "checkpoint.h5"), "--no-progress"]) == 0
-    last = f"snapshot_{steps:010d}.h5"
-    with h5py.File(a / "snapshots" / last) as fa, h5py.File(b / "snapshots" / last) as fb:
-        for name in ("position", "velocity", "orientation"):
-            assert np.array_equal(fa[name][()], fb[name][()]), name
+    _assert_same_final_state(a, b, steps)
     with h5py.File(a / "results.h5") as fa, h5py.File(b / "results.h5") as fb:
         assert fb.attrs["status"] == "completed"
         for name in ("final_time", "final_unbalanced_force_ratio", "final_contacts"):
@@ -158,10 +162,7 @@ def test_killed_run_restarts_from_its_last_checkpoint_bit_for_bit(tmp_path):
     if at >= steps:
         pytest.skip("the run finished before it could be killed")
     assert main(["--restart", str(b / "checkpoint.h5"), "--no-progress"]) == 0
-    last = f"snapshot_{steps:010d}.h5"
-    with h5py.File(a / "snapshots" / last) as fa, h5py.File(b / "snapshots" / last) as fb:
-        for name in ("position", "velocity", "orientation"):
-            assert np.array_equal(fa[name][()], fb[name][()]), name
+    _assert_same_final_state(a, b, steps)
     with h5py.File(a / "results.h5") as fa, h5py.File(b / "results.h5") as fb:
         ta, tb = fa["time_series/step"][()], fb["time_series/step"][()]
         assert np.all(np.diff(tb) > 0)  # no record twice, none going back
