@@ -110,6 +110,19 @@ def _sweep(args, name: str) -> int:
     return 0 if all(c == 0 for c in codes) else 1
 
 
+def _fmt(value) -> str:
+    """A result for the terminal: scalars to 6 digits, short arrays in full, long ones by
+    their shape (the file has them whole)."""
+    import numpy as np
+
+    a = np.asarray(value)
+    if a.ndim == 0:
+        return f"{a.item():.6g}" if a.dtype.kind in "fiu" else str(a.item())
+    if a.size <= 8:
+        return "[" + ", ".join(f"{x:.6g}" for x in a.ravel()) + "]"
+    return f"array of shape {a.shape} (in the file)"
+
+
 def _run(args) -> int:
     import signal
     from pathlib import Path
@@ -200,6 +213,8 @@ def _run(args) -> int:
         for sig, h in previous.items():
             signal.signal(sig, h)
     last = results[-1]
+    for name, (value, units) in run.results().items():
+        writer.set_result(name, value, units)
     writer.set_result("final_time", last["time"], "s")
     writer.set_result("final_unbalanced_force_ratio", last["unbalanced_force_ratio"], "1")
     writer.set_result("final_contacts", last["contacts"], "1")
@@ -210,7 +225,7 @@ def _run(args) -> int:
               f"{r['contacts']} contacts, {r['wall_s']:.2f} s wall")
     print("results:")
     for name, (value, units) in writer.results.items():
-        print(f"  {name} = {value:.6g} [{units}]")
+        print(f"  {name} = {_fmt(value)} [{units}]")
     print(f"written: {writer.path}")
     return 0
 

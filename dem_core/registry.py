@@ -47,8 +47,22 @@ INTERFACES: dict[str, dict[str, str]] = {
     "protocol": {
         "name": "str",
         "Params": "pydantic BaseModel subclass",
-        "run": "callable(simulation, params) -> dict of results",
+        "attach": "callable(simulation, params, boundaries) -> handle (see PROTOCOL_HANDLE)",
     },
+}
+
+
+#: what a protocol's handle may offer (every method optional); boundary handles may offer
+#: ``series`` too (e.g. the membrane's specimen volume)
+PROTOCOL_HANDLE = {
+    "check_every": "int, steps between calls of ``criterion`` (default: the record interval)",
+    "criterion": "callable(simulation) -> bool: the protocol's own stop criterion, ends "
+                 "stages that say ``until_protocol: true``",
+    "series": "callable(simulation) -> {name: (value, units)}: extra time-series columns",
+    "results": "callable(simulation) -> {name: (value, units)}: headline results, written "
+               "to /results and printed by demrun",
+    "state": "callable() -> dict of JSON values: what a checkpoint must keep",
+    "restore": "callable(dict): the inverse of ``state``",
 }
 
 
@@ -136,7 +150,7 @@ def check_interface(category: str, name: str, obj) -> None:
                 continue
             if not hasattr(val, "py_func"):
                 problems.append(f"{attr!r} must be a numba-jitted function ({what})")
-        elif attr in ("pack", "stiffness", "setup", "run") and not callable(val):
+        elif attr in ("pack", "stiffness", "setup", "attach") and not callable(val):
             problems.append(f"{attr!r} must be callable ({what})")
     if getattr(obj, "name", name) != name:
         problems.append(f"'name' is {getattr(obj, 'name')!r} but the entry point is {name!r}")

@@ -1,6 +1,8 @@
 # Servo compression: 360 spheres in a rigid cylinder (R = 45 mm) between a fixed base and
 # a servo-controlled top plate driven to 20 kPa, no gravity, local damping 0.5.
-# Shows: the rigid_wall servo (disk plate) and a stage stopped by equilibrium.
+# Shows: the rigid_wall servo (disk plate) and a stage ended by the servo_compression
+# protocol's own criterion (stress within 0.1 % of the target and unbalanced-force ratio
+# below 1e-3, held for 3 checks); /results gets the final stress and steps to converge.
 # Takes: a few seconds.  Run: `demrun scenarios/servo_compression.yaml`.
 name: servo_compression
 groups: [spheres, steel]
@@ -35,7 +37,10 @@ contacts:
       effective_modulus: 5.0e7
       stiffness_ratio: 1.167
       friction_coefficient: 0.3
+protocol:
+  type: servo_compression
+  params: {check_every: 200, hold_checks: 3, unbalanced_ratio: 1.0e-3}
 stages:
   - name: compress
     steps: 60000
-    unbalanced_force_ratio: 1.0e-3
+    until_protocol: true

@@ -96,6 +96,8 @@ BROKEN = [
                                                "counts": [2, 2, 2], "spacing": 0.015, "radius": 0.01}),
      ["particles.0", "overlap"]),
     ("groups_empty", _set(["groups"], []), ["groups", "at least 1"]),
+    ("until_protocol_without_protocol", _set(["stages", 0, "until_protocol"], True),
+     ["stages.0.until_protocol", "no 'protocol'"]),
     ("gravity_two_components", _set(["gravity"], [0, -9.81]), ["gravity"]),
 ]
 

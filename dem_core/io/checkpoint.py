@@ -11,6 +11,7 @@ same number of threads).
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import h5py
@@ -63,6 +64,7 @@ def save(path: str | Path, run, stage_index: int, stage_done: int, scenario_text
         g = f.create_group("wall_pairs")
         for k in ("wall", "particle", "hist"):
             g.create_dataset(k, data=wt[k][:c])
+        f.attrs["handles"] = json.dumps(run.handle_states())
         g = f.create_group("bonds")
         for k, b in enumerate(sim._bonds):
             g.create_dataset(str(k), data=b.hist)
@@ -127,4 +129,5 @@ def restore(path: str | Path, run) -> None:
         wt["count"] = c
         for k, b in enumerate(sim._bonds):
             b.hist[...] = f["bonds"][str(k)][()]
+        run.restore_handle_states(json.loads(f.attrs.get("handles", "{}")))
     sim._make_views()

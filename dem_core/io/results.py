@@ -7,13 +7,18 @@ Layout of ``OUT/results.h5`` (h5py, every dataset with a ``units`` attribute):
   ``blew_up``), ``message``;
 * ``/time_series/<name>``: one row per record (``time`` [s], ``step``,
   ``kinetic_energy`` [J], ``unbalanced_force_ratio`` [-], ``contacts``, ``wall_force``
-  [N] of shape (records, walls, 3));
+  [N] of shape (records, walls, 3)), and the columns that boundaries and the protocol
+  offer (e.g. ``servo_stress`` [Pa]);
 * ``/stages``: one row per finished stage;
 * ``/results/<name>``: the headline results of a protocol (scalars and curves), printed
   by ``demrun`` at the end.
 
 Snapshots go to ``OUT/snapshots/snapshot_<step>.h5`` (``position`` [m], ``velocity``
-[m/s], ``radius`` [m], ``orientation``, optionally contact pairs and forces [N]).
+[m/s], ``radius`` [m], ``orientation``; with ``outputs.contact_forces`` every
+force-carrying contact: ``contact_pairs`` (i, j), ``contact_point`` [m], ``contact_normal``
+(unit, i to j) and ``contact_force`` [N] (the force on i), and for walls
+``wall_contact_pairs`` (wall, particle), ``wall_contact_point``, ``wall_contact_normal``
+(particle to wall) and ``wall_contact_force`` (on the particle)).
 
 Crash safety: a file is never modified in place.  It is written whole to
 ``NAME.tmp`` and moved over ``NAME`` with ``os.replace`` (atomic on POSIX), so a crash or
@@ -75,9 +80,10 @@ class ResultsWriter:
         self.scenario_text = scenario_text
         self.flush_seconds = float(flush_seconds)
         self.series: dict[str, list] = {k: [] for k in SERIES_UNITS}
+        self.units = dict(SERIES_UNITS)
         self.stages: list[dict] = []
         if _initial is not None:
-            self.series, self.stages = _initial
+            self.series, self.stages, self.units = _initial
         self.results: dict[str, tuple[object, str]] = {}
         self.status = "running"
         self.message = ""
@@ -95,21 +101,34 @@ class ResultsWriter:
             text = str(f.attrs["scenario"])
             steps = f["time_series"]["step"][()]
             keep = len(steps) if upto_step is None else int(np.searchsorted(steps, upto_step, "right"))
-            series = {k: list(f["time_series"][k][()][:keep]) for k in SERIES_UNITS}
+            ts = f["time_series"]
+            series = {k: list(ts[k][()][:keep]) for k in ts}
+            units = {k: str(ts[k].attrs["units"]) for k in ts}
             stages = []
             sg = f["stages"]
             keys = list(sg)
             for r in range(len(sg[keys[0]]) if keys else 0):
                 stages.append({k: (sg[k][r].decode() if isinstance(sg[k][r], bytes) else sg[k][r])
                                for k in keys})
-        w = cls(out_dir, text, overwrite=True, flush_seconds=flush_seconds, _initial=(series, stages))
+        w = cls(out_dir, text, overwrite=True, flush_seconds=flush_seconds, _initial=(series, stages, units))
         return w
 
-    def record(self, sim) -> None:
-        """Append one row (a second record of the same step is ignored)."""
+    def record(self, sim, extra: dict | None = None) -> None:
+        """Append one row (a second record of the same step is ignored).  ``extra``:
+        {name: (value, units)} columns offered by boundaries and the protocol; a column
+        that appears late is padded with NaN for the earlier rows."""
         s = self.series
         if s["step"] and s["step"][-1] == sim.step_count:
             return
+        n_before = len(s["step"])
+        for name, (value, unit) in (extra or {}).items():
+            if name not in s:
+                s[name] = [np.full(np.shape(value), np.nan)] * n_before
+                self.units[name] = unit
+            s[name].append(np.array(value, dtype=float))
+        for name in s:
+            if name not in SERIES_UNITS and len(s[name]) == n_before:  # not offered now
+                s[name].append(np.full(np.shape(s[name][-1]), np.nan) if s[name] else np.nan)
         s["time"].append(sim.time)
         s["step"].append(sim.step_count)
         s["kinetic_energy"].append(sim.state.kinetic_energy())
@@ -133,9 +152,12 @@ class ResultsWriter:
                 d = f.create_dataset(name, data=arr)
                 d.attrs["units"] = unit
             if contacts:
-                i, j, h = sim.particle_pairs()
-                f.create_dataset("contact_pairs", data=np.c_[i, j])
-                f.create_dataset("contact_history", data=h)
+                c = sim.contact_forces()
+                for name, unit in (("contact_pairs", "1"), ("contact_point", "m"),
+                                   ("contact_normal", "1"), ("contact_force", "N"),
+                                   ("wall_contact_pairs", "1"), ("wall_contact_point", "m"),
+                                   ("wall_contact_normal", "1"), ("wall_contact_force", "N")):
+                    f.create_dataset(name, data=c[name]).attrs["units"] = unit
 
         _atomic_h5(path, fill)
         return path
@@ -164,7 +186,7 @@ class ResultsWriter:
                 else:
                     data = np.asarray(rows, dtype=np.int64 if name in ("step", "contacts") else float)
                 d = g.create_dataset(name, data=data)
-                d.attrs["units"] = SERIES_UNITS[name]
+                d.attrs["units"] = self.units[name]
             sg = f.create_group("stages")
             for key in self.stages[0] if self.stages else ():
                 vals = [st[key] for st in self.stages]

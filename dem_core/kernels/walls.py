@@ -81,3 +81,21 @@ def pair_gaps(wall, particle, count, kind, point, axis, wall_radius, extent, pos
         out[k] = wall_gap(kind[w], point[w], axis[w], wall_radius[w], extent[w],
                           position[p, 0], position[p, 1], position[p, 2], radius[p])[0]
     return out
+
+
+@jit
+def wall_normals(wall, particle, kind, point, axis, wall_radius, extent, position, radius):
+    """(gap [m], unit normal particle -> wall) of each (wall, particle) pair."""
+    n = wall.shape[0]
+    gaps = np.empty(n)
+    normals = np.empty((n, 3))
+    for k in range(n):
+        w = wall[k]
+        p = particle[k]
+        g, nx, ny, nz = wall_gap(kind[w], point[w], axis[w], wall_radius[w], extent[w],
+                                 position[p, 0], position[p, 1], position[p, 2], radius[p])
+        gaps[k] = g
+        normals[k, 0] = nx
+        normals[k, 1] = ny
+        normals[k, 2] = nz
+    return gaps, normals

@@ -168,6 +168,9 @@ class StageSpec(_Strict):
     time: float | None = Field(None, gt=0, description="stop after this simulated time [s]")
     unbalanced_force_ratio: float | None = Field(
         None, gt=0, description="stop once the unbalanced-force ratio is below this [-]")
+    until_protocol: bool = Field(
+        False, description="also stop when the scenario's protocol says its own criterion "
+                           "holds (e.g. servo_compression: stresses at target and equilibrium)")
     gravity: Vector | None = Field(None, description="gravity from this stage on [m/s^2]")
     contact_params: dict[int, dict] = Field(
         default_factory=dict,
@@ -191,7 +194,8 @@ class StageSpec(_Strict):
 class OutputSpec(_Strict):
     record_every: int = Field(100, gt=0, description="steps between time-series records")
     snapshot_every: int = Field(0, ge=0, description="steps between snapshots (0: stage ends only)")
-    contact_forces: bool = Field(False, description="store contact pairs and history in snapshots")
+    contact_forces: bool = Field(False, description="store every force-carrying contact (pair, "
+                                                    "point [m], normal, force [N]) in snapshots")
     flush_seconds: float = Field(10.0, gt=0, description="longest wall time between file writes [s]")
     checkpoint_every: int = Field(10000, ge=0, description="steps between checkpoints (0: only "
                                                           "when a run is stopped); a run that "
@@ -248,6 +252,11 @@ class Scenario(_Strict):
                                      f"{sorted(removed) or 'none'})")
                 removed.add(n)
             n_boundaries += len(st.add_boundaries)
+        for k, st in enumerate(self.stages):
+            if st.until_protocol and self.protocol is None:
+                raise ValueError(f"stages.{k}.until_protocol: the scenario names no 'protocol' "
+                                 "whose criterion could end the stage; add a 'protocol' "
+                                 "section or remove until_protocol")
         for k, c in enumerate(self.contacts):
             if c.between != "all":
                 for pair in c.between:

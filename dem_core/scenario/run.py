@@ -31,6 +31,38 @@ class Run:
     plugin_params: dict = field(default_factory=dict)
     boundaries: list = field(default_factory=list)
     stages: list = field(default_factory=list)
+    protocol: object = None  # the protocol's handle (see dem_core.registry.PROTOCOL_HANDLE)
+
+    def _sources(self):
+        return [h for h in (*self.boundaries, self.protocol)
+                if h is not None and not getattr(h, "removed", False)]
+
+    def series(self) -> dict:
+        """Extra time-series columns offered by the boundaries and the protocol."""
+        out = {}
+        for h in self._sources():
+            if hasattr(h, "series"):
+                out.update(h.series(self.sim))
+        return out
+
+    def results(self) -> dict:
+        """The protocol's headline results {name: (value, units)} (empty without one)."""
+        if self.protocol is None or not hasattr(self.protocol, "results"):
+            return {}
+        return dict(self.protocol.results(self.sim))
+
+    def handle_states(self) -> dict:
+        """What the boundary and protocol handles keep across a checkpoint."""
+        out = {f"boundary.{k}": h.state() for k, h in enumerate(self.boundaries)
+               if hasattr(h, "state")}
+        if self.protocol is not None and hasattr(self.protocol, "state"):
+            out["protocol"] = self.protocol.state()
+        return out
+
+    def restore_handle_states(self, states: dict) -> None:
+        for key, d in states.items():
+            h = self.protocol if key == "protocol" else self.boundaries[int(key.split(".")[1])]
+            h.restore(d)
 
 
 def _particle_arrays(spec, base_dir: Path):
@@ -113,6 +145,20 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
         between = None if spec.between == "all" else [
             (sc.groups.index(a), sc.groups.index(c)) for a, c in spec.between]
         sim.add_contact_model(spec.type, plugin_params[("contacts", k)], between=between)
+    if sc.outputs.contact_forces:
+        for spec in sc.contacts:
+            model = registry.load("contact_model", spec.type)
+            if getattr(model, "pair_forces", None) is None:
+                raise ScenarioError(
+                    f"{source}: outputs.contact_forces: contact model {spec.type!r} offers no "
+                    "'pair_forces' kernel, so its contact forces cannot be stored; set "
+                    "contact_forces: false")
+    if sc.protocol is not None:
+        plugin = registry.load("protocol", sc.protocol.type)
+        try:
+            run.protocol = plugin.attach(sim, plugin_params[("protocol",)], run.boundaries)
+        except ValueError as exc:
+            raise ScenarioError(f"{source}: protocol ({sc.protocol.type}): {exc}") from None
     try:
         sim.prepare()
     except TimeStepTooLarge as exc:
@@ -154,6 +200,7 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
                 if getattr(h, "__self__", None) is handle:
                     hooks.remove(h)
         sim.remove_wall(handle.index)
+        handle.removed = True
     for m, spec in enumerate(stage.add_boundaries):
         plugin = registry.load("boundary", spec.type)
         run.boundaries.append(plugin.setup(sim, run.plugin_params[("stages", k, "add_boundaries", m)]))
@@ -202,6 +249,10 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
         else:
             total = max(1, int(math.ceil(stage.time / sim.dt)))
         chunk = max(1, min(o.record_every, total // 200 or 1))
+        criterion = None
+        if stage.until_protocol:
+            criterion = run.protocol.criterion
+            chunk = min(chunk, int(getattr(run.protocol, "check_every", chunk)))
         done = first_done if (resume and k_stage == first) else 0
         reason = "steps" if stage.steps is not None else "time"
         t0 = time.perf_counter()
@@ -217,7 +268,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
                 raise StopRequested(STOP["requested"], k_stage, done)
             if writer is not None:
                 if sim.step_count % o.record_every < k:
-                    writer.record(sim)
+                    writer.record(sim, run.series())
                 if o.snapshot_every and sim.step_count % o.snapshot_every < k:
                     writer.snapshot(sim, o.contact_forces)
             if checkpoint is not None and o.checkpoint_every and sim.step_count % o.checkpoint_every < k:
@@ -226,6 +277,9 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
                     and sim.unbalanced_force_ratio < stage.unbalanced_force_ratio):
                 reason = "unbalanced_force_ratio"
                 break
+            if criterion is not None and criterion(sim):
+                reason = "protocol"
+                break
         bar.close()
         wall = time.perf_counter() - t0
         summary = dict(stage=stage.name, steps=done, time=sim.time, stopped_by=reason,
@@ -233,7 +287,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
                        contacts=sim.n_contacts)
         results.append(summary)
         if writer is not None:
-            writer.record(sim)
+            writer.record(sim, run.series())
             writer.snapshot(sim, o.contact_forces)
             writer.add_stage(summary)
     run.stages = results

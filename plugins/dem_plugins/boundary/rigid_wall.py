@@ -103,6 +103,14 @@ class ServoWall:
         self._height = (h, sim.n_rebuilds)
         return h
 
+    def state(self) -> dict:
+        """What a checkpoint keeps (the last stress and the cached contact height)."""
+        return {"sigma": self.sigma, "height": list(self._height)}
+
+    def restore(self, d: dict) -> None:
+        self.sigma = float(d["sigma"])
+        self._height = (float(d["height"][0]), int(d["height"][1]))
+
     def stress(self) -> float:
         """Normal stress on the wall [Pa] (compression positive)."""
         return float(self.sim.wall_normal_force[self.index]) / self.area()

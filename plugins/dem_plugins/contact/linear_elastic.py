@@ -317,6 +317,75 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
         stats[t, STAT_SLIDING] += nslide
 
 
+@jit
+def pair_forces(contacts, particles, table, model_of, model_id, out):
+    """Current force on i of each of this model's touching pairs into ``out[k]`` [N]
+    (spring ``k_n u_n`` plus dashpot, and the capped tangential spring); history is not
+    changed.  Used for snapshots and micro analysis, not in the stepping loop."""
+    pi_ = contacts.pair_i
+    pj_ = contacts.pair_j
+    hist = contacts.hist
+    pos = particles.position
+    vel = particles.velocity
+    omg = particles.angular_velocity
+    rad = particles.radius
+    grp = particles.group
+    for k in range(out.shape[0]):
+        i = pi_[k]
+        j = pj_[k]
+        if model_of[grp[i], grp[j]] != model_id or hist[k, H_KN] == 0.0:
+            continue
+        ov, nx, ny, nz = sphere_pair(pos, rad, i, j)
+        if ov <= 0.0:
+            continue
+        li = rad[i] - 0.5 * ov
+        lj = rad[j] - 0.5 * ov
+        vx, vy, vz = relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
+        fn = hist[k, H_KN] * ov - hist[k, H_CN] * (vx * nx + vy * ny + vz * nz)
+        ks = hist[k, H_KS]
+        out[k, 0] = -fn * nx + ks * hist[k, 0]
+        out[k, 1] = -fn * ny + ks * hist[k, 1]
+        out[k, 2] = -fn * nz + ks * hist[k, 2]
+
+
+@jit
+def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
+    """As :func:`pair_forces` for particle-wall pairs (force on the particle)."""
+    wl = contacts.wall
+    pl = contacts.particle
+    hist = contacts.hist
+    pos = particles.position
+    vel = particles.velocity
+    wv = particles.angular_velocity
+    rad = particles.radius
+    grp = particles.group
+    wgrp = walls.group
+    for k in range(out.shape[0]):
+        w = wl[k]
+        i = pl[k]
+        if model_of[grp[i], wgrp[w]] != model_id or hist[k, H_KN] == 0.0:
+            continue
+        ri = rad[i]
+        gap, nx, ny, nz = wall_gap(walls.kind[w], walls.point[w], walls.axis[w], walls.radius[w],
+                                   walls.extent[w], pos[i, 0], pos[i, 1], pos[i, 2], ri)
+        if gap >= 0.0:
+            continue
+        ov = -gap
+        li = ri - 0.5 * ov
+        rr = walls.radius_rate[w]
+        ux = vel[i, 0] + li * (wv[i, 1] * nz - wv[i, 2] * ny)
+        uy = vel[i, 1] + li * (wv[i, 2] * nx - wv[i, 0] * nz)
+        uz = vel[i, 2] + li * (wv[i, 0] * ny - wv[i, 1] * nx)
+        vx = walls.velocity[w, 0] + rr * nx - ux
+        vy = walls.velocity[w, 1] + rr * ny - uy
+        vz = walls.velocity[w, 2] + rr * nz - uz
+        fn = hist[k, H_KN] * ov - hist[k, H_CN] * (vx * nx + vy * ny + vz * nz)
+        ks = hist[k, H_KS]
+        out[k, 0] = -fn * nx + ks * hist[k, 0]
+        out[k, 1] = -fn * ny + ks * hist[k, 1]
+        out[k, 2] = -fn * nz + ks * hist[k, 2]
+
+
 class LinearElastic:
     """Plugin object registered under ``linear_elastic`` (entry point group
     ``dem_core.contact_models``)."""
@@ -329,3 +398,5 @@ class LinearElastic:
     stiffness = staticmethod(stiffness)
     pair_kernel = pair_kernel
     wall_kernel = wall_kernel
+    pair_forces = pair_forces
+    wall_forces = wall_forces

@@ -1,47 +1,99 @@
 """Protocol ``servo_compression``: bring a packing to a target stress with servo walls.
 
-Runs the scene until every servo wall's stress is within its tolerance of the target
-*and* the unbalanced-force ratio is below ``unbalanced_ratio``, both holding for
-``hold_checks`` consecutive checks (every ``check_every`` steps), or ``max_steps`` pass.
-Returns the headline results: the final stresses [Pa], the unbalanced-force ratio [-], the
-steps taken and whether it converged.
+The criterion (ends a stage that says ``until_protocol: true``): every servo wall's
+stress is within its tolerance of the target *and* the unbalanced-force ratio is below
+``unbalanced_ratio``, both holding for ``hold_checks`` consecutive checks made every
+``check_every`` steps.
+
+Time series: ``servo_stress`` [Pa], one column per servo wall.
+Results (``/results``): ``stress`` and ``target_stress`` [Pa] per servo wall,
+``converged`` (1 or 0), ``steps_to_converge`` (steps from attachment to the first step at
+which the criterion held, -1 if never) and ``unbalanced_force_ratio`` [-].
 """
 
 from __future__ import annotations
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 
 class Params(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    max_steps: int = Field(200_000, gt=0)
-    check_every: int = Field(100, gt=0)
+    check_every: int = Field(100, gt=0, description="steps between criterion checks")
     hold_checks: int = Field(3, gt=0, description="consecutive converged checks required")
     unbalanced_ratio: float = Field(1e-3, gt=0, description="stop below this ratio [-]")
+    max_steps: int = Field(200_000, gt=0, description="limit of :func:`run` (programmatic use)")
+
+
+class Handle:
+    """What :func:`attach` returns (see ``dem_core.registry.PROTOCOL_HANDLE``)."""
+
+    def __init__(self, sim, params: Params, boundaries):
+        self.params = params
+        self.check_every = params.check_every
+        self.boundaries = boundaries  # live: boundaries added by later stages count too
+        if not self.servos:
+            raise ValueError("servo_compression needs at least one rigid_wall with a 'servo' "
+                             "block in 'boundaries'")
+        self.held = 0
+        self.start_step = sim.step_count
+        self.converged_at = -1
+
+    @property
+    def servos(self) -> list:
+        return [w for w in self.boundaries
+                if getattr(w, "servo", None) is not None and not getattr(w, "removed", False)]
+
+    def criterion(self, sim) -> bool:
+        ok = (all(w.converged for w in self.servos)
+              and sim.unbalanced_force_ratio < self.params.unbalanced_ratio)
+        self.held = self.held + 1 if ok else 0
+        done = self.held >= self.params.hold_checks
+        if done and self.converged_at < 0:
+            self.converged_at = sim.step_count - self.start_step
+        return done
+
+    def series(self, sim) -> dict:
+        return {"servo_stress": (np.array([w.sigma for w in self.servos]), "Pa")}
+
+    def results(self, sim) -> dict:
+        return {
+            "stress": (np.array([w.sigma for w in self.servos]), "Pa"),
+            "target_stress": (np.array([w.servo.target_stress for w in self.servos]), "Pa"),
+            "converged": (int(self.converged_at >= 0), "1"),
+            "steps_to_converge": (self.converged_at, "1"),
+            "unbalanced_force_ratio": (sim.unbalanced_force_ratio, "1"),
+        }
+
+    def state(self) -> dict:
+        return {"held": self.held, "start_step": self.start_step,
+                "converged_at": self.converged_at}
+
+    def restore(self, d: dict) -> None:
+        self.held, self.start_step, self.converged_at = (
+            int(d["held"]), int(d["start_step"]), int(d["converged_at"]))
+
+
+def attach(sim, params: Params, boundaries=()) -> Handle:
+    """``boundaries``: the handles returned by boundary set-up (servo walls among them)."""
+    return Handle(sim, params, boundaries)
 
 
 def run(sim, params: Params, walls=()) -> dict:
-    """``walls``: the servo-wall handles returned by ``rigid_wall`` set-up."""
-    servos = [w for w in walls if w.servo is not None]
-    if not servos:
-        raise ValueError("servo_compression needs at least one rigid_wall with a 'servo' block")
-    held = 0
+    """Programmatic use: step until the criterion holds or ``max_steps`` pass; returns the
+    results as plain values."""
+    h = attach(sim, params, walls)
     steps = 0
     while steps < params.max_steps:
         sim.step(params.check_every)
         steps += params.check_every
-        ok = all(w.converged for w in servos) and sim.unbalanced_force_ratio < params.unbalanced_ratio
-        held = held + 1 if ok else 0
-        if held >= params.hold_checks:
+        if h.criterion(sim):
             break
-    return {
-        "converged": held >= params.hold_checks,
-        "steps": steps,
-        "stress": [w.sigma for w in servos],
-        "target_stress": [w.servo.target_stress for w in servos],
-        "unbalanced_force_ratio": sim.unbalanced_force_ratio,
-    }
+    out = {k: v for k, (v, _) in h.results(sim).items()}
+    out["steps"] = steps
+    out["converged"] = bool(out["converged"])
+    return out
 
 
 class ServoCompression:
@@ -49,4 +101,5 @@ class ServoCompression:
 
     name = "servo_compression"
     Params = Params
+    attach = staticmethod(attach)
     run = staticmethod(run)
