@@ -1,9 +1,10 @@
 """``demrun``: the command line.
 
-Grammar: ``demrun SCENARIO.yaml [options]`` runs a scene (HDF5 output and restart are in
-progress); named
-subcommands are reserved for the later issues (``demrun shapes``, ``demrun clump``,
-``demrun derive``, ``demrun calibrate``).
+Grammar: ``demrun SCENARIO.yaml [options]`` runs a scene; named subcommands do the rest:
+``demrun shapes DIR --out OUT`` (shape indices of a folder of meshes), ``demrun clump
+MESH --distance D --ratio R --out OUT`` (clump templates), ``demrun synth --count N --out
+OUT`` (synthetic crushed-rock meshes); ``demrun derive`` and ``demrun calibrate`` are
+reserved for the calibration issue.
 """
 
 from __future__ import annotations
@@ -11,11 +12,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-SUBCOMMANDS = ("shapes", "clump", "derive", "calibrate")
+SUBCOMMANDS = ("shapes", "clump", "synth", "derive", "calibrate")
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("shapes", "clump", "synth"):
+        from dem_core.shapes import cli as shapes_cli
+
+        return getattr(shapes_cli, f"{argv[0]}_main")(argv[1:])
     if argv and argv[0] in SUBCOMMANDS:
         print(f"demrun {argv[0]}: not available yet (reserved for a later release)", file=sys.stderr)
         return 2

@@ -14,8 +14,9 @@ from typing import Protocol
 
 
 class Executor(Protocol):
-    def map(self, fn: Callable, items: Iterable) -> list:
-        """Results of ``fn(item)`` in the order of ``items``."""
+    def map(self, fn: Callable, items: Iterable, progress: Callable[[], None] | None = None) -> list:
+        """Results of ``fn(item)`` in the order of ``items``; ``progress()`` is called
+        once as each item finishes (for a progress bar)."""
 
     def close(self) -> None: ...
 
@@ -23,8 +24,13 @@ class Executor(Protocol):
 class SerialExecutor:
     """Runs in this process, one after the other (debugging, tests, one core)."""
 
-    def map(self, fn, items):
-        return [fn(x) for x in items]
+    def map(self, fn, items, progress=None):
+        out = []
+        for x in items:
+            out.append(fn(x))
+            if progress is not None:
+                progress()
+        return out
 
     def close(self):
         pass
@@ -41,8 +47,14 @@ class LocalProcessPool:
         self._pool = ProcessPoolExecutor(max_workers=self.workers,
                                          mp_context=multiprocessing.get_context("spawn"))
 
-    def map(self, fn, items):
-        return list(self._pool.map(fn, list(items)))
+    def map(self, fn, items, progress=None):
+        from concurrent.futures import as_completed
+
+        futures = [self._pool.submit(fn, x) for x in items]
+        if progress is not None:
+            for _ in as_completed(futures):
+                progress()
+        return [f.result() for f in futures]
 
     def close(self):
         self._pool.shutdown()

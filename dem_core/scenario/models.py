@@ -148,8 +148,85 @@ class RandomCylinderParticles(_RandomFill):
         return self
 
 
+class BoxContainer(_Strict):
+    shape: Literal["box"]
+    box_min: Vector = Field(..., description="[m]")
+    box_max: Vector = Field(..., description="[m]")
+
+    @model_validator(mode="after")
+    def _box(self):
+        if any(b <= a for a, b in zip(self.box_min, self.box_max)):
+            raise ValueError("box_max must exceed box_min along every axis")
+        return self
+
+
+class CylinderContainer(_Strict):
+    shape: Literal["cylinder"]
+    center: tuple[float, float] = Field((0.0, 0.0), description="axis position (x, y) [m]")
+    radius: float = Field(..., description="[m]")
+    z_min: float = Field(..., description="[m]")
+    z_max: float = Field(..., description="[m]")
+
+    _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
+
+    @model_validator(mode="after")
+    def _z(self):
+        if self.z_max <= self.z_min:
+            raise ValueError("z_max must exceed z_min")
+        return self
+
+
+class GradationSpec(_Strict):
+    sizes: list[float] = Field(..., min_length=2, description="sieve sizes [m], ascending")
+    passing: list[float] = Field(..., min_length=2,
+                                 description="mass fraction passing each size (0..1), ending at 1")
+
+    @model_validator(mode="after")
+    def _curve(self):
+        from dem_core.shapes.gradation import Gradation
+
+        Gradation(tuple(self.sizes), tuple(self.passing))  # its checks, its messages
+        return self
+
+
+class ClumpParticles(_ParticleBase):
+    """Clumps (rigid agglomerates of pebbles) from template files (``demrun clump``),
+    scaled to sizes from a gradation and placed without overlap in a container (seeded
+    random sequential addition at the pebble level).  The density applies to the clast
+    volume (the template's mesh volume), not to the overlapping pebbles."""
+
+    kind: Literal["clumps"]
+    templates: list[str] = Field(..., min_length=1,
+                                 description="template files (*.clump.h5), relative to the "
+                                             "scenario file; each clump uses one at random")
+    container: BoxContainer | CylinderContainer = Field(..., discriminator="shape")
+    solid_volume: float | None = Field(None, gt=0, description="total clast volume to place "
+                                                               "[m^3] (or give 'count')")
+    count: int | None = Field(None, gt=0, description="number of clumps (or 'solid_volume')")
+    gradation: Literal["arema_no3"] | GradationSpec | None = Field(
+        None, description="sizes (equivalent diameters) from a sieve curve; needs "
+                          "solid_volume.  Without one every clump has 'size'")
+    size: float | None = Field(None, description="equivalent diameter of every clump [m] "
+                                                 "(default: the template's own)")
+    seed: int = 0
+    attempts: int = Field(2000, gt=0, description="tries per clump before giving up")
+
+    _s = field_validator("size")(lambda cls, v: v if v is None else _radius_scale(v, "size"))
+
+    @model_validator(mode="after")
+    def _amount(self):
+        if (self.solid_volume is None) == (self.count is None):
+            raise ValueError("give either solid_volume [m^3] or count, not both and not neither")
+        if self.gradation is not None and self.solid_volume is None:
+            raise ValueError("a gradation is a mass distribution: give solid_volume [m^3] "
+                             "instead of count")
+        if self.gradation is not None and self.size is not None:
+            raise ValueError("give either a gradation or one 'size', not both")
+        return self
+
+
 ParticleSpec = Annotated[ExplicitParticles | LatticeParticles | FileParticles | RandomBoxParticles
-                         | RandomCylinderParticles, Field(discriminator="kind")]
+                         | RandomCylinderParticles | ClumpParticles, Field(discriminator="kind")]
 
 
 class PluginSpec(_Strict):
@@ -405,4 +482,13 @@ def check_file(path: str | Path, overrides: list[str] = ()) -> tuple[Scenario, d
                 line = lines.get(("particles", k, "path"), "?")
                 raise ScenarioError(f"{path}:{line}: particles.{k}.path: file {str(f)!r} does not "
                                     "exist (paths are relative to the scenario file)")
+        if isinstance(p, ClumpParticles):
+            for m, name in enumerate(p.templates):
+                f = Path(path).parent / name
+                if not f.is_file():
+                    line = lines.get(("particles", k, "templates", m), "?")
+                    raise ScenarioError(
+                        f"{path}:{line}: particles.{k}.templates.{m}: template file {str(f)!r} "
+                        "does not exist (paths are relative to the scenario file; make one "
+                        "with: demrun clump MESH --distance 100 --ratio 0.2 --out DIR)")
     return sc, params

@@ -13,6 +13,7 @@ import numpy as np
 from dem_core import registry
 from dem_core.scenario.loader import ScenarioError
 from dem_core.scenario.models import (
+    ClumpParticles,
     ExplicitParticles,
     FileParticles,
     LatticeParticles,
@@ -119,6 +120,57 @@ def _particle_arrays(spec, base_dir: Path):
     return pos, rad, vel
 
 
+def _add_clumps(b, spec: ClumpParticles, k: int, group: int, base_dir: Path, source: str) -> int:
+    """Load the templates, draw the sizes, place the clumps; returns the pebbles added."""
+    from dem_core.shapes.clump import load_template
+    from dem_core.shapes.gradation import Gradation, arema_no3, sample_sizes
+    from dem_core.shapes.placement import place_clumps
+
+    templates = []
+    for m, name in enumerate(spec.templates):
+        try:
+            templates.append(load_template(base_dir / name))
+        except (OSError, ValueError) as exc:
+            raise ScenarioError(f"{source}: particles.{k}.templates.{m}: {exc}") from None
+    if spec.gradation is not None:
+        g = (arema_no3() if spec.gradation == "arema_no3"
+             else Gradation(tuple(spec.gradation.sizes), tuple(spec.gradation.passing)))
+        sizes = sample_sizes(g, spec.solid_volume, spec.seed)
+    else:
+        d = spec.size if spec.size is not None else None
+        if spec.count is not None:
+            n = spec.count
+        else:
+            d_ref = d if d is not None else float(np.mean([t.equivalent_diameter for t in templates]))
+            n = max(1, int(math.ceil(spec.solid_volume / (math.pi * d_ref**3 / 6.0))))
+        sizes = np.full(n, d if d is not None else np.nan)
+    choice = np.random.default_rng(spec.seed).integers(0, len(templates), len(sizes))
+    if spec.size is None and spec.gradation is None:  # each template at its own size
+        sizes = np.array([templates[c].equivalent_diameter for c in choice])
+        order = np.argsort(-sizes, kind="stable")
+        sizes, choice = sizes[order], choice[order]
+    c = spec.container
+    container = c.model_dump()
+    pl = place_clumps(templates, sizes, container, seed=spec.seed, attempts=spec.attempts,
+                      template_choice=choice)
+    if pl.n_placed < len(sizes):
+        vol = float(np.sum(math.pi * sizes[: pl.n_placed] ** 3 / 6.0))
+        raise ScenarioError(
+            f"{source}: particles.{k} (clumps): only {pl.n_placed} of {len(sizes)} clumps found "
+            f"room ({spec.attempts} tries each; {vol:.4g} m^3 of clast placed); a random "
+            "placement reaches ~25-35 % solid fraction: lower solid_volume/count, enlarge the "
+            "container, or place the sample in layers")
+    n_peb = 0
+    for t_idx, s, x, q in zip(pl.template, pl.scale, pl.position, pl.orientation):
+        t = templates[t_idx]
+        b.add_bodies(x[None], q[None], t.position * s, t.radius * s,
+                     mass=spec.density * t.volume * s**3,
+                     principal_inertia=spec.density * np.asarray(t.principal_inertia_per_density) * s**5,
+                     group=group, velocity=np.asarray(spec.velocity)[None])
+        n_peb += t.n_pebbles
+    return n_peb
+
+
 def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     """Create the simulation a scenario describes (checks that need the geometry, such
     as overlapping explicit particles and the time step, are made here, before any run)."""
@@ -128,8 +180,12 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     b = SceneBuilder()
     ranges = []
     for k, spec in enumerate(sc.particles):
-        pos, rad, vel = _particle_arrays(spec, base_dir)
         first = sum(len(r) for r in ranges)
+        if isinstance(spec, ClumpParticles):
+            n = _add_clumps(b, spec, k, sc.groups.index(spec.group), base_dir, source)
+            ranges.append(range(first, first + n))
+            continue
+        pos, rad, vel = _particle_arrays(spec, base_dir)
         ranges.append(range(first, first + len(pos)))
         b.add_spheres(pos, rad, density=spec.density, group=sc.groups.index(spec.group),
                       velocity=vel)

@@ -1,0 +1,250 @@
+"""``demrun shapes``, ``demrun clump`` and ``demrun synth``: the shape tools on the
+command line (dispatched from :mod:`dem_core.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from pathlib import Path
+
+MESH_SUFFIXES = (".stl", ".ply", ".obj")
+#: columns of shape_indices.csv/.h5 and their units
+COLUMNS = {"file": "", "units": "", "EI": "1", "FI": "1", "Rd": "1", "Rg": "1",
+           "volume": "m^3", "equivalent_diameter": "m", "area": "m^2", "L": "m", "I": "m",
+           "S": "m", "R_insc": "m"}
+
+
+def _mesh_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES and p.is_file())
+
+
+def _indices_of(job):
+    """One mesh -> one row (runs in a worker process for --workers > 1)."""
+    path, units = job
+    from dem_core.shapes.indices import shape_indices
+    from dem_core.shapes.mesh import MeshError, load_mesh
+
+    try:
+        cm = load_mesh(path, units=units)
+        ind = shape_indices(cm)
+    except MeshError as exc:
+        return {"file": Path(path).name, "error": str(exc)}
+    row = {"file": Path(path).name,
+           "units": cm.units + (" (guessed)" if cm.units_guessed else "")}
+    for k in COLUMNS:
+        if k not in row:
+            row[k] = float(ind[k])
+    row["repairs"] = "; ".join(cm.repairs)
+    return row
+
+
+def _write_table(rows: list[dict], out: Path) -> None:
+    import h5py
+    import numpy as np
+
+    with open(out / "shape_indices.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([k + (f" [{u}]" if u and u != "1" else "") for k, u in COLUMNS.items()])
+        for r in rows:
+            w.writerow([r[k] if isinstance(r[k], str) else f"{r[k]:.6g}" for k in COLUMNS])
+    tmp = out / "shape_indices.h5.tmp"
+    with h5py.File(tmp, "w") as f:
+        for k, u in COLUMNS.items():
+            vals = [r[k] for r in rows]
+            data = np.array(vals, dtype=h5py.string_dtype()) if isinstance(vals[0], str) else np.array(vals)
+            f.create_dataset(k, data=data).attrs["units"] = u or "text"
+    tmp.replace(out / "shape_indices.h5")
+
+
+def plot_histograms(rows: list[dict], path: Path) -> None:
+    """The paper's Fig. 5: histograms of EI, FI, Rd and Rg."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, axes = plt.subplots(2, 2, figsize=(8, 6))
+    for ax, key, lab in zip(axes.ravel(), ("EI", "FI", "Rd", "Rg"),
+                            ("elongation index EI", "flatness index FI", "roundness Rd",
+                             "roughness Rg")):
+        v = np.array([r[key] for r in rows])
+        ax.hist(v, bins=max(5, min(20, len(v) // 3 + 1)), color="0.6", edgecolor="k")
+        ax.set_xlabel(lab)
+        ax.set_ylabel("number of clasts")
+        ax.set_title(f"{key}: mean {v.mean():.3f}, range {v.min():.3f}-{v.max():.3f}", fontsize=9)
+    fig.suptitle(f"Shape indices of {len(rows)} clasts")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def shapes_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="demrun shapes",
+                                 description="Shape indices (EI, FI, Rd, Rg; paper Eq. 1-6) of "
+                                             "every mesh (STL, PLY, OBJ) in a folder.")
+    ap.add_argument("folder", type=Path)
+    ap.add_argument("--out", type=Path, required=True, help="output folder")
+    ap.add_argument("--units", choices=("m", "mm", "auto"), default="auto",
+                    help="units of the mesh files (auto: guessed per file from its size, "
+                         "and reported)")
+    ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    if not args.folder.is_dir():
+        print(f"demrun shapes: {args.folder} is not a folder", file=sys.stderr)
+        return 2
+    files = _mesh_files(args.folder)
+    if not files:
+        print(f"demrun shapes: no mesh files ({', '.join(MESH_SUFFIXES)}) in {args.folder}",
+              file=sys.stderr)
+        return 2
+    from tqdm import tqdm
+
+    from dem_core.executor import default_executor
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    bar = tqdm(total=len(files), desc="shapes", unit="mesh", disable=args.no_progress,
+               file=sys.stderr)
+    ex = default_executor(args.workers)
+    try:
+        rows = ex.map(_indices_of, [(str(f), args.units) for f in files], progress=lambda: bar.update(1))
+    finally:
+        ex.close()
+        bar.close()
+    good = [r for r in rows if "error" not in r]
+    for r in rows:
+        if "error" in r:
+            print(f"demrun shapes: skipped: {r['error']}", file=sys.stderr)
+        else:
+            print(f"  {r['file']}: units {r['units']}, EI {r['EI']:.3f}, FI {r['FI']:.3f}, "
+                  f"Rd {r['Rd']:.3f}, Rg {r['Rg']:.3f}, d_eq {r['equivalent_diameter'] * 1e3:.1f} mm"
+                  + (f"; repaired: {r['repairs']}" if r["repairs"] else ""))
+    if not good:
+        print("demrun shapes: no mesh could be used", file=sys.stderr)
+        return 1
+    _write_table(good, args.out)
+    plot_histograms(good, args.out / "shape_histograms.png")
+    print(f"written: {args.out / 'shape_indices.csv'}, {args.out / 'shape_indices.h5'}, "
+          f"{args.out / 'shape_histograms.png'} ({len(good)} of {len(rows)} meshes)")
+    return 0 if len(good) == len(rows) else 1
+
+
+def clump_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(
+        prog="demrun clump",
+        description="Clump template(s) from mesh(es) by bubble packing with the paper's "
+                    "'distance' and 'ratio' (section 3.1); prints N_p and R_f (Eq. 7).  "
+                    "Several values of --distance/--ratio run a sweep and write the Fig. 7 "
+                    "table and plot.")
+    ap.add_argument("meshes", nargs="+", type=Path, help="mesh files or folders of meshes")
+    ap.add_argument("--distance", type=float, nargs="+", default=[100.0],
+                    help="angular smoothness in degrees, 0 < D < 180 (default 100)")
+    ap.add_argument("--ratio", type=float, nargs="+", default=[0.2],
+                    help="smallest/largest pebble radius, 0 < R <= 1 (default 0.2)")
+    ap.add_argument("--units", choices=("m", "mm", "auto"), default="auto")
+    ap.add_argument("--out", type=Path, required=True, help="output folder")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    for d in args.distance:
+        if not 0 < d < 180:
+            print(f"demrun clump: --distance {d}: must be between 0 and 180 degrees "
+                  "(the paper uses 80..160)", file=sys.stderr)
+            return 2
+    for r in args.ratio:
+        if not 0 < r <= 1:
+            print(f"demrun clump: --ratio {r}: must be in (0, 1] (the paper uses 0.1..0.5)",
+                  file=sys.stderr)
+            return 2
+    files = []
+    for m in args.meshes:
+        files += _mesh_files(m) if m.is_dir() else [m]
+    from tqdm import tqdm
+
+    from dem_core.shapes.clump import bubble_pack, filling_rate, save_template
+    from dem_core.shapes.mesh import MeshError, load_mesh
+
+    meshes = []
+    for f in files:
+        try:
+            meshes.append(load_mesh(f, units=args.units))
+        except MeshError as exc:
+            print(f"demrun clump: {exc}", file=sys.stderr)
+            return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    combos = [(d, r) for d in args.distance for r in args.ratio]
+    bar = tqdm(total=len(combos) * len(meshes), desc="clump", unit="template",
+               disable=args.no_progress, file=sys.stderr)
+    table = []
+    for d, r in combos:
+        temps = []
+        for cm in meshes:
+            t = bubble_pack(cm.mesh, distance=d, ratio=r)
+            t.source = Path(cm.path).name
+            temps.append(t)
+            stem = Path(cm.path).stem
+            name = f"{stem}.clump.h5" if len(combos) == 1 else f"{stem}_D{d:g}_R{r:g}.clump.h5"
+            save_template(t, args.out / name)
+            bar.update(1)
+        n_p = sum(t.n_pebbles for t in temps) / len(temps)
+        r_f = filling_rate(temps)
+        secs = sum(t.build_seconds for t in temps) / len(temps)
+        table.append({"distance": d, "ratio": r, "N_p": n_p, "R_f": r_f, "seconds": secs})
+    bar.close()
+    for row in table:
+        print(f"  distance {row['distance']:g}, ratio {row['ratio']:g}: N_p = {row['N_p']:.1f} "
+              f"pebbles, R_f = {100 * row['R_f']:.1f} %, {row['seconds']:.2f} s per template "
+              f"({len(meshes)} mesh(es))")
+    if len(combos) > 1:
+        from dem_core.shapes.clump import plot_sweep, write_sweep_csv
+
+        write_sweep_csv(table, args.out / "clump_sweep.csv")
+        plot_sweep(table, args.out / "clump_sweep.png")
+        print(f"written: {args.out / 'clump_sweep.csv'}, {args.out / 'clump_sweep.png'}")
+    print(f"templates in {args.out}")
+    return 0
+
+
+def synth_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(
+        prog="demrun synth",
+        description="Synthetic crushed-rock meshes (STL) with shape indices drawn in set "
+                    "ranges (default: the paper's EI, FI 0.5-1.0, Rd 0.2-0.4, Rg 0.05-0.14).")
+    ap.add_argument("--count", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--equivalent-diameter", type=float, default=0.04, help="[m]")
+    for key in ("EI", "FI", "Rd", "Rg"):
+        ap.add_argument(f"--{key}", type=float, nargs=2, metavar=("MIN", "MAX"), default=None)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    from tqdm import tqdm
+
+    from dem_core.shapes.synthetic import PAPER_RANGES, synthetic_clast
+    import numpy as np
+
+    ranges = {k: tuple(getattr(args, k) or PAPER_RANGES[k]) for k in PAPER_RANGES}
+    args.out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(args.seed)
+    with open(args.out / "targets.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["file", "EI", "FI", "Rd", "Rg", "equivalent_diameter [m]", "seed"])
+        for k in tqdm(range(args.count), desc="synth", unit="mesh", disable=args.no_progress,
+                      file=sys.stderr):
+            ei = rng.uniform(*ranges["EI"])
+            fi = rng.uniform(ranges["FI"][0], min(ranges["FI"][1], ei))
+            t = {"EI": ei, "FI": fi, "Rd": rng.uniform(*ranges["Rd"]), "Rg": rng.uniform(*ranges["Rg"])}
+            seed = int(rng.integers(0, 2**31 - 1))
+            try:
+                mesh = synthetic_clast(**t, equivalent_diameter=args.equivalent_diameter, seed=seed)
+            except ValueError as exc:
+                print(f"demrun synth: {exc}", file=sys.stderr)
+                return 2
+            name = f"synthetic_{k:04d}.stl"
+            mesh.export(args.out / name)
+            w.writerow([name] + [f"{t[x]:.4f}" for x in ("EI", "FI", "Rd", "Rg")]
+                       + [f"{args.equivalent_diameter:.6g}", seed])
+    print(f"written: {args.count} meshes and targets.csv in {args.out}")
+    return 0
