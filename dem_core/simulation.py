@@ -91,7 +91,9 @@ class Simulation:
     dt: time step [s]; ``None`` picks ``safety_factor * critical_time_step()``.
     gravity: acceleration vector [m/s^2].
     local_damping: Cundall local damping coefficient alpha [-] (0.5 in the paper).
-    skin: Verlet skin [m]; default 0.2 x the smallest radius.
+    skin: Verlet skin [m]; default 0.2 x the median radius (for one size, 0.2 r; a skin
+        tied to the smallest pebble of a polydisperse or clumped scene rebuilds the
+        neighbour lists nearly every step once things move).
     threads: numba threads (results are reproducible for a fixed count).
     force_time_step: accept an explicit dt above the critical estimate.
     record_body_forces: keep each body's net force and moment of the last step in
@@ -111,7 +113,7 @@ class Simulation:
         self.state = state
         self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3).copy()
         self.local_damping = float(local_damping)
-        self.skin = float(skin) if skin is not None else 0.2 * float(state.radius.min())
+        self.skin = float(skin) if skin is not None else 0.2 * float(np.median(state.radius))
         if not self.skin > 0.0:
             raise ValueError("skin must be > 0 [m]")
         self.threads = set_threads(threads)

@@ -175,35 +175,33 @@ def clump_main(argv: list[str]) -> int:
             return 2
     args.out.mkdir(parents=True, exist_ok=True)
     combos = [(d, r) for d in args.distance for r in args.ratio]
-    bar = tqdm(total=len(combos) * len(meshes), desc="clump", unit="template",
-               disable=args.no_progress, file=sys.stderr)
-    table = []
-    for d, r in combos:
-        temps = []
-        for cm in meshes:
-            t = bubble_pack(cm.mesh, distance=d, ratio=r)
-            t.source = Path(cm.path).name
-            temps.append(t)
-            stem = Path(cm.path).stem
-            name = f"{stem}.clump.h5" if len(combos) == 1 else f"{stem}_D{d:g}_R{r:g}.clump.h5"
-            save_template(t, args.out / name)
-            bar.update(1)
-        n_p = sum(t.n_pebbles for t in temps) / len(temps)
-        r_f = filling_rate(temps)
-        secs = sum(t.build_seconds for t in temps) / len(temps)
-        table.append({"distance": d, "ratio": r, "N_p": n_p, "R_f": r_f, "seconds": secs})
-    bar.close()
-    for row in table:
-        print(f"  distance {row['distance']:g}, ratio {row['ratio']:g}: N_p = {row['N_p']:.1f} "
-              f"pebbles, R_f = {100 * row['R_f']:.1f} %, {row['seconds']:.2f} s per template "
-              f"({len(meshes)} mesh(es))")
-    if len(combos) > 1:
-        from dem_core.shapes.clump import plot_sweep, write_sweep_csv
+    if len(combos) > 1:  # the Fig. 7 study: the table and the plot, no template files
+        from dem_core.shapes.clump import plot_sweep, sweep, write_sweep_csv
 
+        print(f"sweep over {len(combos)} (distance, ratio) pairs and {len(meshes)} mesh(es)")
+        table = sweep([cm.mesh for cm in meshes], distances=args.distance, ratios=args.ratio)
+        for k in range(len(table["distance"])):
+            print(f"  distance {table['distance'][k]:g}, ratio {table['ratio'][k]:g}: "
+                  f"N_p = {table['n_pebbles'][k]:.1f}, R_f = {100 * table['filling_rate'][k]:.1f} %, "
+                  f"{table['seconds'][k]:.2f} s per template")
         write_sweep_csv(table, args.out / "clump_sweep.csv")
         plot_sweep(table, args.out / "clump_sweep.png")
         print(f"written: {args.out / 'clump_sweep.csv'}, {args.out / 'clump_sweep.png'}")
-    print(f"templates in {args.out}")
+        return 0
+    d, r = combos[0]
+    temps = []
+    for cm in tqdm(meshes, desc="clump", unit="template", disable=args.no_progress,
+                   file=sys.stderr):
+        t = bubble_pack(cm.mesh, distance=d, ratio=r, source=Path(cm.path).name)
+        path = save_template(t, args.out / f"{Path(cm.path).stem}.clump.h5")
+        temps.append(t)
+        print(f"  {path.name}: N_p = {t.n_pebbles}, DT/DS = {t.filling_rate:.4f}, "
+              f"volume {t.volume:.4g} m^3, d_eq {t.equivalent_diameter * 1e3:.1f} mm, "
+              f"{t.build_seconds:.2f} s")
+    n_p = sum(t.n_pebbles for t in temps) / len(temps)
+    print(f"distance {d:g}, ratio {r:g}: N_p = {n_p:.1f} pebbles (mean), R_f = "
+          f"{100 * filling_rate(temps):.1f} % (Eq. 7, mean DT/DS over {len(temps)} mesh(es)); "
+          f"templates in {args.out}")
     return 0
 
 
