@@ -53,7 +53,7 @@ def ellipsoid_template(n_target: int = 60, d_eq: float = 0.02, axes=(1.0, 0.75, 
             continue
         # distance to the surface ~ (1 - f) * local semi-axis (min over axes)
         f = np.sqrt(((p / a) ** 2).sum(1))
-        r = (1.0 - f) * a.min() + 0.25 * a.min()
+        r = np.maximum((1.0 - f) * a.min(), 0.3 * a.min())
         if best is None or abs(len(p) - n_target) < abs(len(best[0]) - n_target):
             best = (p, r)
     p, r = best
@@ -110,6 +110,8 @@ def main(argv=None) -> int:
     ap.add_argument("--p1-steps", type=int, default=3000)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--template", type=Path, default=None)
+    ap.add_argument("--size", type=float, default=None,
+                    help="scale the template to this equivalent diameter [m]")
     args = ap.parse_args(argv)
 
     from dem_core.config import set_threads
@@ -119,7 +121,9 @@ def main(argv=None) -> int:
         from dem_core.shapes.clump import load_template
 
         t = load_template(args.template)
-        template = (t.position, t.radius, t.volume, t.principal_inertia_per_density)
+        s = args.size / t.equivalent_diameter if args.size else 1.0
+        template = (t.position * s, t.radius * s, t.volume * s**3,
+                    np.asarray(t.principal_inertia_per_density) * s**5)
     else:
         template = ellipsoid_template()
     off, rad = template[0], template[1]

@@ -3,10 +3,10 @@ tolerance:
   relative: 1.0e-06
 values:
   clump_deposition.yaml:
-    contacts: 2
-    kinetic_energy: 0.036511316826679484
+    contacts: 1
+    kinetic_energy: 0.03643470451524957
     time: 0.019358763927223147
-    wall_force_z: -0.28714509617287415
+    wall_force_z: -0.014450383258862363
   gravity_deposition.yaml:
     contacts: 277
     kinetic_energy: 0.029482935131810117
