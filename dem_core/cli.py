@@ -3,8 +3,9 @@
 Grammar: ``demrun SCENARIO.yaml [options]`` runs a scene; named subcommands do the rest:
 ``demrun shapes DIR --out OUT`` (shape indices of a folder of meshes), ``demrun clump
 MESH --distance D --ratio R --out OUT`` (clump templates), ``demrun synth --count N --out
-OUT`` (synthetic crushed-rock meshes); ``demrun derive`` and ``demrun calibrate`` are
-reserved for the calibration issue.
+OUT`` (synthetic crushed-rock meshes), ``demrun derive PARAMS.yaml [--json]`` (the derived
+parameters of Eq. 24-26, Table 1); ``demrun calibrate`` is reserved for the calibration
+issue.
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ def main(argv: list[str] | None = None) -> int:
         from dem_core.shapes import cli as shapes_cli
 
         return getattr(shapes_cli, f"{argv[0]}_main")(argv[1:])
+    if argv and argv[0] == "derive":
+        from dem_core.calibration.derived import main as derive_main
+
+        return derive_main(argv[1:])
     if argv and argv[0] in SUBCOMMANDS:
         print(f"demrun {argv[0]}: not available yet (reserved for a later release)", file=sys.stderr)
         return 2
