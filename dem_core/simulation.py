@@ -262,7 +262,20 @@ class Simulation:
             b.model_of = np.zeros((G, G), dtype=np.int32)
             b.view = PairView(np.ascontiguousarray(b.pairs[:, 0]),
                               np.ascontiguousarray(b.pairs[:, 1]), b.hist, b.chunks)
-        # broad phase
+        # broad phase: spheres directly; scenes with clumps through the bodies' bounding
+        # spheres first (see kernels.neighbors.fill_rows_from_bodies)
+        counts = np.diff(st.body_start)
+        self._body_path = bool(np.any(counts > 1))
+        if self._body_path:
+            reach = np.linalg.norm(st.offset, axis=1) + st.radius
+            self.body_reach = np.maximum.reduceat(reach, st.body_start[:-1].astype(np.int64))
+            self.body_level, self.body_level_rmax = kn.assign_levels(self.body_reach)
+            nb = st.n_bodies
+            self._body_scratch = np.zeros((nb, 16), dtype=np.int32)
+            self._body_row_count = np.zeros(nb, dtype=np.int64)
+            self._body_row_touch = np.zeros(nb, dtype=np.int64)
+            self._body_ids = np.arange(nb, dtype=np.int32)
+            self._no_bonds = np.zeros(nb + 1, dtype=np.int64)
         self.level, self.level_rmax = kn.assign_levels(st.radius)
         self._scratch = np.zeros((n, 16), dtype=np.int32)
         self._row_count = np.zeros(n, dtype=np.int64)
@@ -426,19 +439,22 @@ class Simulation:
     def _rebuild(self) -> None:
         st = self.state
         n = st.n_particles
-        L = self.level_rmax.shape[0]
-        level_cell = 2.0 * self.level_rmax + self.skin
-        bucket_start, bucket_item, table_offset, grid = kn.build_hash(
-            st.position, self.level, level_cell, L, self.row_chunks)
-        while True:
-            longest = kn.fill_rows(st.position, st.radius, self.level, st.body, level_cell,
-                                   table_offset, grid, bucket_start, bucket_item,
-                                   self.bond_start, self.bond_partner, self.skin,
-                                   self.row_chunks, self._scratch, self._row_count,
-                                   self._row_touch)
-            if longest <= self._scratch.shape[1]:
-                break
-            self._scratch = np.zeros((n, int(longest * 1.25) + 4), dtype=np.int32)
+        if self._body_path:
+            self._fill_rows_bodies()
+        else:
+            L = self.level_rmax.shape[0]
+            level_cell = 2.0 * self.level_rmax + self.skin
+            bucket_start, bucket_item, table_offset, grid = kn.build_hash(
+                st.position, self.level, level_cell, L, self.row_chunks)
+            while True:
+                longest = kn.fill_rows(st.position, st.radius, self.level, st.body, level_cell,
+                                       table_offset, grid, bucket_start, bucket_item,
+                                       self.bond_start, self.bond_partner, self.skin,
+                                       self.row_chunks, self._scratch, self._row_count,
+                                       self._row_touch)
+                if longest <= self._scratch.shape[1]:
+                    break
+                self._scratch = np.zeros((n, int(longest * 1.25) + 4), dtype=np.int32)
         old = self._tab[self._cur]
         new = self._tab[1 - self._cur]
         total = int(self._row_count.sum())
@@ -489,6 +505,34 @@ class Simulation:
         self.n_rebuilds += 1
         self._buffer_ranges()
         self._make_views()
+
+    def _fill_rows_bodies(self) -> None:
+        """Candidate rows of a scene with clumps: body pairs by their bounding spheres,
+        then pebble pairs between the near sides of each body pair."""
+        st = self.state
+        nb = st.n_bodies
+        L = self.body_level_rmax.shape[0]
+        level_cell = 2.0 * self.body_level_rmax + self.skin
+        chunks = self.body_chunks
+        bucket_start, bucket_item, table_offset, grid = kn.build_hash(
+            st.body_position, self.body_level, level_cell, L, chunks)
+        while True:
+            longest = kn.fill_rows(st.body_position, self.body_reach, self.body_level,
+                                   self._body_ids, level_cell, table_offset, grid, bucket_start,
+                                   bucket_item, self._no_bonds, self._body_ids, self.skin,
+                                   chunks, self._body_scratch, self._body_row_count,
+                                   self._body_row_touch)
+            if longest <= self._body_scratch.shape[1]:
+                break
+            self._body_scratch = np.zeros((nb, int(longest * 1.25) + 4), dtype=np.int32)
+        while True:
+            longest = kn.fill_rows_from_bodies(
+                self._body_scratch, self._body_row_count, st.body_start, st.position, st.radius,
+                st.body_position, self.body_reach, self.bond_start, self.bond_partner,
+                self.skin, self._scratch, self._row_count, self._row_touch)
+            if longest <= self._scratch.shape[1]:
+                break
+            self._scratch = np.zeros((st.n_particles, int(longest * 1.25) + 4), dtype=np.int32)
 
     #: cost of an overlapping pair (contact law) relative to a pair only tested for
     #: distance, for splitting the pair table among threads (measured on P1: ~40 vs ~3 ns)

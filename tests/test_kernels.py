@@ -472,3 +472,47 @@ def test_neighbour_list_dense_grid_and_wrapped_table(dense, ratio):
     ours = {tuple(sorted(p)) for p in zip(i.tolist(), j.tolist())}
     assert len(ours) == len(i)
     assert ours == _brute_pairs(pos, rad, sim.skin)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_clump_scene_pairs_match_brute_force(threads):
+    """Scenes with clumps find pebble pairs through the bodies' bounding spheres
+    (fill_rows_from_bodies): the same pairs as a brute-force search (pebbles of one body
+    excluded, bonded pairs excluded), once each, rows sorted; history carried over."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(11)
+    b = SceneBuilder()
+    n_clumps, n_peb = 60, 25
+    off = rng.normal(size=(n_peb, 3)) * 0.006
+    rad = rng.uniform(0.002, 0.006, n_peb)
+    centres = rng.uniform(0, 0.12, (n_clumps, 3))
+    quats = Rotation.random(n_clumps, random_state=3).as_quat()[:, [3, 0, 1, 2]]
+    b.add_bodies(centres, quats, off, rad, mass=0.01, principal_inertia=[1e-6, 2e-6, 3e-6])
+    b.add_spheres(rng.uniform(0, 0.12, (300, 3)), 0.003, density=1000.0)  # free spheres
+    sim = Simulation(b.build(), dt=1e-7, threads=threads, skin=0.002)
+    sim.add_contact_model("linear_elastic", linear(1e3))
+    n0 = n_clumps * n_peb
+    bonded = [[n0, n0 + 1], [n0 + 2, n0 + 7]]
+    sim.add_bonds("linear_elastic", linear(1e3), bonded)
+    sim.prepare()
+    assert sim._body_path
+    st = sim.state
+    i, j, h = sim.particle_pairs()
+    ours = {tuple(p) for p in zip(i.tolist(), j.tolist())}
+    assert len(ours) == len(i) and np.all(i < j)
+    expect = _brute_pairs(st.position, st.radius, sim.skin, body=st.body) - {tuple(p) for p in bonded}
+    assert ours == expect
+    key = i.astype(np.int64) * st.n_particles + j
+    assert np.all(np.diff(key) > 0)
+    h[:, :] = np.arange(h.size).reshape(h.shape) + 1.0
+    before = {(int(a), int(c)): h[k].copy() for k, (a, c) in enumerate(zip(i, j))}
+    st.position[:] += rng.uniform(-1e-4, 1e-4, st.position.shape)  # within the skin
+    sim._rebuild()
+    i2, j2, h2 = sim.particle_pairs()
+    kept = 0
+    for k, (a, c) in enumerate(zip(i2.tolist(), j2.tolist())):
+        if (a, c) in before:
+            np.testing.assert_array_equal(h2[k], before[(a, c)])
+            kept += 1
+    assert kept > 0.9 * len(before)

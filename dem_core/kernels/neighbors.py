@@ -339,3 +339,103 @@ def fill_wall_list(position, radius, wall_kind, wall_point, wall_axis, wall_radi
                     for h in range(width):
                         hist[k, h] = 0.0
                 k += 1
+
+
+@jit
+def fill_rows_from_bodies(body_rows, body_row_count, body_start, position, radius,
+                          body_position, body_reach, bond_start, bond_partner, skin,
+                          scratch, row_count, row_touch):
+    """Pebble pairs of scenes with multi-pebble bodies (clumps), from the body pairs.
+
+    ``body_rows[A, :body_row_count[A]]`` are the bodies whose bounding spheres (centre of
+    mass, ``body_reach`` = largest ``|offset| + r`` of the body's pebbles) come within
+    ``skin`` of body A's (found by :func:`fill_rows` on the bounding spheres).  For each
+    such pair only the pebbles of A within reach of B's sphere are tested against the
+    pebbles of B within reach of A's: the pebbles of one clump never meet each other,
+    and its far side is never scanned, so a clump costs what its surface costs.  Rows
+    are owned by the lower pebble index and sorted (the pebble pairs of a body pair are
+    unique); the outputs follow :func:`fill_rows` (returns the longest row).
+    """
+    nb = body_row_count.shape[0]
+    width = scratch.shape[1]
+    n = position.shape[0]
+    for i in range(n):
+        row_count[i] = 0
+        row_touch[i] = 0
+    most = 1
+    for b in range(nb):
+        most = max(most, body_start[b + 1] - body_start[b])
+    near_a = np.empty(most, dtype=np.int64)
+    near_b = np.empty(most, dtype=np.int64)
+    for A in range(nb):
+        xa = body_position[A, 0]
+        ya = body_position[A, 1]
+        za = body_position[A, 2]
+        ra = body_reach[A]
+        for k in range(body_row_count[A]):
+            B = body_rows[A, k]
+            xb = body_position[B, 0]
+            yb = body_position[B, 1]
+            zb = body_position[B, 2]
+            rb = body_reach[B]
+            na = 0
+            for p in range(body_start[A], body_start[A + 1]):
+                lim = rb + radius[p] + skin
+                dx = position[p, 0] - xb
+                dy = position[p, 1] - yb
+                dz = position[p, 2] - zb
+                if dx * dx + dy * dy + dz * dz < lim * lim:
+                    near_a[na] = p
+                    na += 1
+            if na == 0:
+                continue
+            nbb = 0
+            for q in range(body_start[B], body_start[B + 1]):
+                lim = ra + radius[q] + skin
+                dx = position[q, 0] - xa
+                dy = position[q, 1] - ya
+                dz = position[q, 2] - za
+                if dx * dx + dy * dy + dz * dz < lim * lim:
+                    near_b[nbb] = q
+                    nbb += 1
+            for s in range(na):
+                p = near_a[s]
+                xp = position[p, 0]
+                yp = position[p, 1]
+                zp = position[p, 2]
+                rp = radius[p]
+                for u in range(nbb):
+                    q = near_b[u]
+                    ex = position[q, 0] - xp
+                    ey = position[q, 1] - yp
+                    ez = position[q, 2] - zp
+                    rs = rp + radius[q]
+                    cut = rs + skin
+                    e2 = ex * ex + ey * ey + ez * ez
+                    if e2 >= cut * cut:
+                        continue
+                    i = min(p, q)
+                    j = max(p, q)
+                    if bond_start[i + 1] > bond_start[i] and _is_bonded(i, j, bond_start, bond_partner):
+                        continue
+                    c = row_count[i]
+                    if c < width:
+                        scratch[i, c] = j
+                    row_count[i] = c + 1
+                    if e2 < rs * rs:
+                        row_touch[i] += 1
+    longest = 0
+    for i in range(n):
+        c = row_count[i]
+        if c > longest:
+            longest = c
+        if c > width:
+            continue
+        for s in range(1, c):  # insertion sort: rows are short
+            v = scratch[i, s]
+            m = s
+            while m > 0 and scratch[i, m - 1] > v:
+                scratch[i, m] = scratch[i, m - 1]
+                m -= 1
+            scratch[i, m] = v
+    return longest
