@@ -29,7 +29,7 @@ from dem_core.shapes.clump import (
     write_sweep_csv,
 )
 
-STONES = Path("/work/shared/data/stones")
+STONES = Path(__file__).resolve().parent / "data" / "stones"  # copies of ../shared/data/stones (MIT, see its README)
 #: file -> scale to metres (its README: low_res_E34.ply is in millimetres)
 STONE_FILES = {"low_res_AAA.ply": 1.0, "low_res_E22.ply": 1.0, "low_res_E34.ply": 1e-3}
 

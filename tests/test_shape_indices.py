@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +26,7 @@ from dem_core.shapes.indices import (
 )
 from dem_core.shapes.mesh import ClastMesh, MeshError, load_mesh, mass_properties
 
-STONES = "/work/shared/data/stones"
+STONES = str(Path(__file__).resolve().parent / "data" / "stones")  # copies of ../shared/data/stones (MIT, see its README)
 
 
 def _rigid(mesh: trimesh.Trimesh, seed: int, shift=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:

@@ -17,12 +17,25 @@ A clast is built in four steps, each tied to one shape index:
 3. *Surface*: a geodesic sphere of ``subdivisions`` levels is projected radially onto the
    rounded body (ray-plane distances to its convex hull: exact for a convex body).
 4. *Texture* (Rg, Eq. 6): each vertex moves radially by ``Rg R_eq f(u)``, where f is a sum
-   of random real spherical harmonics of degrees 10..16 normalised to mean |f| = 1 over the
-   sphere, so the mean deviation over the equivalent radius is Rg.
+   of random real spherical harmonics of degrees 6..12 (above the benchmark degree 5 of
+   :func:`~dem_core.shapes.indices.roughness`, below its degree 20, and gentle enough
+   not to fold the surface) normalised to mean |f| = 1, so the mean deviation over the
+   equivalent radius is Rg.
 
-Everything is seeded (``numpy.random.default_rng(seed)``).  The indices the generator aims
-at are those of the geometry it builds; measuring them back with
-:mod:`dem_core.shapes.indices` is the test.
+Steps 1-4 set the geometry; the indices *as measured* by :mod:`dem_core.shapes.indices`
+differ from it: the measured Rg includes the form's own content above degree 5 (about
+0.03 for these polyhedra), and the measured Rd counts every region curved more sharply
+than the inscribed sphere, so a texture in the Rg band (whose bumps have radii of
+curvature ~ R^2 / (l^2 A) for degree l and amplitude A, i.e. 0.1-0.3 R) reads as corners.
+Measured EI and FI match the targets (the correction loop measures them); with
+``match="indices"`` (default) the texture amplitude is corrected in quadrature from the
+measured Rg until it is within ``tolerance``; Rd stays the *geometric* value (every edge
+and corner rounded to Rd R_insc).  On an untextured clast the measured Rd rises
+monotonically with it (0.22, 0.27, 0.34, 0.43 for 0.1-0.4); on a textured one it is
+dominated by the texture (0.34-0.39 for the same inputs at Rg = 0.08): the measured
+indices are in ``mesh.metadata["shape_indices"]``.  ``match="geometry"`` skips the Rg
+correction (faster).
+Everything is seeded (``numpy.random.default_rng(seed)``).
 """
 
 from __future__ import annotations
@@ -97,7 +110,7 @@ def _real_sph_harm(l, m, theta, phi):
     return y.real
 
 
-def _texture(directions, rng, degrees=(10, 16)):
+def _texture(directions, rng, degrees=(6, 12)):
     theta = np.arccos(np.clip(directions[:, 2], -1, 1))
     phi = np.arctan2(directions[:, 1], directions[:, 0])
     f = np.zeros(len(directions))
@@ -109,10 +122,43 @@ def _texture(directions, rng, degrees=(10, 16)):
 
 def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: float = 0.08,
                     equivalent_diameter: float = 0.04, seed: int = 0, n_cuts: int = 14,
-                    cut_depth: float = 0.25, subdivisions: int = 5, iterations: int = 8):
+                    cut_depth: float = 0.25, subdivisions: int = 5, iterations: int = 8,
+                    match: str = "indices", rounds: int = 5, tolerance: float = 0.01):
     """A crushed-rock mesh (``trimesh.Trimesh``, metres, watertight) aiming at the given
     indices (module docstring).  EI, FI in (0, 1] with FI <= EI; Rd in (0, 1]; Rg >= 0 [-];
-    equivalent_diameter [m]."""
+    equivalent_diameter [m].  ``tolerance``: absolute, on the measured Rd and Rg."""
+    if match not in ("indices", "geometry"):
+        raise ValueError("match must be 'indices' or 'geometry'")
+    args = dict(EI=EI, FI=FI, equivalent_diameter=equivalent_diameter, seed=seed,
+                n_cuts=n_cuts, cut_depth=cut_depth, subdivisions=subdivisions,
+                iterations=iterations)
+    mesh = _build_clast(Rd=Rd, Rg=Rg, **args)
+    if match == "geometry":
+        return mesh
+    from dem_core.shapes.indices import shape_indices
+
+    import warnings
+
+    rg_in = Rg
+    best = None
+    for _ in range(rounds):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ind = shape_indices(mesh)
+        err = abs(ind["Rg"] - Rg)
+        if best is None or err < best[0]:
+            best = (err, mesh, ind)
+        if err <= tolerance or Rg == 0:
+            break
+        rg_in = float(math.sqrt(max(0.0, rg_in**2 + Rg**2 - ind["Rg"] ** 2)))
+        mesh = _build_clast(Rd=Rd, Rg=rg_in, **args)
+    err, mesh, ind = best
+    mesh.metadata["shape_indices"] = {k: float(ind[k]) for k in ("EI", "FI", "Rd", "Rg")}
+    return mesh
+
+
+def _build_clast(EI, FI, Rd, Rg, equivalent_diameter, seed, n_cuts, cut_depth, subdivisions,
+                 iterations):
     import trimesh
 
     for name, v, lo, hi in (("EI", EI, 0.0, 1.0), ("FI", FI, 0.0, 1.0), ("Rd", Rd, 0.0, 1.0),
