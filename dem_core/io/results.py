@@ -77,6 +77,11 @@ class ResultsWriter:
                 f"{self.path} exists: choose another --out directory, or pass --overwrite to "
                 "replace it")
         self.dir.mkdir(parents=True, exist_ok=True)
+        if overwrite and _initial is None:  # a new run replaces the old one whole
+            import shutil
+
+            shutil.rmtree(self.dir / "snapshots", ignore_errors=True)
+            (self.dir / "checkpoint.h5").unlink(missing_ok=True)
         self.scenario_text = scenario_text
         self.flush_seconds = float(flush_seconds)
         self.series: dict[str, list] = {k: [] for k in SERIES_UNITS}

@@ -189,6 +189,21 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
         ranges.append(range(first, first + len(pos)))
         b.add_spheres(pos, rad, density=spec.density, group=sc.groups.index(spec.group),
                       velocity=vel)
+    # boundaries made of particles (the membrane) add them before the scene is built
+    boundary_particles = {}
+    for k, spec in enumerate(sc.boundaries):
+        plugin = registry.load("boundary", spec.type)
+        if hasattr(plugin, "particles"):
+            try:
+                blk = plugin.particles(plugin_params[("boundaries", k)])
+            except ValueError as exc:
+                raise ScenarioError(f"{source}: boundaries.{k} ({spec.type}): {exc}") from None
+            first = sum(len(r) for r in ranges)
+            n = len(blk["position"])
+            b.add_spheres(blk["position"], blk["radius"], density=blk["density"],
+                          group=blk["group"])
+            boundary_particles[k] = range(first, first + n)
+            ranges.append(boundary_particles[k])
     sim = Simulation(b.build(), dt=None if sc.time_step == "auto" else float(sc.time_step),
                      gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
                      skin=sc.skin, safety_factor=sc.safety_factor,
@@ -196,7 +211,13 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     run = Run(sc, sim, plugin_params)
     for k, spec in enumerate(sc.boundaries):
         plugin = registry.load("boundary", spec.type)
-        run.boundaries.append(plugin.setup(sim, plugin_params[("boundaries", k)]))
+        extra = {}
+        if k in boundary_particles:
+            extra = {"particles": boundary_particles[k], "boundaries": run.boundaries}
+        try:
+            run.boundaries.append(plugin.setup(sim, plugin_params[("boundaries", k)], **extra))
+        except ValueError as exc:
+            raise ScenarioError(f"{source}: boundaries.{k} ({spec.type}): {exc}") from None
     for k, spec in enumerate(sc.contacts):
         between = None if spec.between == "all" else [
             (sc.groups.index(a), sc.groups.index(c)) for a, c in spec.between]

@@ -12,6 +12,11 @@ values:
     kinetic_energy: 0.029482935131810117
     time: 0.05836481472408645
     wall_force_z: -8.483365206889394
+  membrane_consolidation.yaml:
+    contacts: 35809
+    kinetic_energy: 0.006024062385954135
+    time: 0.02946092220895754
+    wall_force_z: 16.78994103231426
   servo_compression.yaml:
     contacts: 26
     kinetic_energy: 0.003101314420831264

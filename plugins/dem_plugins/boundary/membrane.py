@@ -1,0 +1,236 @@
+"""Boundary ``membrane``: the bonded-particle rubber membrane of the triaxial test (paper
+sections 3.2-3.3, Fig. 9-11).
+
+A cylinder of equal particles (diameter = the membrane thickness t) on an equilateral
+triangular lattice (:mod:`.membrane_lattice`), centre spacing ``spacing_factor`` x t
+(0.72 in the paper), each bonded to its six neighbours by ``parallel_bond`` (Eq. 12-15).
+Centres sit at R + t/2, so the inner face is at the specimen radius R.  The end rings are
+tangent to the plates (centres t/2 from them) and fixed to them: with ``bottom_plate`` /
+``top_plate`` (indices of rigid walls in the scenario's boundaries) they move with the
+plates, otherwise they stay where they are.  Particle density from the rubber's,
+conserving mass per area: rho_p = rho_rubber 3 sqrt(3) s^2 / (pi t^2).
+
+The confining pressure is applied every step (``post_force`` hook) as nodal forces from
+the current, deformed triangles (Eq. 16-17): -sigma_c A n / 3 on each node of a triangle of
+area A and outward normal n, i.e. pointing into the specimen.  The specimen volume (Eq.
+18, closed by the plates and corrected to the inner face) and the lateral area are
+recorded as time series (``specimen_volume`` [m^3], ``membrane_area`` [m^2]), with the
+measured confining pressure (``membrane_pressure`` [Pa]: the forces of the other
+particles on the membrane projected on the inward normals over the inner area).
+
+Contacts between non-neighbouring membrane particles, and with the specimen, use the
+scenario's contact models for the membrane group (the paper's linear model with E_m,
+kr_m, mu_m); bonded neighbours overlap and carry the bond only.
+
+Refused before any run: a lattice that opens holes once stretched by
+``expected_stretch`` (a hole opens at a triangle's centre when s (1 + e) > sqrt(3)/2 t),
+and membrane particles coarser than the smallest particle of the specimen (radius below
+t/2: it would slip between them wherever the lattice stretches locally beyond the
+expected stretch).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from dem_plugins.boundary import membrane_lattice as ml
+
+
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    radius: float = Field(..., gt=0, description="specimen (inner face) radius R [m]")
+    height: float = Field(..., gt=0, description="specimen height between the plates [m]")
+    z_bottom: float = Field(0.0, description="height of the bottom plate [m]")
+    center: tuple[float, float] = Field((0.0, 0.0), description="axis (x, y) [m]")
+    thickness: float = Field(0.0025, gt=0, description="membrane thickness = particle "
+                                                       "diameter t [m] (2.5 mm in the paper)")
+    spacing_factor: float = Field(0.72, gt=0, description="centre spacing / t [-]")
+    rubber_density: float = Field(941.0, gt=0, description="rubber density [kg/m^3]")
+    normal_stiffness: float = Field(3.4e8, gt=0, description="bond k_n bar [Pa/m] (Table 1)")
+    shear_stiffness: float = Field(2.4e8, ge=0, description="bond k_t bar [Pa/m] (Table 1)")
+    confining_pressure: float = Field(0.0, description="sigma_c [Pa], positive inwards "
+                                                       "(negative: an internal pressure)")
+    group: int = Field(0, ge=0, description="material group of the membrane particles")
+    bottom_plate: int | None = Field(None, ge=0, description="boundaries index of the wall "
+                                                             "the bottom ring is fixed to")
+    top_plate: int | None = Field(None, ge=0, description="boundaries index of the wall the "
+                                                          "top ring is fixed to")
+    expected_stretch: float = Field(0.1, ge=0, description="largest lattice stretch the run "
+                                                           "is expected to reach [-]")
+
+    @model_validator(mode="after")
+    def _no_holes(self):
+        s = self.spacing_factor * (1.0 + self.expected_stretch)
+        if s > math.sqrt(3.0) / 2.0:
+            raise ValueError(
+                f"spacing_factor x (1 + expected_stretch) = {s:.3f} > sqrt(3)/2 = 0.866: "
+                "holes open at the triangle centres once the membrane stretches; use a "
+                f"spacing_factor below {0.866 / (1 + self.expected_stretch):.3f}")
+        if self.thickness > 0.2 * self.radius:
+            raise ValueError("thickness above a fifth of the radius: the membrane is not thin")
+        return self
+
+
+class Membrane:
+    """Handle of a membrane in a scene: its particle range, lattice and measures."""
+
+    def __init__(self, sim, params: Params, first: int, lat: ml.MembraneLattice,
+                 plates: tuple[int, int]):
+        self.sim = sim
+        self.params = params
+        self.first = first
+        self.lattice = lat
+        self.n = lat.n_particles
+        self.sl = slice(first, first + lat.n_particles)
+        self.triangles = np.ascontiguousarray(lat.triangles)
+        self.plates = plates  # wall indices (-1: none)
+        self._z0 = (float(lat.position[:, 2].min() - lat.particle_radius),
+                    float(lat.position[:, 2].max() + lat.particle_radius))
+
+    # ---------------------------------------------------------------- per step
+    def apply_pressure(self, sim) -> None:
+        """post_force hook: the nodal forces of Eq. 16-17 into force_buf[0]."""
+        if self.params.confining_pressure != 0.0:
+            ml.pressure_forces(sim.state.position[self.sl], self.triangles,
+                               self.params.confining_pressure, sim.force_buf[0][self.sl])
+
+    # ---------------------------------------------------------------- measures
+    def plate_heights(self) -> tuple[float, float]:
+        """Current heights of the plates [m] (the end rings move with them)."""
+        zb, zt = self._z0
+        sim = self.sim
+        if self.plates[0] >= 0:
+            zb = float(sim.wall_point[self.plates[0], 2])
+        if self.plates[1] >= 0:
+            zt = float(sim.wall_point[self.plates[1], 2])
+        return zb, zt
+
+    def measures(self) -> ml.SurfaceMeasures:
+        zb, zt = self.plate_heights()
+        return ml.surface_measures(self.sim.state.position[self.sl], self.lattice, zb, zt)
+
+    def volume(self, m: ml.SurfaceMeasures | None = None) -> float:
+        """Specimen volume inside the inner face between the plates [m^3] (Eq. 18).
+
+        The end rings sit t/2 from their plates; the Eq. 18 surface closes that gap with a
+        vertical skirt under each ring at the centre radius, so the shell between the
+        centre and the inner face over the gap is taken off too: per end, gap x (e P -
+        pi e^2) with P the ring's perimeter and e = t/2 (exact for a circle)."""
+        m = self.measures() if m is None else m
+        pos = self.sim.state.position[self.sl]
+        zb, zt = self.plate_heights()
+        e = self.lattice.particle_radius
+        v = m.volume_inner
+        for ring, z_plate in ((self.lattice.bottom, zb), (self.lattice.top, zt)):
+            x = pos[ring]
+            gap = abs(float(x[:, 2].mean()) - z_plate)
+            perim = float(np.linalg.norm(np.roll(x[:, :2], -1, axis=0) - x[:, :2], axis=1).sum())
+            v -= gap * (e * perim - math.pi * e * e)
+        return v
+
+    def mid_height_radius(self) -> float:
+        """Mean radius of the centre ring nearest mid-height [m] (centre surface)."""
+        pos = self.sim.state.position[self.sl]
+        ring = self.lattice.ring
+        mid = int(round(0.5 * ring.max()))
+        c = np.asarray(self.params.center)
+        return float(np.mean(np.linalg.norm(pos[ring == mid, :2] - c, axis=1)))
+
+    def measured_pressure(self) -> float:
+        """Pressure the other particles exert on the membrane [Pa] (compression positive)."""
+        sim = self.sim
+        c = sim.contact_forces()
+        f = np.zeros((self.n, 3))
+        ij, fc = c["contact_pairs"], c["contact_force"]
+        lo, hi = self.first, self.first + self.n
+        a_in = (ij[:, 0] >= lo) & (ij[:, 0] < hi) & ~((ij[:, 1] >= lo) & (ij[:, 1] < hi))
+        b_in = (ij[:, 1] >= lo) & (ij[:, 1] < hi) & ~((ij[:, 0] >= lo) & (ij[:, 0] < hi))
+        np.add.at(f, ij[a_in, 0] - lo, fc[a_in])
+        np.add.at(f, ij[b_in, 1] - lo, -fc[b_in])
+        m = self.measures()
+        # outward normals: forces pushing the membrane outwards are compression
+        return ml.measured_confining_pressure(sim.state.position[self.sl], self.triangles,
+                                              f, m.area_inner)
+
+    def series(self, sim) -> dict:
+        m = self.measures()
+        return {"specimen_volume": (self.volume(m), "m^3"), "membrane_area": (m.area_inner, "m^2")}
+
+
+def _lattice(p: Params) -> ml.MembraneLattice:
+    r = 0.5 * p.thickness
+    return ml.lattice(p.radius, p.height - p.thickness, p.thickness,
+                      spacing_factor=p.spacing_factor, z0=p.z_bottom + r, center=p.center)
+
+
+def particles(params: Params) -> dict:
+    """The membrane's particles, added to the scene before it is built (called by the
+    scenario builder): position [m], radius [m], density [kg/m^3], group."""
+    lat = _lattice(params)
+    rho = ml.particle_density(params.rubber_density, lat.spacing_circumferential,
+                              params.thickness)
+    return {"position": lat.position, "radius": lat.particle_radius, "density": rho,
+            "group": params.group}
+
+
+def setup(sim, params: Params, particles: range | None = None, boundaries=()) -> Membrane:
+    """Bond the membrane particles (``particles``: their index range in the scene), fix
+    the end rings, hook the pressure."""
+    if particles is None:
+        raise ValueError("the membrane's particles must be added with the scene (scenario "
+                         "boundaries do this); a running scene cannot grow yet")
+    lat = _lattice(params)
+    first = particles.start
+    st = sim.state
+    if len(particles) != lat.n_particles:
+        raise ValueError("membrane particle range does not match its lattice")
+    # the smallest particle of the specimen must not pass the stretched lattice
+    others = np.ones(st.n_particles, dtype=bool)
+    others[first:first + lat.n_particles] = False
+    if others.any():
+        s = lat.spacing_circumferential * (1.0 + params.expected_stretch)
+        hole = s / math.sqrt(3.0) - 0.5 * params.thickness
+        r_min = float(st.radius[others].min())
+        if hole > 0.0 and r_min <= hole:
+            raise ValueError(f"the smallest specimen particle (radius {r_min:.4g} m) passes the "
+                             f"holes of the stretched lattice (radius {hole:.4g} m): use a "
+                             "smaller spacing_factor or a thinner membrane spacing")
+        if r_min < 0.5 * params.thickness:
+            raise ValueError(
+                f"the membrane particles (diameter {params.thickness:.4g} m) are coarser than "
+                f"the smallest specimen particle (radius {r_min:.4g} m): it would slip between "
+                "them where the lattice stretches locally; use a thinner membrane (smaller "
+                "thickness) or larger specimen particles")
+    bonds = lat.bonds.astype(np.int64) + first
+    sim.add_bonds("parallel_bond", dict(normal_stiffness=params.normal_stiffness,
+                                        shear_stiffness=params.shear_stiffness), bonds)
+    plates = []
+    for name, ring, idx in (("bottom_plate", lat.bottom, params.bottom_plate),
+                            ("top_plate", lat.top, params.top_plate)):
+        wall = -1
+        if idx is not None:
+            if idx >= len(boundaries) or not hasattr(boundaries[idx], "index"):
+                raise ValueError(f"{name} = {idx}: there is no rigid wall at boundaries.{idx} "
+                                 "(the plates must come before the membrane)")
+            wall = int(boundaries[idx].index)
+        plates.append(wall)
+        bodies = st.body[ring + first]
+        from dem_core.state import DOF_ALL
+
+        st.set_fixed(bodies, dof=DOF_ALL, velocity=(0.0, 0.0, 0.0), wall=wall)
+    handle = Membrane(sim, params, first, lat, (plates[0], plates[1]))
+    sim.add_hook("post_force", handle.apply_pressure)
+    return handle
+
+
+class MembraneBoundary:
+    """Plugin object registered as ``membrane`` (group ``dem_core.boundaries``)."""
+
+    name = "membrane"
+    Params = Params
+    setup = staticmethod(setup)
+    particles = staticmethod(particles)

@@ -1,0 +1,105 @@
+"""The ``membrane`` boundary (issue 5, items 2 and 4): bonded lattice in a scene, confining
+pressure from the deformed triangles, volume, end rings fixed, refusals before a run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dem_core import SceneBuilder, Simulation, registry
+from dem_plugins.boundary import membrane as mb
+from dem_plugins.boundary.membrane_lattice import lattice_modulus
+
+KN, KT = 3.4e8, 2.4e8  # Table 1 [Pa/m]
+T = 0.0025  # thickness [m]
+
+
+def _empty_membrane(pressure, radius=0.015, height=0.09, **kw):
+    p = mb.Params(radius=radius, height=height, thickness=T, confining_pressure=pressure, **kw)
+    blk = mb.particles(p)
+    b = SceneBuilder()
+    b.add_spheres(blk["position"], blk["radius"], density=blk["density"])
+    sim = Simulation(b.build(), local_damping=0.7)
+    sim.add_contact_model("linear_elastic", dict(effective_modulus=1.06e6, stiffness_ratio=1.46,
+                                                 friction_coefficient=0.5))
+    h = mb.setup(sim, p, particles=range(0, len(blk["position"])))
+    return sim, h, p
+
+
+def test_registered_and_density_conserves_mass_per_area():
+    plugin = registry.load("boundary", "membrane")
+    assert plugin.setup is mb.setup
+    p = mb.Params(radius=0.15, height=0.3)
+    blk = mb.particles(p)
+    lat = mb._lattice(p)
+    cell = math.sqrt(3) / 2 * lat.spacing_circumferential * lat.spacing_axial / (
+        math.sqrt(3) / 2 * lat.spacing_circumferential)  # ring spacing x circumferential
+    # one particle per lattice cell carries the rubber of that cell
+    m_p = blk["density"] * math.pi * T**3 / 6
+    rubber_per_cell = 941.0 * T * lat.spacing_circumferential * lat.spacing_axial
+    assert m_p == pytest.approx(rubber_per_cell, rel=2e-3)
+    assert cell > 0
+
+
+def test_inflated_empty_membrane_follows_the_hoop_strain():
+    """A long empty membrane, ends fixed, inflated by a small internal pressure p: at mid
+    height the hoop strain is (1 - nu^2) p R / E_2D (ends held: no axial strain), with
+    E_2D and nu of the lattice theory; tolerance 2 % (end zones and the lattice's
+    polygonal radius)."""
+    p_in = 400.0  # [Pa]; hoop strain ~0.25 %
+    sim, h, prm = _empty_membrane(-p_in)
+    r0 = h.mid_height_radius()
+    sim.run(200_000, until=lambda s: s.unbalanced_force_ratio < 1e-6, check_every=500)
+    assert sim.unbalanced_force_ratio < 1e-6
+    e2d, nu = lattice_modulus(KN, KT, 0.5 * T)
+    expect = (1 - nu**2) * p_in * r0 / e2d
+    strain = h.mid_height_radius() / r0 - 1.0
+    assert 0 < strain < 0.01
+    assert strain == pytest.approx(expect, rel=0.02)
+
+
+def test_volume_and_area_of_the_undeformed_membrane():
+    sim, h, p = _empty_membrane(0.0, radius=0.05, height=0.1)
+    # Eq. 18 closed by the plates, corrected to the inner face: pi R^2 h within 0.1 %
+    assert h.volume() == pytest.approx(math.pi * 0.05**2 * 0.1, rel=1e-3)
+    assert h.series(sim)["specimen_volume"][1] == "m^3"
+
+
+def test_pressure_forces_point_inwards_and_sum_to_the_lateral_load():
+    sim, h, p = _empty_membrane(1000.0, radius=0.03, height=0.06)
+    sim.prepare()
+    buf = np.zeros((h.n, 3))
+    from dem_plugins.boundary.membrane_lattice import pressure_forces
+
+    pressure_forces(sim.state.position[h.sl], h.triangles, 1000.0, buf)
+    x = sim.state.position[h.sl]
+    radial = np.einsum("ij,ij->i", buf[:, :2], x[:, :2]) / np.linalg.norm(x[:, :2], axis=1)
+    assert np.all(radial[np.isin(np.arange(h.n), np.r_[h.lattice.bottom, h.lattice.top], invert=True)] < 0)
+    m = h.measures()
+    # total inward force = sigma x centre-surface lateral area (to the polygon's error)
+    assert -radial.sum() == pytest.approx(1000.0 * m.area_centre, rel=2e-3)
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(spacing_factor=0.85), "holes open"),
+    (dict(spacing_factor=0.8, expected_stretch=0.2), "0.866"),
+])
+def test_geometries_that_let_particles_through_are_refused(kw, words):
+    with pytest.raises(ValueError, match=words):
+        mb.Params(radius=0.1, height=0.2, **kw)
+
+
+def test_membrane_particles_coarser_than_the_specimen_are_refused():
+    p = mb.Params(radius=0.03, height=0.05, thickness=T, spacing_factor=0.78,
+                  expected_stretch=0.1)
+    blk = mb.particles(p)
+    b = SceneBuilder()
+    b.add_spheres([[0, 0, 0.025]], 0.0002, density=2700.0)  # a 0.4 mm grain
+    b.add_spheres(blk["position"], blk["radius"], density=blk["density"])
+    sim = Simulation(b.build())
+    sim.add_contact_model("linear_elastic", dict(effective_modulus=1e6, stiffness_ratio=1.46,
+                                                 friction_coefficient=0.5))
+    with pytest.raises(ValueError, match="coarser than the smallest specimen particle"):
+        mb.setup(sim, p, particles=range(1, 1 + len(blk["position"])))
