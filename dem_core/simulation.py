@@ -720,7 +720,7 @@ class Simulation:
     def unbalanced_force_ratio(self) -> float:
         """Mean |net force| on free bodies over mean |contact force| (last step) [-]."""
         s = self.summary
-        if s[ki.S_N_FREE] == 0 or s[ki.S_ACTIVE] == 0:
+        if s[ki.S_N_FREE] == 0 or s[ki.S_ACTIVE] == 0 or s[ki.S_FORCE_SUM] == 0.0:
             return math.inf if s[ki.S_N_FREE] else 0.0
         return (s[ki.S_UNBALANCED_SUM] / s[ki.S_N_FREE]) / (s[ki.S_FORCE_SUM] / s[ki.S_ACTIVE])
 
