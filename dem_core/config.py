@@ -2,7 +2,9 @@
 
 Every kernel of the project is decorated with :func:`jit` or :func:`pjit` from here, so
 that caching, fastmath and the parallel switch are set once.  ``DEM_NUMBA_CACHE=0``
-turns the on-disk cache off (useful when editing kernels).
+turns the on-disk cache off; the cache lives in ``~/.cache/dem-geomech/numba-<hash>``
+(``XDG_CACHE_HOME`` respected; ``NUMBA_CACHE_DIR`` set by the user wins), the hash of
+every kernel source, so an edited helper never leaves a stale inlined copy behind.
 """
 
 from __future__ import annotations
@@ -25,6 +27,37 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
         pass
 
 CACHE: bool = os.environ.get("DEM_NUMBA_CACHE", "1") != "0"
+
+
+def _kernel_source_hash() -> str:
+    """Hash of every kernel source of this distribution (dem_core and dem_plugins).
+
+    Numba keys a cached kernel on its *own* file's timestamp only, so a kernel that
+    inlines a helper from another module (every contact law inlines
+    ``dem_core.kernels.walls.wall_gap``, ``pairs.sphere_pair``, ...) would keep a stale
+    compiled copy after that helper changed (seen: a new cylinder kind ignored until the
+    caches were deleted).  The cache therefore lives in a folder named by this hash: any
+    change of any kernel source starts a fresh cache."""
+    import hashlib
+    from pathlib import Path
+
+    h = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    roots = [here]
+    from importlib.util import find_spec
+
+    spec = find_spec("dem_plugins")  # located, not imported
+    if spec is not None and spec.submodule_search_locations:
+        roots += [Path(p) for p in spec.submodule_search_locations]
+    for root in roots:
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+if CACHE and "NUMBA_CACHE_DIR" not in os.environ:
+    _base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    numba.config.CACHE_DIR = os.path.join(_base, "dem-geomech", "numba-" + _kernel_source_hash())
 #: Fastmath is off: contact laws compare overlaps with zero and the tests demand
 #: reproducible, IEEE-conforming arithmetic.  Only ``nnan``-free contraction is allowed.
 FASTMATH = {"contract", "arcp"}

@@ -138,11 +138,13 @@ class Simulation:
 
     # ------------------------------------------------------------------ set-up
     def add_wall(self, kind: str, point, axis, radius: float = 0.0, extent: float = math.inf,
-                 group: int = 0, velocity=(0.0, 0.0, 0.0), radius_rate: float = 0.0) -> int:
+                 group: int = 0, velocity=(0.0, 0.0, 0.0), radius_rate: float = 0.0,
+                 outside: bool = False) -> int:
         """Add a rigid wall (see :mod:`dem_core.kernels.walls` for the shapes).
 
         point [m], axis (unit vector, normalised here), radius [m] (cylinder), extent [m]
-        (disk radius or cylinder half length), velocity [m/s], radius_rate [m/s].
+        (disk radius or cylinder half length), velocity [m/s], radius_rate [m/s];
+        ``outside``: a solid cylinder with the particles outside it (stored as radius -R).
         Returns the wall index.
         """
         if kind not in KIND_NAMES:
@@ -151,8 +153,12 @@ class Simulation:
         na = np.linalg.norm(axis)
         if not na > 0:
             raise ValueError("wall axis must be a non-zero vector")
-        if kind == "cylinder" and not radius > 0:
+        if kind == "cylinder" and not (radius > 0 or (outside and radius > 0)):
             raise ValueError("a cylinder wall needs radius > 0 [m]")
+        if outside:
+            if kind != "cylinder":
+                raise ValueError("outside=True is for cylinder walls (a solid core)")
+            radius = -float(radius)
         if kind == "disk" and not (extent > 0 and math.isfinite(extent)):
             raise ValueError("a disk wall needs a finite extent (its radius) > 0 [m]")
         vals = dict(kind=KIND_NAMES[kind], point=np.asarray(point, float), axis=axis / na,

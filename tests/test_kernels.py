@@ -516,3 +516,24 @@ def test_clump_scene_pairs_match_brute_force(threads):
             np.testing.assert_array_equal(h2[k], before[(a, c)])
             kept += 1
     assert kept > 0.9 * len(before)
+
+
+def test_solid_core_cylinder_pushes_particles_outwards():
+    """A cylinder wall with outside=True is a solid core: a sphere overlapping it by delta
+    feels k_n delta along the outward radial direction."""
+    R, r, delta, kn = 0.05, 0.004, 1e-5, 1e4
+    x = np.array([[R + r - delta, 0.0, 0.02], [0.0, -(R + r - delta), -0.01]])
+    b = SceneBuilder()
+    b.add_spheres(x, r, density=1000.0)
+    sim = Simulation(b.build(), dt=1e-7)
+    w = sim.add_wall("cylinder", (0, 0, 0), (0, 0, 1), radius=R, outside=True)
+    sim.add_contact_model("linear_elastic", dict(normal_stiffness=kn, shear_stiffness=kn,
+                                                 friction_coefficient=0.5))
+    sim.record_body_forces = True
+    sim.step(1)
+    f = sim.state.body_force
+    np.testing.assert_allclose(f[0], [kn * delta, 0, 0], rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(f[1], [0, -kn * delta, 0], rtol=1e-6, atol=1e-12)
+    assert sim.wall_normal_force[w] == pytest.approx(2 * kn * delta, rel=1e-6)
+    with pytest.raises(ValueError, match="cylinder"):
+        sim.add_wall("plane", (0, 0, 0), (0, 0, 1), outside=True)

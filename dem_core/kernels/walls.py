@@ -9,6 +9,8 @@ Kinds (``wall_kind``):
 * removed walls have kind -1 and never touch anything.
 * ``CYLINDER`` (2): particles inside a cylinder of radius ``radius`` around the axis
   through ``point`` along unit ``axis``; ``extent`` is the half length (``inf``: endless).
+  A negative ``radius`` -R is a solid cylinder of radius R with the particles *outside*
+  (a rigid core, e.g. inside a membrane).
 
 ``wall_gap`` returns ``(gap, nx, ny, nz)``: gap = distance from the sphere surface to the
 wall [m] (negative: overlap), n = unit normal from the sphere centre towards the wall.
@@ -66,6 +68,10 @@ def wall_gap(kind, point, axis, wall_radius, extent, x, y, z, r):
     ry = dy - d * ay
     rz = dz - d * az
     rho = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if wall_radius < 0.0:  # solid core of radius -wall_radius, particles outside
+        if rho == 0.0:
+            return wall_radius - r, 1.0, 0.0, 0.0
+        return rho + wall_radius - r, -rx / rho, -ry / rho, -rz / rho
     if rho == 0.0:
         return wall_radius - r, 1.0, 0.0, 0.0
     return wall_radius - rho - r, rx / rho, ry / rho, rz / rho

@@ -50,6 +50,8 @@ class Params(BaseModel):
         ..., description="unit normal into the specimen (plane, disk) or axis (cylinder)")
     radius: float | None = Field(None, gt=0, description="disk or cylinder radius [m]")
     half_length: float | None = Field(None, gt=0, description="cylinder half length [m]")
+    outside: bool = Field(False, description="cylinder only: a solid core with the "
+                                             "particles outside it (e.g. inside a membrane)")
     group: int = Field(0, ge=0, description="material group of the wall")
     velocity: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="[m/s]")
     servo: Servo | None = None
@@ -150,7 +152,7 @@ def setup(sim, params: Params) -> ServoWall:
     else:
         w = sim.add_wall("cylinder", p.point, n, radius=p.radius,
                          extent=p.half_length if p.half_length else math.inf,
-                         group=p.group, velocity=p.velocity)
+                         group=p.group, velocity=p.velocity, outside=p.outside)
     handle = ServoWall(sim, w, p)
     if p.servo is not None:
         sim.add_hook("post_integrate", handle.update)
