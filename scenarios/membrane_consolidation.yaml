@@ -3,7 +3,10 @@
 # between a fixed base and a servo-controlled top plate; the membrane's end rings are fixed
 # to the plates; confining pressure 20 kPa from the deformed triangles (Eq. 16-17), the
 # top plate servoed to 20 kPa (isotropic consolidation, the paper's section 3.4 step 2).
-# Shows: the membrane boundary, its specimen volume time series (Eq. 18), the plate servo.
+# Shows: the membrane boundary, its specimen volume time series (Eq. 18), the plate servo,
+# the consolidation protocol's stop (measured confining pressure within 0.1 % of the
+# target, by the membrane servo, and equilibrium; the paper's 1e-5 ratio is relaxed to
+# 1e-3 here to keep the run short).
 # Takes: a couple of minutes.  Run: `demrun scenarios/membrane_consolidation.yaml`.
 name: membrane_consolidation
 groups: [spheres, membrane, steel]
@@ -53,7 +56,10 @@ contacts:
      params: {effective_modulus: 1.06e6, stiffness_ratio: 1.46, friction_coefficient: 0.5}}
   - {type: linear_elastic, between: [[membrane, steel]],
      params: {effective_modulus: 1.06e6, stiffness_ratio: 1.46, friction_coefficient: 0.5}}
+protocol:
+  type: consolidation
+  params: {check_every: 500, hold_checks: 2, unbalanced_ratio: 1.0e-3, pressure_tolerance: 1.0e-3}
 stages:
   - name: consolidate
-    steps: 30000
-    unbalanced_force_ratio: 1.0e-3
+    steps: 60000
+    until_protocol: true

@@ -90,13 +90,23 @@ class Membrane:
         self.plates = plates  # wall indices (-1: none)
         self._z0 = (float(lat.position[:, 2].min() - lat.particle_radius),
                     float(lat.position[:, 2].max() + lat.particle_radius))
+        #: the pressure applied to the triangles [Pa]: the target, unless a protocol's
+        #: membrane servo corrects it so that the *measured* pressure meets the target
+        #: (the membrane's own hoop stiffness carries part of the applied load)
+        self.applied_pressure = float(params.confining_pressure)
+
+    def state(self) -> dict:
+        return {"applied_pressure": self.applied_pressure}
+
+    def restore(self, d: dict) -> None:
+        self.applied_pressure = float(d["applied_pressure"])
 
     # ---------------------------------------------------------------- per step
     def apply_pressure(self, sim) -> None:
         """post_force hook: the nodal forces of Eq. 16-17 into force_buf[0]."""
-        if self.params.confining_pressure != 0.0:
+        if self.applied_pressure != 0.0:
             ml.pressure_forces(sim.state.position[self.sl], self.triangles,
-                               self.params.confining_pressure, sim.force_buf[0][self.sl])
+                               self.applied_pressure, sim.force_buf[0][self.sl])
 
     # ---------------------------------------------------------------- measures
     def plate_heights(self) -> tuple[float, float]:
