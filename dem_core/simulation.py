@@ -213,16 +213,91 @@ class Simulation:
 
     def add_bonds(self, model, params, pairs) -> int:
         """A persistent list of bonded pairs (i, j) under ``model``; bonded pairs never
-        enter contact detection.  Returns the bond-set index."""
+        enter contact detection.  Works on a running scene too (contacts and their history
+        are kept; a bonded pair that was a contact leaves the contact table at the next
+        neighbour build).  Returns the bond-set index."""
         if isinstance(model, str):
             model = registry.load("contact_model", model)
         p = params if isinstance(params, model.Params) else model.Params(**params)
-        pairs = np.ascontiguousarray(np.sort(np.asarray(pairs, dtype=np.int32), axis=1))
+        pairs = np.asarray(pairs, dtype=np.int32)
+        pairs = np.sort(pairs, axis=1)
+        # sorted by i: each thread's chunk then touches one index range of the buffers
+        pairs = np.ascontiguousarray(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))])
         bs = _BondSet(model, pairs, np.zeros((len(pairs), max(1, model.history_width))),
                       ki.even_chunks(len(pairs), self.threads), np.asarray(model.pack(p), float))
         self._bonds.append(bs)
-        self._prepared = False
+        if self._prepared:
+            self._bind_bond_tables()
+            self._build_bond_exclusion()
+            self._needs_rebuild = True
+            self._recheck_time_step()
         return len(self._bonds) - 1
+
+    def _bind_bond_tables(self) -> None:
+        G = self.n_groups
+        for b in self._bonds:
+            b.table = np.broadcast_to(b.row, (G, G, b.row.shape[0])).copy()
+            b.model_of = np.zeros((G, G), dtype=np.int32)
+            b.view = PairView(np.ascontiguousarray(b.pairs[:, 0]),
+                              np.ascontiguousarray(b.pairs[:, 1]), b.hist, b.chunks)
+
+    def add_spheres(self, position, radius, density: float, group: int = 0,
+                    velocity=None) -> range:
+        """Add free spheres to the scene, also while it runs (the membrane replacing a
+        rigid cylinder, a new layer of a sample).  The new particles and bodies come after
+        the existing ones, whose indices, state, contacts and history are unchanged.
+        Returns the new particles' index range."""
+        from dem_core.state import SceneBuilder
+
+        b = SceneBuilder()
+        b.add_spheres(position, radius, density=density, group=group, velocity=velocity)
+        old = self.state
+        self.state = State.concatenate(old, b.build())
+        if self._prepared:
+            self._grow(old.n_particles)
+        return range(old.n_particles, self.state.n_particles)
+
+    def _grow(self, n_old: int) -> None:
+        """Re-size every per-particle buffer after particles were appended, keeping the
+        contact tables (their rows for the new particles are empty until the next
+        neighbour build, which carries the old history over)."""
+        st = self.state
+        n, T = st.n_particles, self.threads
+        st.reference_position[n_old:] = st.position[n_old:]
+        self._build_tables()
+        self._bind_bond_tables()
+        self.force_buf = np.zeros((T, n, 3))
+        self.torque_buf = np.zeros((T, n, 3))
+        self.body_chunks = ki.even_chunks(st.n_bodies, T)
+        self.row_chunks = ki.even_chunks(n, T)
+        self._build_bond_exclusion()
+        was_body_path = self._body_path
+        self._setup_broad_phase()
+        if self._body_path != was_body_path:
+            raise ValueError("adding clumps to a running scene of spheres (or the reverse) "
+                             "is not supported yet: add them before the first step")
+        self._scratch = np.zeros((n, self._scratch.shape[1]), dtype=np.int32)
+        self._row_count = np.r_[self._row_count, np.zeros(n - n_old, dtype=np.int64)]
+        self._row_touch = np.r_[self._row_touch, np.zeros(n - n_old, dtype=np.int64)]
+        for tab in self._tab:
+            rs = tab["row_start"]
+            if rs.shape[0] == n_old + 1:
+                tab["row_start"] = np.r_[rs, np.full(n - n_old, rs[-1], dtype=np.int64)]
+        self._needs_rebuild = True
+        self._recheck_time_step()
+        self._make_views()
+
+    def _recheck_time_step(self) -> None:
+        """After the scene changed: a new critical step; an automatic time step follows
+        it down, an explicit one above it is refused."""
+        crit = self.critical_time_step()
+        self.dt_critical = crit
+        if self._requested_dt is None:
+            self.dt = min(self.dt, self.safety_factor * crit)
+        elif self.dt > crit and not self.force_time_step:
+            raise TimeStepTooLarge(
+                f"time step {self.dt:.4g} s is above the critical time step {crit:.4g} s of "
+                "the scene with what was added; use a smaller dt")
 
     def add_hook(self, when: str, fn: Callable[[Simulation], None]) -> None:
         if when not in HOOKS:
@@ -262,27 +337,8 @@ class Simulation:
         self.row_chunks = ki.even_chunks(n, T)
         # bonds: exclusion lists (CSR, sorted partners)
         self._build_bond_exclusion()
-        G = self.n_groups
-        for b in self._bonds:
-            b.table = np.broadcast_to(b.row, (G, G, b.row.shape[0])).copy()
-            b.model_of = np.zeros((G, G), dtype=np.int32)
-            b.view = PairView(np.ascontiguousarray(b.pairs[:, 0]),
-                              np.ascontiguousarray(b.pairs[:, 1]), b.hist, b.chunks)
-        # broad phase: spheres directly; scenes with clumps through the bodies' bounding
-        # spheres first (see kernels.neighbors.fill_rows_from_bodies)
-        counts = np.diff(st.body_start)
-        self._body_path = bool(np.any(counts > 1))
-        if self._body_path:
-            reach = np.linalg.norm(st.offset, axis=1) + st.radius
-            self.body_reach = np.maximum.reduceat(reach, st.body_start[:-1].astype(np.int64))
-            self.body_level, self.body_level_rmax = kn.assign_levels(self.body_reach)
-            nb = st.n_bodies
-            self._body_scratch = np.zeros((nb, 16), dtype=np.int32)
-            self._body_row_count = np.zeros(nb, dtype=np.int64)
-            self._body_row_touch = np.zeros(nb, dtype=np.int64)
-            self._body_ids = np.arange(nb, dtype=np.int32)
-            self._no_bonds = np.zeros(nb + 1, dtype=np.int64)
-        self.level, self.level_rmax = kn.assign_levels(st.radius)
+        self._bind_bond_tables()
+        self._setup_broad_phase()
         self._scratch = np.zeros((n, 16), dtype=np.int32)
         self._row_count = np.zeros(n, dtype=np.int64)
         self._row_touch = np.zeros(n, dtype=np.int64)
@@ -299,6 +355,25 @@ class Simulation:
         self.dt = self._choose_time_step()
         self._needs_rebuild = True
         self._rebuild()
+
+    def _setup_broad_phase(self) -> None:
+        """Radius levels; for scenes with clumps the bodies' bounding spheres too."""
+        st = self.state
+        # broad phase: spheres directly; scenes with clumps through the bodies' bounding
+        # spheres first (see kernels.neighbors.fill_rows_from_bodies)
+        counts = np.diff(st.body_start)
+        self._body_path = bool(np.any(counts > 1))
+        if self._body_path:
+            reach = np.linalg.norm(st.offset, axis=1) + st.radius
+            self.body_reach = np.maximum.reduceat(reach, st.body_start[:-1].astype(np.int64))
+            self.body_level, self.body_level_rmax = kn.assign_levels(self.body_reach)
+            nb = st.n_bodies
+            self._body_scratch = np.zeros((nb, 16), dtype=np.int32)
+            self._body_row_count = np.zeros(nb, dtype=np.int64)
+            self._body_row_touch = np.zeros(nb, dtype=np.int64)
+            self._body_ids = np.arange(nb, dtype=np.int32)
+            self._no_bonds = np.zeros(nb + 1, dtype=np.int64)
+        self.level, self.level_rmax = kn.assign_levels(st.radius)
 
     def _alloc_wall_buffers(self):
         nw, T = self.wall_kind.shape[0], self.threads

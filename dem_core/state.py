@@ -240,6 +240,30 @@ class State:
         st.refresh_particles()
         return st
 
+    @classmethod
+    def concatenate(cls, a: State, b: State) -> State:
+        """The bodies of ``b`` appended after those of ``a`` (indices of ``a`` unchanged;
+        every array of ``a``, the angular momenta included, copied exactly)."""
+        from dataclasses import fields
+
+        n_a, nb_a = a.n_particles, a.n_bodies
+        out = {}
+        for f in fields(cls):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            if f.name == "body_start":
+                out[f.name] = np.concatenate([x, y[1:] + x[-1]])
+            elif f.name == "body":
+                out[f.name] = np.concatenate([x, y + nb_a]).astype(np.int32)
+            else:
+                out[f.name] = np.concatenate([x, y])
+        st = cls(**out)
+        if a.spheres_only and b.spheres_only:
+            st.position = st.body_position
+            st.velocity = st.body_velocity
+            st.angular_velocity = st.body_angular_velocity
+        assert st.n_particles == n_a + b.n_particles
+        return st
+
     @property
     def spheres_only(self) -> bool:
         """True when every body is a single sphere (arrays shared, fast integrator)."""

@@ -121,3 +121,90 @@ def test_membrane_is_stable_under_the_paper_stiffness_contrast(tmp_path, bond_fa
     length = np.linalg.norm(st.position[b[:, 1]] - st.position[b[:, 0]], axis=1)
     s = mem.lattice.spacing_circumferential
     assert 0.6 * s < length.min() and length.max() < 1.6 * s
+
+
+def test_spheres_added_to_a_running_scene_leave_it_bit_for_bit():
+    """Particles appended mid-run (as the membrane is when it replaces a cylinder) change
+    nothing for the others: the same trajectories, bit for bit, as a scene that held the
+    (distant, resting) newcomers from the start; contacts and history are kept."""
+    from dem_core import SceneBuilder, Simulation
+
+    rng = np.random.default_rng(2)
+    g = np.arange(4) * 0.0085
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)[:60]
+    pos += rng.uniform(-2e-4, 2e-4, pos.shape)
+    vel = rng.uniform(-0.2, 0.2, pos.shape)
+    far = np.array([[1.0, 1.0, 1.0], [1.02, 1.0, 1.0]])
+
+    def scene(with_far):
+        b = SceneBuilder()
+        b.add_spheres(pos, 0.004, density=2700.0, velocity=vel)
+        if with_far:
+            b.add_spheres(far, 0.004, density=2700.0)
+        sim = Simulation(b.build(), dt=2e-6, local_damping=0.1)
+        sim.add_contact_model("linear_elastic", dict(normal_stiffness=1e4, shear_stiffness=8e3,
+                                                     friction_coefficient=0.4))
+        return sim
+
+    a, b = scene(False), scene(True)
+    a.step(3000)
+    assert a.n_contacts > 0  # contacts with history exist when the spheres are added
+    new = a.add_spheres(far, 0.004, density=2700.0)
+    assert list(new) == [60, 61]
+    a.step(3000)  # the next neighbour build merges the old rows: history kept
+    b.step(6000)
+    assert np.array_equal(a.state.position, b.state.position)
+    assert np.array_equal(a.state.body_angular_momentum, b.state.body_angular_momentum)
+
+
+def test_the_membrane_replaces_the_rigid_cylinder_in_a_running_scene(tmp_path):
+    """The paper's consolidation step 1: the pack, compacted in a rigid cylinder, keeps
+    its state when the cylinder is removed and the membrane added at the same radius;
+    the membrane then holds it (no sphere escapes)."""
+    pos, r = _cubic_pack()
+    d = {
+        "name": "replace", "groups": ["spheres", "membrane", "steel"], "local_damping": 0.7,
+        "particles": [{"kind": "explicit", "group": "spheres", "positions": pos, "radius": r,
+                       "density": 2710.0}],
+        "boundaries": [
+            {"type": "rigid_wall", "params": {"shape": "plane", "point": [0, 0, 0],
+                                              "normal": [0, 0, 1], "group": "steel"}},
+            {"type": "rigid_wall", "params": {
+                "shape": "disk", "point": [0, 0, H], "normal": [0, 0, -1], "radius": 1.3 * R,
+                "group": "steel", "servo": {"target_stress": 1e4, "max_speed": 0.05,
+                                            "area": float(np.pi * R * R)}}},
+            {"type": "rigid_wall", "params": {"shape": "cylinder", "point": [0, 0, 0],
+                                              "normal": [0, 0, 1], "radius": R,
+                                              "group": "steel"}}],
+        "contacts": [
+            {"type": "linear_elastic", "between": [["spheres", "spheres"], ["spheres", "steel"]],
+             "params": {"effective_modulus": 5e7, "stiffness_ratio": 1.167,
+                        "friction_coefficient": 0.5}},
+            {"type": "linear_elastic", "between": [["spheres", "membrane"]],
+             "params": {"effective_modulus": 2.12e6, "stiffness_ratio": 1.46,
+                        "friction_coefficient": 0.5}},
+            {"type": "linear_elastic", "between": [["membrane", "membrane"], ["membrane", "steel"]],
+             "params": {"effective_modulus": 1.06e6, "stiffness_ratio": 1.46,
+                        "friction_coefficient": 0.5}}],
+        "stages": [
+            {"name": "compact", "steps": 4000},
+            {"name": "membrane", "steps": 4000, "remove_boundaries": [2],
+             "add_boundaries": [{"type": "membrane", "params": {
+                 "radius": R, "height": H, "thickness": T, "group": "membrane",
+                 "confining_pressure": 1e4, "bottom_plate": 0, "top_plate": 1}}]}],
+    }
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    sc, params = check_file(f)
+    run = build(sc, params, str(f))
+    n_spheres = run.sim.state.n_particles
+    res = run_stages(run, progress=False)
+    sim = run.sim
+    mem = run.boundaries[3]
+    assert mem.first == n_spheres and sim.state.n_particles == n_spheres + mem.n
+    assert res[1]["stopped_by"] == "steps"
+    st = sim.state
+    rho = np.linalg.norm(st.position[:n_spheres, :2], axis=1) + st.radius[:n_spheres]
+    ring = np.linalg.norm(st.position[mem.sl, :2], axis=1)
+    assert np.all(rho <= ring.max())
+    assert np.all(np.isfinite(st.position))

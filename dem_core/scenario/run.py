@@ -278,9 +278,15 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
                     hooks.remove(h)
         sim.remove_wall(handle.index)
         handle.removed = True
+    import inspect
+
     for m, spec in enumerate(stage.add_boundaries):
         plugin = registry.load("boundary", spec.type)
-        run.boundaries.append(plugin.setup(sim, run.plugin_params[("stages", k, "add_boundaries", m)]))
+        extra = {}
+        if "boundaries" in inspect.signature(plugin.setup).parameters:
+            extra["boundaries"] = run.boundaries
+        run.boundaries.append(plugin.setup(sim, run.plugin_params[("stages", k, "add_boundaries", m)],
+                                           **extra))
 
 
 class StopRequested(Exception):

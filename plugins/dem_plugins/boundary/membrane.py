@@ -177,23 +177,27 @@ def _lattice(p: Params) -> ml.MembraneLattice:
                       spacing_factor=p.spacing_factor, z0=p.z_bottom + r, center=p.center)
 
 
-def particles(params: Params) -> dict:
-    """The membrane's particles, added to the scene before it is built (called by the
-    scenario builder): position [m], radius [m], density [kg/m^3], group."""
-    lat = _lattice(params)
+def particles_of(params: Params, lat: ml.MembraneLattice) -> dict:
     rho = ml.particle_density(params.rubber_density, lat.spacing_circumferential,
                               params.thickness)
     return {"position": lat.position, "radius": lat.particle_radius, "density": rho,
             "group": params.group}
 
 
+def particles(params: Params) -> dict:
+    """The membrane's particles, added to the scene before it is built (called by the
+    scenario builder): position [m], radius [m], density [kg/m^3], group."""
+    return particles_of(params, _lattice(params))
+
+
 def setup(sim, params: Params, particles: range | None = None, boundaries=()) -> Membrane:
     """Bond the membrane particles (``particles``: their index range in the scene), fix
     the end rings, hook the pressure."""
-    if particles is None:
-        raise ValueError("the membrane's particles must be added with the scene (scenario "
-                         "boundaries do this); a running scene cannot grow yet")
     lat = _lattice(params)
+    if particles is None:  # a running scene (e.g. replacing a rigid cylinder): add them now
+        blk = particles_of(params, lat)
+        particles = sim.add_spheres(blk["position"], blk["radius"], density=blk["density"],
+                                    group=blk["group"])
     first = particles.start
     st = sim.state
     if len(particles) != lat.n_particles:
