@@ -827,7 +827,8 @@ class Simulation:
         ``contact_point`` [m], ``contact_normal`` (unit, i to j), ``contact_force`` [N]
         (on i; j gets the opposite), and ``wall_contact_pairs`` (wall, particle),
         ``wall_contact_point``, ``wall_contact_normal`` (particle to wall),
-        ``wall_contact_force`` (on the particle).  Each contact model supplies the force
+        ``wall_contact_force`` (on the particle); ``bond_pairs`` and ``bond_force`` (on i)
+        of every bond set whose model has ``pair_forces``.  Each contact model supplies the force
         through its optional ``pair_forces``/``wall_forces`` kernels; a model without them
         raises ``NotImplementedError``."""
         if not self._prepared:
@@ -860,7 +861,17 @@ class Simulation:
         gaps, nw = wall_normals(ww, wp, self.wall_kind, self.wall_point, self.wall_axis,
                                 self.wall_radius, self.wall_extent, st.position, st.radius)
         wpoint = st.position[wp] + (st.radius[wp] + 0.5 * gaps)[:, None] * nw
-        return {"contact_pairs": np.c_[i, j].astype(np.int64), "contact_point": point,
+        bp, bf = [np.zeros((0, 2), np.int64)], [np.zeros((0, 3))]
+        for b in self._bonds:
+            fk = getattr(b.model, "pair_forces", None)
+            if fk is None or not len(b.pairs):
+                continue
+            out = np.zeros((len(b.pairs), 3))
+            fk(b.view, pv, b.table, b.model_of, 0, out)
+            bp.append(b.pairs.astype(np.int64))
+            bf.append(out)
+        return {"bond_pairs": np.concatenate(bp), "bond_force": np.concatenate(bf),
+                "contact_pairs": np.c_[i, j].astype(np.int64), "contact_point": point,
                 "contact_normal": n, "contact_force": f,
                 "wall_contact_pairs": np.c_[ww, wp].astype(np.int64),
                 "wall_contact_point": wpoint, "wall_contact_normal": nw,

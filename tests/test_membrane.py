@@ -103,3 +103,23 @@ def test_membrane_particles_coarser_than_the_specimen_are_refused():
                                                  friction_coefficient=0.5))
     with pytest.raises(ValueError, match="coarser than the smallest specimen particle"):
         mb.setup(sim, p, particles=range(1, 1 + len(blk["position"])))
+
+
+def test_bond_forces_come_with_the_contact_forces():
+    """Snapshots and micro analysis get the bond forces: on an inflated membrane at rest
+    the bond forces on each particle balance its pressure load."""
+    sim, h, p = _empty_membrane(-400.0)
+    sim.run(200_000, until=lambda s: s.unbalanced_force_ratio < 1e-7, check_every=500)
+    c = sim.contact_forces()
+    bp, bf = c["bond_pairs"], c["bond_force"]
+    assert len(bp) == len(h.lattice.bonds)
+    net = np.zeros((h.n, 3))
+    np.add.at(net, bp[:, 0], bf)
+    np.add.at(net, bp[:, 1], -bf)
+    from dem_plugins.boundary.membrane_lattice import pressure_forces
+
+    load = np.zeros((h.n, 3))
+    pressure_forces(sim.state.position[h.sl], h.triangles, h.applied_pressure, load)
+    free = np.setdiff1d(np.arange(h.n), np.r_[h.lattice.bottom, h.lattice.top])
+    resid = np.linalg.norm(net[free] + load[free], axis=1)
+    assert np.max(resid) < 1e-3 * np.mean(np.linalg.norm(load[free], axis=1))

@@ -18,7 +18,8 @@ Snapshots go to ``OUT/snapshots/snapshot_<step>.h5`` (``position`` [m], ``veloci
 force-carrying contact: ``contact_pairs`` (i, j), ``contact_point`` [m], ``contact_normal``
 (unit, i to j) and ``contact_force`` [N] (the force on i), and for walls
 ``wall_contact_pairs`` (wall, particle), ``wall_contact_point``, ``wall_contact_normal``
-(particle to wall) and ``wall_contact_force`` (on the particle)).
+(particle to wall) and ``wall_contact_force`` (on the particle), and the bonds:
+``bond_pairs``, ``bond_force`` (on i)).
 
 Crash safety: a file is never modified in place.  It is written whole to
 ``NAME.tmp`` and moved over ``NAME`` with ``os.replace`` (atomic on POSIX), so a crash or
@@ -161,7 +162,8 @@ class ResultsWriter:
                 for name, unit in (("contact_pairs", "1"), ("contact_point", "m"),
                                    ("contact_normal", "1"), ("contact_force", "N"),
                                    ("wall_contact_pairs", "1"), ("wall_contact_point", "m"),
-                                   ("wall_contact_normal", "1"), ("wall_contact_force", "N")):
+                                   ("wall_contact_normal", "1"), ("wall_contact_force", "N"),
+                                   ("bond_pairs", "1"), ("bond_force", "N")):
                     f.create_dataset(name, data=c[name]).attrs["units"] = unit
 
         _atomic_h5(path, fill)
