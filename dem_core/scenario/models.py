@@ -292,7 +292,8 @@ class Scenario(_Strict):
     local_damping: float = Field(0.0, ge=0, lt=1, description="Cundall alpha [-]")
     threads: int = Field(1, ge=1)
     skin: float | None = Field(None, gt=0, description="Verlet skin [m]")
-    particles: list[ParticleSpec] = Field(..., min_length=1)
+    particles: list[ParticleSpec] = Field(default_factory=list, description="may be empty "
+                                          "when a boundary brings the particles (a strip)")
     boundaries: list[PluginSpec] = Field(default_factory=list)
     contacts: list[ContactSpec] = Field(..., min_length=1)
     stages: list[StageSpec] = Field(..., min_length=1)

@@ -204,6 +204,10 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
                           group=blk["group"])
             boundary_particles[k] = range(first, first + n)
             ranges.append(boundary_particles[k])
+    if not ranges:
+        raise ScenarioError(f"{source}: particles: the scene has no particles; give a "
+                            "'particles' entry or a boundary made of particles (membrane, "
+                            "membrane_strip)")
     sim = Simulation(b.build(), dt=None if sc.time_step == "auto" else float(sc.time_step),
                      gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
                      skin=sc.skin, safety_factor=sc.safety_factor,
@@ -230,16 +234,16 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
                     f"{source}: outputs.contact_forces: contact model {spec.type!r} offers no "
                     "'pair_forces' kernel, so its contact forces cannot be stored; set "
                     "contact_forces: false")
-    if sc.protocol is not None:
+    try:
+        sim.prepare()
+    except TimeStepTooLarge as exc:
+        raise ScenarioError(f"{source}: time_step: {exc}") from None
+    if sc.protocol is not None:  # after prepare: a protocol may need the time step
         plugin = registry.load("protocol", sc.protocol.type)
         try:
             run.protocol = plugin.attach(sim, plugin_params[("protocol",)], run.boundaries)
         except ValueError as exc:
             raise ScenarioError(f"{source}: protocol ({sc.protocol.type}): {exc}") from None
-    try:
-        sim.prepare()
-    except TimeStepTooLarge as exc:
-        raise ScenarioError(f"{source}: time_step: {exc}") from None
     # overlapping particles as given (more than 1 % of the smaller radius)
     st = sim.state
     i, j, _ = sim.particle_pairs()

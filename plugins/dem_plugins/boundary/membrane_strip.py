@@ -1,0 +1,109 @@
+"""Boundary ``membrane_strip``: a flat strip of the bonded-particle membrane for the
+calibration tests (the paper's tensile test, section 4.2: 75.0 x 22.0 x 2.5 mm), in the
+plane z = ``origin[2]``, long along x.  Same lattice, density rule and ``parallel_bond``
+bonds as the cylindrical ``membrane``.  The first and last ``clamp_rows`` rows are
+clamped kinematically (all degrees of freedom prescribed: the limit of the paper's 1e5 x
+stiffer clamp bonds, without shrinking the time step); :meth:`Strip.set_pull_velocity`
+moves the far clamp along x.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from dem_plugins.boundary import membrane_lattice as ml
+
+
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    length: float = Field(0.075, gt=0, description="strip length along x [m]")
+    width: float = Field(0.022, gt=0, description="strip width along y [m]")
+    thickness: float = Field(0.0025, gt=0, description="thickness = particle diameter [m]")
+    origin: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="first row [m]")
+    spacing_factor: float = Field(0.72, gt=0, le=0.866, description="centre spacing / t [-]")
+    rubber_density: float = Field(941.0, gt=0, description="[kg/m^3]")
+    normal_stiffness: float = Field(3.4e8, gt=0, description="bond k_n bar [Pa/m]")
+    shear_stiffness: float = Field(2.4e8, ge=0, description="bond k_t bar [Pa/m]")
+    group: int = Field(0, ge=0)
+    clamp_rows: int = Field(1, ge=1, description="rows clamped at each end")
+
+
+class Strip:
+    def __init__(self, sim, params: Params, first: int, lat: ml.MembraneLattice):
+        self.sim, self.params, self.first, self.lattice = sim, params, first, lat
+        rows = lat.ring
+        K = int(rows.max()) + 1
+        c = params.clamp_rows
+        self.near = np.flatnonzero(rows < c) + first
+        self.far = np.flatnonzero(rows >= K - c) + first
+        #: gauge length between the innermost clamped rows [m]
+        self.gauge_length = float((K - 1 - 2 * (c - 1)) * lat.spacing_axial)
+        self.n_per_row = lat.per_ring
+
+    def set_pull_velocity(self, v: float) -> None:
+        """Velocity of the far clamp along x [m/s] (the near clamp stays fixed)."""
+        st = self.sim.state
+        st.prescribed_velocity[st.body[self.far]] = (v, 0.0, 0.0)
+        st.refresh_particles()
+
+    def elongation(self) -> float:
+        """Mean x displacement of the far clamp relative to the near one, less the
+        initial gauge [m]."""
+        x = self.sim.state.position
+        return float(x[self.far, 0].mean() - x[self.near, 0].mean()
+                     - (self.lattice.position[self.far - self.first, 0].mean()
+                        - self.lattice.position[self.near - self.first, 0].mean()))
+
+    def reaction(self) -> float:
+        """x force the strip exerts on the far clamp [N] (from the bond forces: tension
+        pulls the clamp back, reported positive)."""
+        c = self.sim.contact_forces()
+        bp, bf = c["bond_pairs"], c["bond_force"]
+        far = np.zeros(self.sim.state.n_particles, dtype=bool)
+        far[self.far] = True
+        fi, fj = far[bp[:, 0]], far[bp[:, 1]]
+        # force on i is bf, on j is -bf; only bonds crossing into the clamp count
+        total = bf[fi & ~fj, 0].sum() - bf[fj & ~fi, 0].sum()
+        return float(-total)
+
+
+def _lattice(p: Params) -> ml.MembraneLattice:
+    return ml.flat_lattice(p.length, p.width, p.thickness, spacing_factor=p.spacing_factor,
+                           origin=p.origin)
+
+
+def particles(params: Params) -> dict:
+    lat = _lattice(params)
+    rho = ml.particle_density(params.rubber_density, lat.spacing_circumferential,
+                              params.thickness)
+    return {"position": lat.position, "radius": lat.particle_radius, "density": rho,
+            "group": params.group}
+
+
+def setup(sim, params: Params, particles: range | None = None, boundaries=()) -> Strip:
+    from dem_core.state import DOF_ALL
+
+    lat = _lattice(params)
+    if particles is None:
+        blk = globals()["particles"](params)
+        particles = sim.add_spheres(blk["position"], blk["radius"], density=blk["density"],
+                                    group=blk["group"])
+    first = particles.start
+    sim.add_bonds("parallel_bond", dict(normal_stiffness=params.normal_stiffness,
+                                        shear_stiffness=params.shear_stiffness),
+                  lat.bonds.astype(np.int64) + first)
+    strip = Strip(sim, params, first, lat)
+    st = sim.state
+    st.set_fixed(st.body[np.r_[strip.near, strip.far]], dof=DOF_ALL, velocity=(0.0, 0.0, 0.0))
+    return strip
+
+
+class MembraneStrip:
+    """Plugin object registered as ``membrane_strip`` (group ``dem_core.boundaries``)."""
+
+    name = "membrane_strip"
+    Params = Params
+    setup = staticmethod(setup)
+    particles = staticmethod(particles)
