@@ -128,7 +128,7 @@ def _fmt(value) -> str:
     a = np.asarray(value)
     if a.ndim == 0:
         return f"{a.item():.6g}" if a.dtype.kind in "fiu" else str(a.item())
-    if a.size <= 8:
+    if a.size <= 12:
         return "[" + ", ".join(f"{x:.6g}" for x in a.ravel()) + "]"
     return f"array of shape {a.shape} (in the file)"
 

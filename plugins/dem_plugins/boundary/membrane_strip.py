@@ -28,6 +28,8 @@ class Params(BaseModel):
     shear_stiffness: float = Field(2.4e8, ge=0, description="bond k_t bar [Pa/m]")
     group: int = Field(0, ge=0)
     clamp_rows: int = Field(1, ge=1, description="rows clamped at each end")
+    clamp: str = Field("both", pattern="^(both|near)$",
+                       description="'both' ends (tensile) or the 'near' end only (suspension)")
 
 
 class Strip:
@@ -37,7 +39,8 @@ class Strip:
         K = int(rows.max()) + 1
         c = params.clamp_rows
         self.near = np.flatnonzero(rows < c) + first
-        self.far = np.flatnonzero(rows >= K - c) + first
+        self.far = np.flatnonzero(rows >= K - c) + first if params.clamp == "both" \
+            else np.zeros(0, dtype=np.int64)
         #: gauge length between the innermost clamped rows [m]
         self.gauge_length = float((K - 1 - 2 * (c - 1)) * lat.spacing_axial)
         self.n_per_row = lat.per_ring
@@ -96,7 +99,8 @@ def setup(sim, params: Params, particles: range | None = None, boundaries=()) ->
                   lat.bonds.astype(np.int64) + first)
     strip = Strip(sim, params, first, lat)
     st = sim.state
-    st.set_fixed(st.body[np.r_[strip.near, strip.far]], dof=DOF_ALL, velocity=(0.0, 0.0, 0.0))
+    st.set_fixed(st.body[np.r_[strip.near, strip.far].astype(np.int64)], dof=DOF_ALL,
+                 velocity=(0.0, 0.0, 0.0))
     return strip
 
 
