@@ -22,6 +22,11 @@ values:
     kinetic_energy: 0.003101314420831264
     time: 0.029452466304685967
     wall_force_z: 24.620927918088935
+  suspension.yaml:
+    contacts: 2629
+    kinetic_energy: 2.4792320729884622e-05
+    time: 0.03857921853599221
+    wall_force_z: 0.0
   tensile.yaml:
     contacts: 1643
     kinetic_energy: 1.7189721256856726e-17
