@@ -58,9 +58,12 @@ def _kernel_source_hash() -> str:
 if CACHE and "NUMBA_CACHE_DIR" not in os.environ:
     _base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     numba.config.CACHE_DIR = os.path.join(_base, "dem-geomech", "numba-" + _kernel_source_hash())
-#: Fastmath is off: contact laws compare overlaps with zero and the tests demand
-#: reproducible, IEEE-conforming arithmetic.  Only ``nnan``-free contraction is allowed.
-FASTMATH = {"contract", "arcp"}
+#: Fastmath is off, FMA contraction included: contact laws compare overlaps with zero and
+#: the tests demand reproducible, IEEE-conforming arithmetic.  With ``contract`` allowed,
+#: a kernel compiled in the running process and the same kernel loaded from the on-disk
+#: cache gave different numbers (membrane scene: kinetic energy 5.5e-3 vs 6.0e-3 after
+#: 3000 steps; measured 2026-12-13), so nothing that lets the compiler reorder is allowed.
+FASTMATH = False
 
 
 def jit(*args, **kwargs):
