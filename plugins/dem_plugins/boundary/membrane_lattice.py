@@ -342,6 +342,21 @@ def particle_density(rubber_density: float, spacing: float, diameter: float,
     return rubber_density * t * (math.sqrt(3.0) / 2.0) * spacing**2 / (math.pi * diameter**3 / 6.0)
 
 
+@jit(inline="always")
+def _doubled_area(position, triangles, t):
+    """(b - a) x (d - a) of triangle t = (a, b, d): twice its area vector [m^2]."""
+    a = triangles[t, 0]
+    b = triangles[t, 1]
+    d = triangles[t, 2]
+    ux = position[b, 0] - position[a, 0]
+    uy = position[b, 1] - position[a, 1]
+    uz = position[b, 2] - position[a, 2]
+    vx = position[d, 0] - position[a, 0]
+    vy = position[d, 1] - position[a, 1]
+    vz = position[d, 2] - position[a, 2]
+    return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+
+
 # ---------------------------------------------------------------------------- pressure
 @jit
 def pressure_forces(position, triangles, pressure, out_force):
@@ -350,19 +365,11 @@ def pressure_forces(position, triangles, pressure, out_force):
     [m^2]) into ``out_force`` (n, 3) [N].  Serial."""
     c = -pressure / 6.0
     for t in range(triangles.shape[0]):
-        a = triangles[t, 0]
-        b = triangles[t, 1]
-        d = triangles[t, 2]
-        ux = position[b, 0] - position[a, 0]
-        uy = position[b, 1] - position[a, 1]
-        uz = position[b, 2] - position[a, 2]
-        vx = position[d, 0] - position[a, 0]
-        vy = position[d, 1] - position[a, 1]
-        vz = position[d, 2] - position[a, 2]
-        fx = c * (uy * vz - uz * vy)
-        fy = c * (uz * vx - ux * vz)
-        fz = c * (ux * vy - uy * vx)
-        for q in (a, b, d):
+        sx, sy, sz = _doubled_area(position, triangles, t)
+        fx = c * sx
+        fy = c * sy
+        fz = c * sz
+        for q in (triangles[t, 0], triangles[t, 1], triangles[t, 2]):
             out_force[q, 0] += fx
             out_force[q, 1] += fy
             out_force[q, 2] += fz
@@ -386,18 +393,10 @@ def pressure_forces_parallel(position, triangles, node_start, node_triangle, pre
     vectors per triangle into ``area_vector`` (t, 3) scratch, then a gather per node in a
     fixed order (results do not depend on the thread count)."""
     for t in numba.prange(triangles.shape[0]):
-        a = triangles[t, 0]
-        b = triangles[t, 1]
-        d = triangles[t, 2]
-        ux = position[b, 0] - position[a, 0]
-        uy = position[b, 1] - position[a, 1]
-        uz = position[b, 2] - position[a, 2]
-        vx = position[d, 0] - position[a, 0]
-        vy = position[d, 1] - position[a, 1]
-        vz = position[d, 2] - position[a, 2]
-        area_vector[t, 0] = 0.5 * (uy * vz - uz * vy)
-        area_vector[t, 1] = 0.5 * (uz * vx - ux * vz)
-        area_vector[t, 2] = 0.5 * (ux * vy - uy * vx)
+        sx, sy, sz = _doubled_area(position, triangles, t)
+        area_vector[t, 0] = 0.5 * sx
+        area_vector[t, 1] = 0.5 * sy
+        area_vector[t, 2] = 0.5 * sz
     c = -pressure / 3.0
     for i in numba.prange(node_start.shape[0] - 1):
         sx = 0.0
@@ -419,19 +418,8 @@ def vertex_normals(position, triangles, out):
     node in no triangle)."""
     out[:] = 0.0
     for t in range(triangles.shape[0]):
-        a = triangles[t, 0]
-        b = triangles[t, 1]
-        d = triangles[t, 2]
-        ux = position[b, 0] - position[a, 0]
-        uy = position[b, 1] - position[a, 1]
-        uz = position[b, 2] - position[a, 2]
-        vx = position[d, 0] - position[a, 0]
-        vy = position[d, 1] - position[a, 1]
-        vz = position[d, 2] - position[a, 2]
-        sx = uy * vz - uz * vy
-        sy = uz * vx - ux * vz
-        sz = ux * vy - uy * vx
-        for q in (a, b, d):
+        sx, sy, sz = _doubled_area(position, triangles, t)
+        for q in (triangles[t, 0], triangles[t, 1], triangles[t, 2]):
             out[q, 0] += sx
             out[q, 1] += sy
             out[q, 2] += sz
@@ -446,18 +434,7 @@ def vertex_normals(position, triangles, out):
 # ---------------------------------------------------------------------------- volume
 @jit(inline="always")
 def _unit_normal(position, triangles, t):
-    a = triangles[t, 0]
-    b = triangles[t, 1]
-    d = triangles[t, 2]
-    ux = position[b, 0] - position[a, 0]
-    uy = position[b, 1] - position[a, 1]
-    uz = position[b, 2] - position[a, 2]
-    vx = position[d, 0] - position[a, 0]
-    vy = position[d, 1] - position[a, 1]
-    vz = position[d, 2] - position[a, 2]
-    sx = uy * vz - uz * vy
-    sy = uz * vx - ux * vz
-    sz = ux * vy - uy * vx
+    sx, sy, sz = _doubled_area(position, triangles, t)
     m = math.sqrt(sx * sx + sy * sy + sz * sz)
     return sx / m, sy / m, sz / m
 
@@ -496,15 +473,10 @@ def surface_terms(position, triangles, bonds, edge_triangles, edge_plate, bottom
         a = triangles[t, 0]
         b = triangles[t, 1]
         d = triangles[t, 2]
-        ux = position[b, 0] - position[a, 0]
-        uy = position[b, 1] - position[a, 1]
-        uz = position[b, 2] - position[a, 2]
-        vx = position[d, 0] - position[a, 0]
-        vy = position[d, 1] - position[a, 1]
-        vz = position[d, 2] - position[a, 2]
-        sx = 0.5 * (uy * vz - uz * vy)
-        sy = 0.5 * (uz * vx - ux * vz)
-        sz = 0.5 * (ux * vy - uy * vx)
+        sx, sy, sz = _doubled_area(position, triangles, t)
+        sx *= 0.5
+        sy *= 0.5
+        sz *= 0.5
         cx = (position[a, 0] + position[b, 0] + position[d, 0]) / 3.0 - xr
         cy = (position[a, 1] + position[b, 1] + position[d, 1]) / 3.0 - yr
         vol += 0.5 * (sx * cx + sy * cy)
