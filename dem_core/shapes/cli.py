@@ -220,29 +220,25 @@ def synth_main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     from tqdm import tqdm
 
-    from dem_core.shapes.synthetic import PAPER_RANGES, synthetic_clast
-    import numpy as np
+    from dem_core.shapes.synthetic import PAPER_RANGES, synthetic_set
 
     ranges = {k: tuple(getattr(args, k) or PAPER_RANGES[k]) for k in PAPER_RANGES}
     args.out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(args.seed)
+    clasts = synthetic_set(args.count, seed=args.seed, ranges=ranges,
+                           equivalent_diameter=args.equivalent_diameter)
     with open(args.out / "targets.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["file", "EI", "FI", "Rd", "Rg", "equivalent_diameter [m]", "seed"])
-        for k in tqdm(range(args.count), desc="synth", unit="mesh", disable=args.no_progress,
-                      file=sys.stderr):
-            ei = rng.uniform(*ranges["EI"])
-            fi = rng.uniform(ranges["FI"][0], min(ranges["FI"][1], ei))
-            t = {"EI": ei, "FI": fi, "Rd": rng.uniform(*ranges["Rd"]), "Rg": rng.uniform(*ranges["Rg"])}
-            seed = int(rng.integers(0, 2**31 - 1))
-            try:
-                mesh = synthetic_clast(**t, equivalent_diameter=args.equivalent_diameter, seed=seed)
-            except ValueError as exc:
-                print(f"demrun synth: {exc}", file=sys.stderr)
-                return 2
-            name = f"synthetic_{k:04d}.stl"
-            mesh.export(args.out / name)
-            w.writerow([name] + [f"{t[x]:.4f}" for x in ("EI", "FI", "Rd", "Rg")]
-                       + [f"{args.equivalent_diameter:.6g}", seed])
+        try:
+            for k, (t, seed, mesh) in enumerate(tqdm(clasts, total=args.count, desc="synth",
+                                                     unit="mesh", disable=args.no_progress,
+                                                     file=sys.stderr)):
+                name = f"synthetic_{k:04d}.stl"
+                mesh.export(args.out / name)
+                w.writerow([name] + [f"{t[x]:.4f}" for x in ("EI", "FI", "Rd", "Rg")]
+                           + [f"{args.equivalent_diameter:.6g}", seed])
+        except ValueError as exc:
+            print(f"demrun synth: {exc}", file=sys.stderr)
+            return 2
     print(f"written: {args.count} meshes and targets.csv in {args.out}")
     return 0

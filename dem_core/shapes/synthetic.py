@@ -48,15 +48,6 @@ import numpy as np
 PAPER_RANGES = {"EI": (0.5, 1.0), "FI": (0.5, 1.0), "Rd": (0.2, 0.4), "Rg": (0.05, 0.14)}
 
 
-def _planes(a, b, c, n_cuts, cut_depth, rng):
-    n = rng.normal(size=(n_cuts, 3))
-    n /= np.linalg.norm(n, axis=1)[:, None]
-    n = np.vstack([n, np.eye(3), -np.eye(3)])
-    h = np.sqrt((a * n[:, 0]) ** 2 + (b * n[:, 1]) ** 2 + (c * n[:, 2]) ** 2)
-    depth = np.r_[rng.uniform(0.0, cut_depth, n_cuts), np.zeros(6)]
-    return n, h * (1.0 - depth)
-
-
 def _vertices(normals, h):
     """Vertices of the convex polyhedron {x : n_k . x <= h_k} (origin inside)."""
     from scipy.spatial import HalfspaceIntersection
@@ -224,17 +215,15 @@ def _principal_extents(points, faces):
 
 
 def synthetic_set(count: int, seed: int = 0, ranges: dict | None = None,
-                  equivalent_diameter: float = 0.04, **kwargs) -> list[tuple[dict, object]]:
-    """``count`` clasts with indices drawn uniformly in ``ranges`` (default: the paper's,
-    :data:`PAPER_RANGES`; FI is drawn below EI).  Returns [(targets, mesh)]."""
+                  equivalent_diameter: float = 0.04, **kwargs):
+    """Yield ``count`` clasts as (targets, clast seed, mesh), their indices drawn uniformly
+    in ``ranges`` (default: the paper's, :data:`PAPER_RANGES`; FI is drawn at most EI)."""
     rng = np.random.default_rng(seed)
     rg = {**PAPER_RANGES, **(ranges or {})}
-    out = []
-    for k in range(count):
+    for _ in range(count):
         ei = rng.uniform(*rg["EI"])
         fi = rng.uniform(rg["FI"][0], min(rg["FI"][1], ei)) if rg["FI"][0] < ei else ei
         target = {"EI": ei, "FI": fi, "Rd": rng.uniform(*rg["Rd"]), "Rg": rng.uniform(*rg["Rg"])}
-        mesh = synthetic_clast(**target, equivalent_diameter=equivalent_diameter,
-                               seed=int(rng.integers(0, 2**31 - 1)), **kwargs)
-        out.append((target, mesh))
-    return out
+        clast_seed = int(rng.integers(0, 2**31 - 1))
+        yield target, clast_seed, synthetic_clast(**target, equivalent_diameter=equivalent_diameter,
+                                                  seed=clast_seed, **kwargs)
