@@ -64,6 +64,11 @@ class Params(BaseModel):
             raise ValueError("a servo-controlled plane needs 'servo.area' [m^2]")
         if not any(self.normal):
             raise ValueError("'normal' must be a non-zero vector")
+        if self.outside and self.shape != "cylinder":
+            raise ValueError("'outside' is for cylinder walls (a solid core)")
+        if self.outside and self.servo is not None:
+            raise ValueError("a solid core (outside: true) cannot be servo-controlled; "
+                             "servo the plates or the container cylinder instead")
         return self
 
 
