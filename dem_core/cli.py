@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sweep", metavar="KEY=V1,V2,...",
                         help="run one independent scene per value (each in OUT/KEY=V), through "
                              "the executor (a local process pool)")
-    parser.add_argument("--workers", type=int, default=None, help="processes for --sweep")
+    parser.add_argument("--workers", type=int, default=None, help="processes for a sweep (default: one per core)")
     parser.add_argument("--restart", metavar="CHECKPOINT",
                         help="continue a stopped run from its checkpoint (same numbers as an "
                              "uninterrupted run)")
@@ -73,51 +73,34 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         print(f"{args.scenario}: valid scenario {sc.name!r} ({len(sc.stages)} stage(s))")
         return 0
-    if args.sweep:
-        return _sweep(args, sc.name)
+    if args.sweep or sc.sweep is not None:
+        return _sweep(args, sc)
     return _run(args)
 
 
-def _sweep_one(argv: list[str]) -> int:
-    return main(argv)
-
-
-def _sweep(args, name: str) -> int:
-    """Independent runs over the values of one key, validated first, then mapped."""
+def _sweep(args, sc) -> int:
+    """Independent runs over the values of one key (``--sweep`` or the scenario's own
+    ``sweep`` block); see :mod:`dem_core.scenario.sweep`."""
     from pathlib import Path
 
-    from dem_core.executor import default_executor
-    from dem_core.scenario import ScenarioError, check_file
+    from dem_core.scenario.sweep import run_sweep
 
-    if "=" not in args.sweep:
-        print("demrun: --sweep takes KEY=V1,V2,... e.g. contacts.0.params.friction_coefficient=0.3,0.5",
-              file=sys.stderr)
-        return 2
-    key, values = args.sweep.split("=", 1)
-    values = [v for v in values.split(",") if v]
-    base = Path(args.out) if args.out else Path("runs") / name
-    jobs = []
-    for v in values:
-        overrides = args.overrides + [f"{key}={v}"]
-        try:  # every variant is checked before any runs
-            check_file(args.scenario, overrides)
-        except ScenarioError as exc:
-            print(f"demrun: sweep value {key}={v}:\n{exc}", file=sys.stderr)
+    if args.sweep:
+        if sc.sweep is not None:
+            print("demrun: the scenario has its own 'sweep' block; give no --sweep with it "
+                  "(or --set sweep=null to drop the block)", file=sys.stderr)
             return 2
-        argv = [args.scenario, "--no-progress", "--out", str(base / f"{key}={v}")]
-        for o in overrides:
-            argv += ["--set", o]
-        if args.overwrite:
-            argv.append("--overwrite")
-        jobs.append(argv)
-    ex = default_executor(args.workers)
-    try:
-        codes = ex.map(_sweep_one, jobs)
-    finally:
-        ex.close()
-    for v, c in zip(values, codes):
-        print(f"  {key}={v}: {'ok' if c == 0 else f'failed (exit {c})'} -> {base / f'{key}={v}'}")
-    return 0 if all(c == 0 for c in codes) else 1
+        if "=" not in args.sweep:
+            print("demrun: --sweep takes KEY=V1,V2,... e.g. "
+                  "contacts.0.params.friction_coefficient=0.3,0.5", file=sys.stderr)
+            return 2
+        key, text = args.sweep.split("=", 1)
+        values = [v for v in text.split(",") if v]
+    else:
+        key, values = sc.sweep.key, list(sc.sweep.values)
+    out = Path(args.out) if args.out else Path("runs") / sc.name
+    return run_sweep(args.scenario, key, values, args.overrides, out, workers=args.workers,
+                     overwrite=args.overwrite, progress=not args.no_progress)
 
 
 def _fmt(value) -> str:

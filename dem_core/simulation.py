@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,6 +44,7 @@ class _Binding:
     model_id: int
     pairs: list  # [(between, packed row)]: between = list of (g1, g2) or None (all)
     table: np.ndarray | None = None
+    given: list = field(default_factory=list)  # [(between, row, Params)] as assigned
 
 
 @dataclass
@@ -201,6 +202,7 @@ class Simulation:
             binding = _Binding(model, len(self._bindings), [])
             self._bindings.append(binding)
         binding.pairs.append((between, row))
+        binding.given.append((None if between is None else [tuple(x) for x in between], row, p))
         if self._prepared:
             # a running scene (e.g. a new friction between stages): repack the tables,
             # keep every contact and its history
@@ -210,6 +212,27 @@ class Simulation:
                     f"per contact but the running scene keeps {self.history_width}; add it "
                     f"before the first step")
             self._build_tables()
+
+    def contact_params(self, g1: int, g2: int):
+        """(model, Params) of the contact model between groups g1 and g2 (the latest
+        assignment that covers the pair); ``None`` if no model covers it."""
+        for b in reversed(self._bindings):
+            for between, _row, p in reversed(b.given):
+                if between is None or (g1, g2) in between or (g2, g1) in between:
+                    return b.model, p
+        return None
+
+    def set_contact_params(self, g1: int, g2: int, **changes) -> None:
+        """Change parameters of the model between groups g1 and g2, also on a running
+        scene (contacts and their history kept), e.g. the friction lowered step by step
+        in a sliding test: ``sim.set_contact_params(0, 1, friction_coefficient=0.4)``.
+        The new values pass the model's own validation."""
+        found = self.contact_params(g1, g2)
+        if found is None:
+            raise ValueError(f"no contact model covers groups {g1} and {g2}")
+        model, p = found
+        self.add_contact_model(model, model.Params(**{**p.model_dump(), **changes}),
+                               between=[(g1, g2)])
 
     def add_bonds(self, model, params, pairs) -> int:
         """A persistent list of bonded pairs (i, j) under ``model``; bonded pairs never

@@ -99,10 +99,19 @@ def test_sweep_runs_independent_scenes_through_the_executor(tmp_path, workers, c
     assert main([str(DEPOSITION), "--out", str(out), "--workers", str(workers),
                  "--set", "stages.0.steps=300",
                  "--sweep", "contacts.0.params.friction_coefficient=0.2,0.6"]) == 0
-    for mu in ("0.2", "0.6"):
-        with h5py.File(out / f"contacts.0.params.friction_coefficient={mu}" / "results.h5") as f:
+    for k, mu in enumerate(("0.2", "0.6")):
+        with h5py.File(out / f"{k:02d}_contacts.0.params.friction_coefficient={mu}" / "results.h5") as f:
             assert f.attrs["status"] == "completed"
             assert f"friction_coefficient: {mu}" in f.attrs["scenario"]
+    with h5py.File(out / "results.h5") as f:  # the summary, with links to each run
+        assert f.attrs["status"] == "completed"
+        assert f["sweep/values"][()].tolist() == [0.2, 0.6]
+        assert f["sweep/values"].attrs["key"] == "contacts.0.params.friction_coefficient"
+        t = f["results/final_time"][()]
+        assert t.shape == (2,) and np.all(t > 0)
+        assert f["results/final_time_mean"][()] == pytest.approx(t.mean())
+        assert f["runs/01"].attrs["status"] == "completed"
+        assert "friction_coefficient: 0.6" in f["runs/01"].attrs["scenario"]
 
 
 def test_sweep_checks_every_value_first(tmp_path, capsys):

@@ -169,7 +169,7 @@ def test_check_compiles_no_kernel():
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_shipped_scenarios_run_a_short_version(path, capsys, tmp_path):
     assert main([str(path), "--no-progress", "--out", str(tmp_path), "--set",
-                 "stages.0.steps=200"]) == 0
+                 "stages.0.steps=200", "--set", "sweep=null"]) == 0
     out = capsys.readouterr().out
     assert "stage" in out and "200 steps" in out
 
@@ -205,7 +205,8 @@ def _headline(path, tmp_path):
 
     out = tmp_path / path.stem
     assert main([str(path), "--no-progress", "--out", str(out), "--set",
-                 f"stages.0.steps={SHORT_STEPS}", "--set", "threads=1"]) == 0
+                 f"stages.0.steps={SHORT_STEPS}", "--set", "threads=1",
+                 "--set", "sweep=null"]) == 0  # a sweep's scene, once
     with h5py.File(out / "results.h5") as f:
         ts = f["time_series"]
         return {"time": float(ts["time"][-1]), "kinetic_energy": float(ts["kinetic_energy"][-1]),

@@ -29,10 +29,39 @@ SIM_SCALARS = ("time", "step_count", "dt", "dt_critical", "n_rebuilds", "n_pairs
                "n_wall_pairs", "_needs_rebuild")
 
 
+def write_simulation(f, sim) -> None:
+    """Every array and scalar the next step of ``sim`` reads, into h5py file or group ``f``."""
+    st = sim.state
+    for name in SIM_SCALARS:
+        f.attrs[name] = getattr(sim, name)
+    g = f.create_group("state")
+    for name, arr in vars(st).items():
+        if isinstance(arr, np.ndarray):
+            g.create_dataset(name, data=arr)
+    g = f.create_group("simulation")
+    for name in SIM_ARRAYS:
+        g.create_dataset(name, data=getattr(sim, name))
+    if hasattr(sim, "_cut_rows"):
+        g.create_dataset("_cut_rows", data=sim._cut_rows)
+    tab = sim._tab[sim._cur]
+    n = sim.n_pairs
+    g = f.create_group("pairs")
+    g.create_dataset("row_start", data=tab["row_start"])
+    for k in ("pair_i", "pair_j", "hist"):
+        g.create_dataset(k, data=tab[k][:n])
+    wt = sim._wtab[sim._wcur]
+    c = wt["count"]
+    g = f.create_group("wall_pairs")
+    for k in ("wall", "particle", "hist"):
+        g.create_dataset(k, data=wt[k][:c])
+    g = f.create_group("bonds")
+    for k, b in enumerate(sim._bonds):
+        g.create_dataset(str(k), data=b.hist)
+
+
 def save(path: str | Path, run, stage_index: int, stage_done: int, scenario_text: str,
          source: str = "") -> Path:
     sim = run.sim
-    st = sim.state
     path = Path(path)
 
     def fill(f):
@@ -42,35 +71,48 @@ def save(path: str | Path, run, stage_index: int, stage_done: int, scenario_text
         f.attrs["stage_index"] = stage_index
         f.attrs["stage_done"] = stage_done
         f.attrs["threads"] = sim.threads
-        for name in SIM_SCALARS:
-            f.attrs[name] = getattr(sim, name)
-        g = f.create_group("state")
-        for name, arr in vars(st).items():
-            if isinstance(arr, np.ndarray):
-                g.create_dataset(name, data=arr)
-        g = f.create_group("simulation")
-        for name in SIM_ARRAYS:
-            g.create_dataset(name, data=getattr(sim, name))
-        if hasattr(sim, "_cut_rows"):
-            g.create_dataset("_cut_rows", data=sim._cut_rows)
-        tab = sim._tab[sim._cur]
-        n = sim.n_pairs
-        g = f.create_group("pairs")
-        g.create_dataset("row_start", data=tab["row_start"])
-        for k in ("pair_i", "pair_j", "hist"):
-            g.create_dataset(k, data=tab[k][:n])
-        wt = sim._wtab[sim._wcur]
-        c = wt["count"]
-        g = f.create_group("wall_pairs")
-        for k in ("wall", "particle", "hist"):
-            g.create_dataset(k, data=wt[k][:c])
+        write_simulation(f, sim)
         f.attrs["handles"] = json.dumps(run.handle_states())
-        g = f.create_group("bonds")
-        for k, b in enumerate(sim._bonds):
-            g.create_dataset(str(k), data=b.hist)
 
     _atomic_h5(path, fill)
     return path
+
+
+class MemorySnapshot:
+    """The whole stepping state of a simulation, kept in memory (an HDF5 file with the
+    'core' driver and no backing store): a protocol that must go back, like the sliding
+    test refining its friction steps, takes one and later :meth:`restore` s it."""
+
+    _count = 0
+
+    def __init__(self, sim):
+        MemorySnapshot._count += 1
+        self.file = h5py.File(f"snapshot-{id(self)}-{MemorySnapshot._count}.h5", "w",
+                              driver="core", backing_store=False)
+        write_simulation(self.file, sim)
+        self.step = sim.step_count
+
+    @classmethod
+    def from_image(cls, image: bytes) -> MemorySnapshot:
+        """A snapshot from the bytes of ``file.id.get_file_image()`` (as kept in a
+        checkpoint)."""
+        import io
+
+        self = cls.__new__(cls)
+        self.file = h5py.File(io.BytesIO(image), "r")
+        self.step = -1
+        return self
+
+    def image(self) -> bytes:
+        """The snapshot as the bytes of an HDF5 file (for a checkpoint)."""
+        self.file.flush()
+        return self.file.id.get_file_image()
+
+    def restore(self, sim) -> None:
+        read_simulation(self.file, sim, "<memory snapshot>")
+
+    def close(self) -> None:
+        self.file.close()
 
 
 def read_scenario(path: str | Path) -> tuple[str, int, int, int]:
@@ -87,47 +129,52 @@ def read_source(path: str | Path) -> str:
         return str(f.attrs.get("source", ""))
 
 
+def read_simulation(f, sim, path: str = "") -> None:
+    """Copy what :func:`write_simulation` stored into ``sim`` (in place, so arrays that
+    share memory keep sharing it)."""
+    st = sim.state
+    for name in SIM_SCALARS:
+        v = f.attrs[name]
+        setattr(sim, name, type(getattr(sim, name))(v))
+    for name, arr in vars(st).items():
+        if isinstance(arr, np.ndarray):
+            data = f["state"][name][()]
+            if data.shape != arr.shape:
+                raise ValueError(f"{path}: state.{name} has shape {data.shape}, the scene "
+                                 f"{arr.shape}: the checkpoint belongs to another scene")
+            arr[...] = data
+    g = f["simulation"]
+    for name in SIM_ARRAYS:
+        cur = getattr(sim, name)
+        data = g[name][()]
+        if isinstance(cur, np.ndarray) and cur.shape == data.shape:
+            cur[...] = data
+        else:
+            setattr(sim, name, data)
+    if "_cut_rows" in g:
+        sim._cut_rows = g["_cut_rows"][()]
+    n = sim.n_pairs
+    tab = sim._tab[sim._cur]
+    if tab["pair_i"].shape[0] < n:
+        tab = sim._tab[sim._cur] = sim._empty_table(int(n * 1.3) + 16, sim.history_width)
+    tab["row_start"] = f["pairs/row_start"][()]
+    for k in ("pair_i", "pair_j", "hist"):
+        tab[k][:n] = f["pairs"][k][()]
+    c = sim.n_wall_pairs
+    wt = sim._wtab[sim._wcur]
+    if wt["wall"].shape[0] < c:
+        wt = sim._wtab[sim._wcur] = sim._empty_wall_table(int(c * 1.3) + 16, sim.history_width)
+    for k in ("wall", "particle", "hist"):
+        wt[k][:c] = f["wall_pairs"][k][()]
+    wt["count"] = c
+    for k, b in enumerate(sim._bonds):
+        b.hist[...] = f["bonds"][str(k)][()]
+    sim._make_views()
+
+
 def restore(path: str | Path, run) -> None:
     """Copy a checkpoint into a freshly built scene of the same scenario (in place, so
     arrays that share memory keep sharing it)."""
-    sim = run.sim
-    st = sim.state
     with h5py.File(path, "r") as f:
-        for name in SIM_SCALARS:
-            v = f.attrs[name]
-            setattr(sim, name, type(getattr(sim, name))(v))
-        for name, arr in vars(st).items():
-            if isinstance(arr, np.ndarray):
-                data = f["state"][name][()]
-                if data.shape != arr.shape:
-                    raise ValueError(f"{path}: state.{name} has shape {data.shape}, the scene "
-                                     f"{arr.shape}: the checkpoint belongs to another scene")
-                arr[...] = data
-        g = f["simulation"]
-        for name in SIM_ARRAYS:
-            cur = getattr(sim, name)
-            data = g[name][()]
-            if isinstance(cur, np.ndarray) and cur.shape == data.shape:
-                cur[...] = data
-            else:
-                setattr(sim, name, data)
-        if "_cut_rows" in g:
-            sim._cut_rows = g["_cut_rows"][()]
-        n = sim.n_pairs
-        tab = sim._tab[sim._cur]
-        if tab["pair_i"].shape[0] < n:
-            tab = sim._tab[sim._cur] = sim._empty_table(int(n * 1.3) + 16, sim.history_width)
-        tab["row_start"] = f["pairs/row_start"][()]
-        for k in ("pair_i", "pair_j", "hist"):
-            tab[k][:n] = f["pairs"][k][()]
-        c = sim.n_wall_pairs
-        wt = sim._wtab[sim._wcur]
-        if wt["wall"].shape[0] < c:
-            wt = sim._wtab[sim._wcur] = sim._empty_wall_table(int(c * 1.3) + 16, sim.history_width)
-        for k in ("wall", "particle", "hist"):
-            wt[k][:c] = f["wall_pairs"][k][()]
-        wt["count"] = c
-        for k, b in enumerate(sim._bonds):
-            b.hist[...] = f["bonds"][str(k)][()]
+        read_simulation(f, run.sim, str(path))
         run.restore_handle_states(json.loads(f.attrs.get("handles", "{}")))
-    sim._make_views()

@@ -225,8 +225,28 @@ class ClumpParticles(_ParticleBase):
         return self
 
 
+class SingleClump(_ParticleBase):
+    """One clump from a template file, placed where given: for the calibration tests (the
+    sliding test lays a clast on its flattest face, :func:`dem_core.shapes.clump.resting_face`).
+    With ``face: down`` (or ``up``) the clump is turned so that face points down (up), its
+    centre of mass is above (below) ``position`` [x, y] and the face plane is at height
+    ``position[2]``; with ``face: none`` ``position`` is the centre of mass and
+    ``orientation`` the quaternion (w, x, y, z), body frame to world."""
+
+    kind: Literal["clump"]
+    template: str = Field(..., description="template file (*.clump.h5), relative to the scenario")
+    size: float | None = Field(None, description="equivalent diameter [m] (default: the template's)")
+    position: Vector = Field(..., description="[m], see 'face'")
+    face: Literal["down", "up", "none"] = Field("down", description="lay it on its flattest "
+                                                                     "face, face up, or as given")
+    orientation: tuple[float, float, float, float] = Field((1.0, 0.0, 0.0, 0.0),
+                                                           description="with face: none")
+    _s = field_validator("size")(lambda cls, v: v if v is None else _radius_scale(v, "size"))
+
+
 ParticleSpec = Annotated[ExplicitParticles | LatticeParticles | FileParticles | RandomBoxParticles
-                         | RandomCylinderParticles | ClumpParticles, Field(discriminator="kind")]
+                         | RandomCylinderParticles | ClumpParticles | SingleClump,
+                         Field(discriminator="kind")]
 
 
 class PluginSpec(_Strict):
@@ -279,6 +299,27 @@ class OutputSpec(_Strict):
                                                           "blows up keeps the last one")
 
 
+class SweepSpec(_Strict):
+    """Independent runs of the same scene, one per value of one key (the 20 measured slip
+    angles of a sliding test, the four confining pressures of a triaxial series).  Each
+    run is a whole scene in ``OUT/NN_KEY=VALUE/``; ``OUT/results.h5`` gathers their
+    results (one entry per value, with mean and spread)."""
+
+    key: str = Field(..., min_length=1, description="dotted key path, as for --set, e.g. "
+                                                   "protocol.params.slope_angle")
+    values: list[float | int | str] = Field(..., min_length=1, description="one run each")
+
+    @field_validator("key")
+    @classmethod
+    def _key(cls, v):
+        parts = v.split(".")
+        if any(p == "" for p in parts):
+            raise ValueError(f"sweep.key {v!r} has an empty part; write e.g. protocol.params.slope_angle")
+        if parts[0] in ("sweep", "name"):
+            raise ValueError(f"sweep.key cannot change {parts[0]!r}")
+        return v
+
+
 class Scenario(_Strict):
     """A scene and the stages it runs through."""
 
@@ -299,6 +340,7 @@ class Scenario(_Strict):
     stages: list[StageSpec] = Field(..., min_length=1)
     protocol: PluginSpec | None = None
     outputs: OutputSpec = Field(default_factory=OutputSpec)
+    sweep: SweepSpec | None = Field(None, description="run the scene once per value of a key")
 
     @field_validator("time_step")
     @classmethod
@@ -451,13 +493,19 @@ def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scena
             problems.append(f"{source}:{line}: {'.'.join(map(str, base + ('type',)))}: {exc}")
             continue
         params = dict(spec.params)
-        if "group" in params and isinstance(params["group"], str):
-            if params["group"] not in sc.groups:
-                line = lines.get(base + ("params", "group"), "?")
-                problems.append(f"{source}:{line}: {'.'.join(map(str, base))}.params.group: group "
-                                f"{params['group']!r} is not declared; groups: {', '.join(sc.groups)}")
+        bad = False
+        for gk in [k for k in params if k == "group" or str(k).endswith("_group")]:
+            if not isinstance(params[gk], str):
                 continue
-            params["group"] = sc.groups.index(params["group"])
+            if params[gk] not in sc.groups:
+                line = lines.get(base + ("params", gk), "?")
+                problems.append(f"{source}:{line}: {'.'.join(map(str, base))}.params.{gk}: group "
+                                f"{params[gk]!r} is not declared; groups: {', '.join(sc.groups)}")
+                bad = True
+                continue
+            params[gk] = sc.groups.index(params[gk])
+        if bad:
+            continue
         try:
             plugin_params[base] = plugin.Params.model_validate(params)
         except ValidationError as err:
@@ -483,6 +531,14 @@ def check_file(path: str | Path, overrides: list[str] = ()) -> tuple[Scenario, d
                 line = lines.get(("particles", k, "path"), "?")
                 raise ScenarioError(f"{path}:{line}: particles.{k}.path: file {str(f)!r} does not "
                                     "exist (paths are relative to the scenario file)")
+        if isinstance(p, SingleClump):
+            f = Path(path).parent / p.template
+            if not f.is_file():
+                line = lines.get(("particles", k, "template"), "?")
+                raise ScenarioError(
+                    f"{path}:{line}: particles.{k}.template: template file {str(f)!r} does not "
+                    "exist (paths are relative to the scenario file; make one with: demrun "
+                    "clump MESH --distance 100 --ratio 0.2 --out DIR)")
         if isinstance(p, ClumpParticles):
             for m, name in enumerate(p.templates):
                 f = Path(path).parent / name

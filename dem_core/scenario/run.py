@@ -20,6 +20,7 @@ from dem_core.scenario.models import (
     RandomBoxParticles,
     RandomCylinderParticles,
     Scenario,
+    SingleClump,
 )
 
 
@@ -171,6 +172,31 @@ def _add_clumps(b, spec: ClumpParticles, k: int, group: int, base_dir: Path, sou
     return n_peb
 
 
+def _add_single_clump(b, spec: SingleClump, k: int, group: int, base_dir: Path, source: str) -> int:
+    from dem_core.shapes.clump import load_template, resting_face, rotation_onto
+
+    try:
+        t = load_template(base_dir / spec.template)
+    except (OSError, ValueError) as exc:
+        raise ScenarioError(f"{source}: particles.{k}.template: {exc}") from None
+    s = 1.0 if spec.size is None else spec.size / t.equivalent_diameter
+    x = np.asarray(spec.position, float)
+    if spec.face == "none":
+        q = np.asarray(spec.orientation, float)
+        q /= np.linalg.norm(q)
+    else:
+        rf = resting_face(t, scale=s)
+        down = spec.face == "down"
+        q = rotation_onto(rf.normal, (0.0, 0.0, -1.0) if down else (0.0, 0.0, 1.0))
+        # the face plane is at height rf.height from the centre of mass
+        x = x + np.array([0.0, 0.0, rf.height if down else -rf.height])
+    b.add_bodies(x[None], q[None], t.position * s, t.radius * s,
+                 mass=spec.density * t.volume * s**3,
+                 principal_inertia=spec.density * np.asarray(t.principal_inertia_per_density) * s**5,
+                 group=group, velocity=np.asarray(spec.velocity)[None])
+    return t.n_pebbles
+
+
 def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     """Create the simulation a scenario describes (checks that need the geometry, such
     as overlapping explicit particles and the time step, are made here, before any run)."""
@@ -181,8 +207,9 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     ranges = []
     for k, spec in enumerate(sc.particles):
         first = sum(len(r) for r in ranges)
-        if isinstance(spec, ClumpParticles):
-            n = _add_clumps(b, spec, k, sc.groups.index(spec.group), base_dir, source)
+        if isinstance(spec, ClumpParticles | SingleClump):
+            add = _add_clumps if isinstance(spec, ClumpParticles) else _add_single_clump
+            n = add(b, spec, k, sc.groups.index(spec.group), base_dir, source)
             ranges.append(range(first, first + n))
             continue
         pos, rad, vel = _particle_arrays(spec, base_dir)

@@ -1009,3 +1009,82 @@ def plot_sweep(table: dict, path_png) -> Path:
     fig.savefig(path_png)
     plt.close(fig)
     return path_png
+
+
+class RestingFace(NamedTuple):
+    """The face a clump rests on most stably (see :func:`resting_face`)."""
+
+    normal: np.ndarray  #: (3,) outward unit normal of the face in the body frame
+    height: float  #: distance from the centre of mass to the face plane [m]
+    tipping_angle: float  #: slope at which the clump would tip over on that face [deg]
+    n_support: int  #: pebbles within the tolerance of the face plane
+
+
+def resting_face(template: ClumpTemplate, scale: float = 1.0,
+                 points_per_pebble: int = 96) -> RestingFace:
+    """The face a clump rests on most stably: a rigid body on a plane rests on a facet of
+    its convex hull, so the hull of the pebbles (each sampled at ``points_per_pebble``
+    surface points) is split into planar faces, and the face whose contact polygon holds
+    the centre of mass farthest inside, relative to its height, wins: the largest tipping
+    angle ``atan(b / h)`` (b: distance of the projected centre of mass to the polygon's
+    nearest edge [m], h: its height above the plane [m]).  This is how the paper's sliding
+    test picks clasts "that have flat surfaces" and lays them on them; on that face a
+    clast slides before it tips while ``mu < tan(tipping_angle)``.  ``n_support`` counts
+    the pebbles that touch the face."""
+    from scipy.spatial import ConvexHull
+
+    c = template.position * scale
+    r = template.radius * scale
+    k = np.arange(points_per_pebble) + 0.5
+    z = 1.0 - 2.0 * k / points_per_pebble
+    phi = math.pi * (1.0 + 5.0**0.5) * k
+    unit = np.c_[np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z]
+    pts = (c[:, None, :] + r[:, None, None] * unit[None]).reshape(-1, 3)
+    owner = np.repeat(np.arange(len(r)), points_per_pebble)
+    hull = ConvexHull(pts)
+    eq = hull.equations  # n . x + d = 0, n outward: the plane lies at height -d
+    size = float(np.ptp(pts, axis=0).max())
+    best = RestingFace(np.array([0.0, 0.0, -1.0]), float(-eq[0, 3]), 0.0, 0)
+    done = np.zeros(len(eq), dtype=bool)
+    for f in range(len(eq)):
+        if done[f]:
+            continue
+        n, h = eq[f, :3], -eq[f, 3]
+        same = (eq[:, :3] @ n > math.cos(math.radians(0.5))) & (np.abs(-eq[:, 3] - h) < 1e-4 * size)
+        done |= same
+        on = np.unique(hull.simplices[same].ravel())
+        if len(np.unique(owner[on])) < 3:
+            continue  # a face on one or two pebbles is a tangent plane, not a rest
+        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        # the sampled points lie just inside the spheres: the contact points proper are
+        # the supporting pebbles' points farthest along n, the height the exact support
+        peb = np.unique(owner[on])
+        p_exact = c[peb] + r[peb, None] * n
+        h = float(np.max(c @ n + r))
+        xy = np.c_[p_exact @ u, p_exact @ v]
+        try:
+            poly = ConvexHull(xy)
+        except Exception:  # collinear contact points
+            continue
+        b_in = -poly.equations[:, 2].max()  # the origin's distance to the nearest edge
+        if b_in <= 0:
+            continue
+        angle = math.degrees(math.atan2(b_in, h))
+        if angle > best.tipping_angle:
+            best = RestingFace(n.copy(), h, angle, int(len(peb)))
+    return best._replace(height=float(np.max(c @ best.normal + r)))
+
+
+def rotation_onto(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of the shortest rotation taking unit vector a onto b."""
+    a = np.asarray(a, float) / np.linalg.norm(a)
+    b = np.asarray(b, float) / np.linalg.norm(b)
+    w = 1.0 + float(a @ b)
+    if w < 1e-12:  # opposite: half turn about any axis normal to a
+        axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        q = np.r_[0.0, axis / np.linalg.norm(axis)]
+    else:
+        q = np.r_[w, np.cross(a, b)]
+    return q / np.linalg.norm(q)

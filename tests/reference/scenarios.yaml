@@ -22,6 +22,11 @@ values:
     kinetic_energy: 0.003101314422620796
     time: 0.029452466304685967
     wall_force_z: 24.6209280647974
+  sliding.yaml:
+    contacts: 1287
+    kinetic_energy: 1.7732180316583211e-32
+    time: 0.038605633615115424
+    wall_force_z: -0.022016749360770492
   suspension.yaml:
     contacts: 2629
     kinetic_energy: 2.479250914972163e-05

@@ -4,7 +4,8 @@ plane z = ``origin[2]``, long along x.  Same lattice, density rule and ``paralle
 bonds as the cylindrical ``membrane``.  The first and last ``clamp_rows`` rows are
 clamped kinematically (all degrees of freedom prescribed: the limit of the paper's 1e5 x
 stiffer clamp bonds, without shrinking the time step); :meth:`Strip.set_pull_velocity`
-moves the far clamp along x.
+moves the far clamp along x.  ``clamp: none`` leaves the whole strip free (a piece of
+membrane in the sliding test).
 """
 
 from __future__ import annotations
@@ -28,8 +29,9 @@ class Params(BaseModel):
     shear_stiffness: float = Field(2.4e8, ge=0, description="bond k_t bar [Pa/m]")
     group: int = Field(0, ge=0)
     clamp_rows: int = Field(1, ge=1, description="rows clamped at each end")
-    clamp: str = Field("both", pattern="^(both|near)$",
-                       description="'both' ends (tensile) or the 'near' end only (suspension)")
+    clamp: str = Field("both", pattern="^(both|near|none)$",
+                       description="'both' ends (tensile), the 'near' end only (suspension) "
+                                   "or 'none' (a free piece, as in the sliding test)")
 
 
 class Strip:
@@ -38,7 +40,8 @@ class Strip:
         rows = lat.ring
         K = int(rows.max()) + 1
         c = params.clamp_rows
-        self.near = np.flatnonzero(rows < c) + first
+        self.near = np.flatnonzero(rows < c) + first if params.clamp != "none" \
+            else np.zeros(0, dtype=np.int64)
         self.far = np.flatnonzero(rows >= K - c) + first if params.clamp == "both" \
             else np.zeros(0, dtype=np.int64)
         #: gauge length between the innermost clamped rows [m]
@@ -99,8 +102,9 @@ def setup(sim, params: Params, particles: range | None = None, boundaries=()) ->
                   lat.bonds.astype(np.int64) + first)
     strip = Strip(sim, params, first, lat)
     st = sim.state
-    st.set_fixed(st.body[np.r_[strip.near, strip.far].astype(np.int64)], dof=DOF_ALL,
-                 velocity=(0.0, 0.0, 0.0))
+    clamped = np.r_[strip.near, strip.far].astype(np.int64)
+    if len(clamped):
+        st.set_fixed(st.body[clamped], dof=DOF_ALL, velocity=(0.0, 0.0, 0.0))
     return strip
 
 
