@@ -4,8 +4,8 @@ Grammar: ``demrun SCENARIO.yaml [options]`` runs a scene; named subcommands do t
 ``demrun shapes DIR --out OUT`` (shape indices of a folder of meshes), ``demrun clump
 MESH --distance D --ratio R --out OUT`` (clump templates), ``demrun synth --count N --out
 OUT`` (synthetic crushed-rock meshes), ``demrun derive PARAMS.yaml [--json]`` (the derived
-parameters of Eq. 24-26, Table 1); ``demrun calibrate`` is reserved for the calibration
-issue.
+parameters of Eq. 24-26, Table 1), ``demrun calibrate CALIBRATION.yaml`` (fit model
+parameters to measured targets, :mod:`dem_core.calibration.driver`).
 """
 
 from __future__ import annotations
@@ -26,9 +26,10 @@ def main(argv: list[str] | None = None) -> int:
         from dem_core.calibration.derived import main as derive_main
 
         return derive_main(argv[1:])
-    if argv and argv[0] in SUBCOMMANDS:
-        print(f"demrun {argv[0]}: not available yet (reserved for a later release)", file=sys.stderr)
-        return 2
+    if argv and argv[0] == "calibrate":
+        from dem_core.calibration.driver import main as calibrate_main
+
+        return calibrate_main(argv[1:])
     parser = argparse.ArgumentParser(prog="demrun", description="Run DEM scenarios.")
     parser.add_argument("scenario", nargs="?", help="scenario file (YAML)")
     parser.add_argument("--check", action="store_true", help="validate only (fast), run nothing")

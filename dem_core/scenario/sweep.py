@@ -33,13 +33,21 @@ def variant_dir(index: int, key: str, value) -> str:
 
 
 def _run_variant(argv: list[str]) -> int:
+    """One run in a worker: what it prints goes to ``OUT/demrun.log`` (the terminal keeps
+    the sweep's or calibration's own lines)."""
+    import contextlib
+
     from dem_core.cli import main
 
-    try:
-        return main(argv)
-    except Exception as exc:  # a worker must report, not take the pool down
-        print(f"demrun: run {argv}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+    out = Path(argv[argv.index("--out") + 1])
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "demrun.log", "w", encoding="utf-8") as log, \
+            contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+        try:
+            return main(argv)
+        except Exception as exc:  # a worker must report, not take the pool down
+            print(f"demrun: run {argv}: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 1
 
 
 def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: Path,
@@ -96,8 +104,9 @@ def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: 
         print(f"demrun: {exc}", file=sys.stderr)
         return 2
     for i, (v, c) in enumerate(zip(values, codes)):
-        print(f"  {key}={v}: {'ok' if c == 0 else f'failed (exit {c})'} -> "
-              f"{out / variant_dir(i, key, v)}")
+        d = out / variant_dir(i, key, v)
+        how = "ok" if c == 0 else f"failed (exit {c}), see {d / 'demrun.log'}"
+        print(f"  {key}={v}: {how} -> {d}")
     from dem_core.cli import _fmt
 
     print("results over the runs:")

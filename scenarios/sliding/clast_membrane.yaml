@@ -1,5 +1,5 @@
 # Sliding test, clast on membrane (the paper's section 4.3, Fig. 19): a 50 mm clump of the
-# scanned stone E34 laid on its flattest face on a fixed 80 x 80 mm sheet of the bonded-
+# scanned stone E34 laid on its flattest face on a fixed 60 x 60 mm sheet of the bonded-
 # particle membrane.  The 20 angles are illustrative readings around the paper's
 # mu_cm = 0.97 (44.1 degrees; the clast tips over beyond 49): replace them with your own.
 # Takes: several minutes on 2 cores.  Run: `demrun scenarios/sliding/clast_membrane.yaml`.
@@ -12,7 +12,7 @@ particles:
      density: 2710.0, position: [0.0, 0.0, 0.00125], face: down}
 boundaries:
   - type: membrane_strip
-    params: {length: 0.08, width: 0.08, thickness: 0.0025, origin: [-0.03, -0.04, 0.0],
+    params: {length: 0.06, width: 0.06, thickness: 0.0025, origin: [-0.025, -0.03, 0.0],
              normal_stiffness: 3.4e8, shear_stiffness: 2.4e8, group: sheet, clamp: none}
 contacts:
   - {type: linear_elastic, between: [[clast, sheet]],

@@ -16,8 +16,10 @@ threshold, the levels start ``coarse_step`` apart; when B slips on a coarse leve
 whole scene goes back (an in-memory snapshot) to the start of the level before and the
 descent goes on in steps five times finer, down to ``friction_step``.  The friction
 coefficient of the fine level on which B slips is the result
-(``/results/friction_coefficient``; the threshold lies within one ``friction_step`` above
-it).  As in the paper, 20 measured angles are 20 runs: give
+(``/results/friction_coefficient``, as the paper records it; B held on the level before,
+``friction_held``, one ``friction_step`` above: the threshold lies between the two, to
+within what a level of ``hold_time`` can detect, half a step with ``hold_time: auto``).
+As in the paper, 20 measured angles are 20 runs: give
 them as the scenario's ``sweep`` over ``protocol.params.slope_angle``, and the summary
 holds one friction coefficient per angle with its mean and spread.
 
@@ -206,7 +208,9 @@ class Handle:
 
     def results(self, sim) -> dict:
         a = self.params.slope_angle
+        held = self.slip_friction + self.step if self.phase == "slipped" else float("nan")
         return {"friction_coefficient": (self.slip_friction, "1"),
+                "friction_held": (held, "1"),
                 "slope_angle": (a, "deg"), "tan_slope_angle": (math.tan(math.radians(a)), "1"),
                 "trial_friction": (self.trial, "1"), "friction_step": (self.params.friction_step, "1"),
                 "hold_time": (self.hold_time, "s"), "levels": (self.levels, "1"),

@@ -1,0 +1,417 @@
+"""``demrun calibrate CALIBRATION.yaml``: fit model parameters to measured targets (the
+paper's section 4 loop, automated).
+
+A calibration file names the parameters to fit (a start value and bounds each), the tests
+that measure them (a scenario each, with the key each parameter sets in it) and the
+targets (a result of the test and its measured value: a scalar such as the tensile
+modulus, or a curve such as the ten suspension displacements).  A slip angle needs no
+iteration: the ``sliding`` protocol turns a measured angle into the friction coefficient
+at slip, so a test may ``assign`` a parameter from one of its results instead.
+
+The fit is Gauss-Newton with step halving (a Levenberg-Marquardt damping that is raised
+while a step does not lower the misfit), in the logarithms of the parameters (they are
+positive and span decades), on relative residuals::
+
+    r = (y - y_target) / scale,    scale = |y_target| (scalars) or max |y_target| (curves)
+
+so the misfit is the largest deviation of any target in the paper's sense (below
+``tolerance``, 2 % in the paper).  The Jacobian comes from forward differences
+(``relative_step``); every iteration evaluates the candidate point and its ``n``
+perturbed points together, ``(n + 1) x tests`` independent runs through the executor
+(all cores, or a Dask cluster later).  Each iteration is printed; the history (parameters,
+residuals, misfit, Jacobian and its condition number, damping) goes to
+``OUT/calibration.h5``, each run's own results to ``OUT/runs/``.
+
+The condition number reported is that of the Jacobian of the relative residuals with
+respect to the relative parameters (d r / d ln p): near 1 every parameter is seen
+independently; large means some combination is poorly determined by the targets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ParameterSpec(_Strict):
+    name: str = Field(..., min_length=1)
+    start: float = Field(..., gt=0, description="starting value (SI units)")
+    min: float = Field(..., gt=0, description="lower bound")
+    max: float = Field(..., gt=0, description="upper bound")
+    units: str = ""
+
+    @model_validator(mode="after")
+    def _bounds(self):
+        if not self.min <= self.start <= self.max:
+            raise ValueError(f"parameter {self.name!r}: start {self.start:g} is outside "
+                             f"[min {self.min:g}, max {self.max:g}]")
+        return self
+
+
+class TargetSpec(_Strict):
+    result: str = Field(..., description="name under /results of the test's run")
+    value: float | list[float] = Field(..., description="measured value(s), SI units")
+
+
+class TestSpec(_Strict):
+    name: str = Field(..., min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    scenario: str = Field(..., description="scenario file, relative to the calibration file")
+    set: list[str] = Field(default_factory=list, description="extra KEY=VALUE overrides")
+    parameters: dict[str, str] = Field(default_factory=dict,
+                                       description="{parameter name: scenario key it sets}")
+    targets: list[TargetSpec] = Field(default_factory=list)
+    assign: dict[str, str] = Field(default_factory=dict,
+                                   description="{parameter name: result that gives it "
+                                               "directly} (the sliding test's friction)")
+
+
+class Calibration(_Strict):
+    name: str
+    parameters: list[ParameterSpec] = Field(..., min_length=1)
+    tests: list[TestSpec] = Field(..., min_length=1)
+    tolerance: float = Field(0.02, gt=0, lt=1, description="largest relative deviation [-]")
+    max_iterations: int = Field(12, ge=1)
+    relative_step: float = Field(0.02, gt=0, lt=0.5, description="finite-difference step in "
+                                                                 "ln p [-]")
+
+    @model_validator(mode="after")
+    def _names(self):
+        names = [p.name for p in self.parameters]
+        if len(set(names)) != len(names):
+            raise ValueError("parameter names must be unique")
+        tests = [t.name for t in self.tests]
+        if len(set(tests)) != len(tests):
+            raise ValueError("test names must be unique")
+        assigned = set()
+        for t in self.tests:
+            for p in (*t.parameters, *t.assign):
+                if p not in names:
+                    raise ValueError(f"tests.{t.name}: parameter {p!r} is not declared under "
+                                     f"'parameters' ({', '.join(names)})")
+            assigned |= set(t.assign)
+        fitted = [n for n in names if n not in assigned]
+        if fitted and not any(t.targets for t in self.tests):
+            raise ValueError("no test has 'targets': nothing to fit "
+                             f"{', '.join(fitted)} to")
+        for n in fitted:
+            if not any(n in t.parameters for t in self.tests if t.targets):
+                raise ValueError(f"parameter {n!r} is set in no test that has targets, so no "
+                                 "target can tell its value: add it to a test's 'parameters'")
+        return self
+
+
+class CalibrationError(ValueError):
+    pass
+
+
+def load(path: str | Path) -> Calibration:
+    """Read and check a calibration file, and every scenario it names (with a trial
+    override of each parameter), before anything runs."""
+    from dem_core.scenario import ScenarioError, check_file
+    from dem_core.scenario.loader import load_file
+
+    try:
+        data, _ = load_file(path)
+        cal = Calibration.model_validate(data)
+    except ScenarioError as exc:
+        raise CalibrationError(str(exc)) from None
+    except ValidationError as err:
+        lines = []
+        for e in err.errors():
+            where = ".".join(str(x) for x in e["loc"]) or "(top level)"
+            lines.append(f"{path}: {where}: {e['msg']}")
+        raise CalibrationError("\n".join(lines)) from None
+    base = Path(path).parent
+    start = {p.name: p.start for p in cal.parameters}
+    for t in cal.tests:
+        f = base / t.scenario
+        if not f.is_file():
+            raise CalibrationError(f"{path}: tests.{t.name}.scenario: no such file {str(f)!r} "
+                                   "(paths are relative to the calibration file)")
+        try:
+            check_file(f, _overrides(t, start))
+        except ScenarioError as exc:
+            raise CalibrationError(f"{path}: tests.{t.name}: the scenario with the parameters "
+                                   f"set cannot be used:\n{exc}") from None
+    return cal
+
+
+def _overrides(t: TestSpec, values: dict) -> list[str]:
+    return list(t.set) + [f"{key}={values[p]!r}" for p, key in t.parameters.items()]
+
+
+def _residuals(cal: Calibration, results: dict) -> np.ndarray:
+    """Relative residuals of every target, in file order (see the module doc)."""
+    out = []
+    for t in cal.tests:
+        for g in t.targets:
+            y = np.atleast_1d(np.asarray(results[t.name][g.result], float))
+            target = np.atleast_1d(np.asarray(g.value, float))
+            if y.shape != target.shape:
+                raise CalibrationError(f"tests.{t.name}: result {g.result!r} has shape "
+                                       f"{y.shape}, its target {target.shape}")
+            scale = np.abs(target) if target.size == 1 else np.full(target.shape, np.abs(target).max())
+            scale = np.where(scale > 0, scale, 1.0)
+            out.append((y - target) / scale)
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _read_results(path: Path) -> dict:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("status") != "completed":
+            raise CalibrationError(f"{path}: the run did not complete ({f.attrs.get('status')}: "
+                                   f"{f.attrs.get('message', '')})")
+        return {k: d[()] for k, d in f["results"].items()}
+
+
+class Driver:
+    """Runs a calibration (see the module doc); :meth:`run` returns the final values."""
+
+    def __init__(self, cal: Calibration, source: str | Path, out: str | Path,
+                 workers: int | None = None, executor=None, echo=print):
+        self.cal, self.source, self.out = cal, Path(source), Path(out)
+        self.base = self.source.parent
+        self.workers, self._executor, self.echo = workers, executor, echo
+        self.fit_names = [p.name for p in cal.parameters
+                          if not any(p.name in t.assign for t in cal.tests)]
+        self.history: list[dict] = []
+        self.n_runs = 0
+
+    # -------------------------------------------------------------- runs
+    def _evaluate(self, points: list[dict], tag: str, tests=None) -> list[dict]:
+        """Run every test at every parameter point (one batch through the executor);
+        returns one {test: {result: value}} per point."""
+        from dem_core.scenario import check_file
+        from dem_core.scenario.sweep import _run_variant, variant_dir, write_summary
+
+        tests = [t for t in self.cal.tests if (tests is None or t.name in tests)]
+        jobs, where, sweeps = [], [], []
+        for k, values in enumerate(points):
+            for t in tests:
+                d = self.out / "runs" / tag / f"point{k:02d}" / t.name
+                scenario = self.base / t.scenario
+                over = _overrides(t, values)
+                sc, _ = check_file(scenario, over)
+                # a test with a sweep (the 20 angles of a sliding test): one job per value,
+                # all in the same batch, gathered into the sweep's summary
+                variants = [(d, over)] if sc.sweep is None else [
+                    (d / variant_dir(i, sc.sweep.key, v), over + ["sweep=null", f"{sc.sweep.key}={v}"])
+                    for i, v in enumerate(sc.sweep.values)]
+                if sc.sweep is not None:
+                    sweeps.append((d, sc.sweep.key, list(sc.sweep.values), scenario))
+                for dv, ov in variants:
+                    argv = [str(scenario), "--no-progress", "--overwrite", "--out", str(dv)]
+                    for o in ov:
+                        argv += ["--set", o]
+                    jobs.append(argv)
+                where.append((k, t.name, d))
+        codes = self.executor.map(_run_variant, jobs)
+        self.n_runs += len(jobs)
+        for argv, c in zip(jobs, codes):
+            if c != 0:
+                d = argv[argv.index("--out") + 1]
+                raise CalibrationError(f"run {d} failed (exit {c}); its output is in {d}")
+        for d, key, vals, scenario in sweeps:
+            from dem_core import registry
+
+            sc, _ = check_file(scenario, ["sweep=null"])
+            summarise = None if sc.protocol is None else getattr(
+                registry.load("protocol", sc.protocol.type), "summary", None)
+            write_summary(d, key, vals, scenario.read_text(encoding="utf-8"), summarise)
+        out = [dict() for _ in points]
+        for k, name, d in where:
+            out[k][name] = _read_results(d / "results.h5")
+        return out
+
+    @property
+    def executor(self):
+        if self._executor is None:
+            from dem_core.executor import default_executor
+
+            self._executor = default_executor(self.workers)
+            self._own_executor = True
+        return self._executor
+
+    # -------------------------------------------------------------- fit
+    def run(self) -> dict:
+        """Fit; the history is written whatever happens (a failed run, Ctrl-C)."""
+        t0 = time.perf_counter()
+        self._values = {p.name: p.start for p in self.cal.parameters}
+        try:
+            return self._run(t0)
+        except (CalibrationError, KeyboardInterrupt) as exc:
+            what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+            self._write(self._values, what, str(exc) or what, t0)
+            raise
+
+    def _run(self, t0) -> dict:
+        cal = self.cal
+        values = self._values
+        bounds = {p.name: (p.min, p.max) for p in cal.parameters}
+        # parameters a test gives directly (the friction at slip of a sliding test)
+        direct = [t for t in cal.tests if t.assign]
+        if direct:
+            res = self._evaluate([values], "assign", tests={t.name for t in direct})[0]
+            for t in direct:
+                for p, r in t.assign.items():
+                    v = float(np.asarray(res[t.name][r]))
+                    if not math.isfinite(v):
+                        raise CalibrationError(f"tests.{t.name}: result {r!r} is {v}: the run "
+                                               "gave no value (see its results.h5 message)")
+                    values[p] = v
+                    self.echo(f"{p} = {v:.6g} (assigned from {t.name}/{r})")
+        fit = self.fit_names
+        if not fit:
+            self._write(values, "completed", "every parameter assigned directly", t0)
+            return values
+        h = cal.relative_step
+        x = np.log([values[n] for n in fit])
+        lo = np.log([bounds[n][0] for n in fit])
+        hi = np.log([bounds[n][1] for n in fit])
+        lam = 1e-3
+
+        def point(xv):
+            v = dict(values)
+            v.update({n: float(math.exp(xi)) for n, xi in zip(fit, xv)})
+            return v
+
+        def batch(xv, it):
+            pts = [point(xv)] + [point(xv + h * e) for e in np.eye(len(fit))]
+            res = self._evaluate(pts, f"iter{it:02d}")
+            r = [_residuals(cal, rr) for rr in res]
+            J = np.stack([(ri - r[0]) / h for ri in r[1:]], axis=1)
+            return r[0], J, res[0]
+
+        r, J, res = batch(x, 0)
+        status, message = "max_iterations", ""
+        for it in range(cal.max_iterations + 1):
+            misfit = float(np.max(np.abs(r)))
+            cond = float(np.linalg.cond(J)) if J.size else float("nan")
+            self.history.append(dict(iteration=it, values=[math.exp(xi) for xi in x],
+                                     residuals=r.copy(), misfit=misfit, jacobian=J.copy(),
+                                     condition=cond, damping=lam, results=res))
+            self.echo(f"iteration {it}: " + ", ".join(f"{n} = {math.exp(xi):.6g}"
+                                                       for n, xi in zip(fit, x))
+                      + f" | largest deviation {100 * misfit:.4g} % | Jacobian condition "
+                        f"{cond:.3g} | runs so far {self.n_runs}")
+            if misfit < cal.tolerance:
+                status, message = "completed", f"largest deviation {misfit:.3g} < {cal.tolerance}"
+                break
+            if it == cal.max_iterations:
+                message = f"largest deviation {misfit:.3g} after {it} iterations"
+                break
+            # damped Gauss-Newton step; halve (raise the damping) until the misfit drops
+            A, g = J.T @ J, J.T @ r
+            accepted = False
+            for _ in range(6):
+                dx = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-30), -g)
+                xn = np.clip(x + dx, lo, hi)
+                rn, Jn, resn = batch(xn, it + 1)
+                if np.sum(rn**2) < np.sum(r**2):
+                    x, r, J, res = xn, rn, Jn, resn
+                    self._values = point(x)
+                    lam = max(lam / 10.0, 1e-9)
+                    accepted = True
+                    break
+                lam *= 10.0
+                self.echo(f"  step rejected (deviation {100 * np.max(np.abs(rn)):.4g} %), "
+                          f"damping raised to {lam:.3g}")
+            if not accepted:
+                status, message = "stalled", "no step lowered the misfit (see the Jacobian condition)"
+                break
+        values = point(x)
+        self._write(values, status, message, t0)
+        return values
+
+    def _write(self, values: dict, status: str, message: str, t0: float) -> None:
+        import h5py
+
+        from dem_core.io.results import _atomic_h5, versions
+
+        self.status, self.message, self.values = status, message, values
+        self.out.mkdir(parents=True, exist_ok=True)
+        text = self.source.read_text(encoding="utf-8")
+        fit = self.fit_names
+
+        def fill(f):
+            f.attrs["calibration"] = text
+            f.attrs["versions"] = json.dumps(versions())
+            f.attrs["status"] = status
+            f.attrs["message"] = message
+            f.attrs["runs"] = self.n_runs
+            f.attrs["wall_seconds"] = time.perf_counter() - t0
+            g = f.create_group("parameters")
+            for p in self.cal.parameters:
+                d = g.create_dataset(p.name, data=values[p.name])
+                d.attrs["units"] = p.units
+                d.attrs["fitted"] = p.name in fit
+            if self.history:
+                g = f.create_group("history")
+                g.create_dataset("parameter_names", data=np.array(fit, dtype=h5py.string_dtype()))
+                for key in ("iteration", "misfit", "condition", "damping"):
+                    g.create_dataset(key, data=np.array([hh[key] for hh in self.history]))
+                g.create_dataset("values", data=np.array([hh["values"] for hh in self.history]))
+                g.create_dataset("residuals", data=np.array([hh["residuals"] for hh in self.history]))
+                g.create_dataset("jacobian", data=np.array([hh["jacobian"] for hh in self.history]))
+                names = [f"{t.name}/{tg.result}" for t in self.cal.tests for tg in t.targets]
+                g.create_dataset("target_names", data=np.array(names, dtype=h5py.string_dtype()))
+                last = self.history[-1]["results"]
+                rg = f.create_group("final_results")
+                for t in self.cal.tests:
+                    for tg in t.targets:
+                        d = rg.create_dataset(f"{t.name}/{tg.result}", data=last[t.name][tg.result])
+                        d.attrs["target"] = tg.value
+
+        _atomic_h5(self.out / "calibration.h5", fill)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="demrun calibrate",
+        description="Fit model parameters (bond stiffnesses, friction coefficients) to "
+                    "measured targets (see dem_core/calibration/driver.py).")
+    parser.add_argument("calibration", metavar="CALIBRATION.yaml")
+    parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
+    parser.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    parser.add_argument("--check", action="store_true", help="validate only, run nothing")
+    try:
+        args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        cal = load(args.calibration)
+    except CalibrationError as exc:
+        print(f"demrun calibrate: the calibration cannot be used:\n{exc}", file=sys.stderr)
+        return 2
+    if args.check:
+        print(f"{args.calibration}: valid calibration {cal.name!r} ({len(cal.parameters)} "
+              f"parameter(s), {len(cal.tests)} test(s))")
+        return 0
+    out = Path(args.out) if args.out else Path("runs") / cal.name
+    d = Driver(cal, args.calibration, out, workers=args.workers)
+    try:
+        values = d.run()
+    except CalibrationError as exc:
+        print(f"demrun calibrate: stopped: {exc}", file=sys.stderr)
+        return 3
+    finally:
+        if getattr(d, "_own_executor", False):
+            d.executor.close()
+    print(f"{cal.name}: {d.status} ({d.message}); {d.n_runs} runs")
+    for p in cal.parameters:
+        print(f"  {p.name} = {values[p.name]:.6g} {p.units}")
+    print(f"written: {out / 'calibration.h5'}")
+    return 0 if d.status == "completed" else 1
