@@ -9,7 +9,10 @@ many packed free spheres.
 Usage::
 
     python benchmarks/p5_membrane.py [--radius 0.15] [--height 0.6] [--steps 300]
-        [--p1-n 32000] [--p1-steps 3000] [--threads 1]
+        [--p1-steps 200] [--settle-steps 20000] [--threads 1]
+
+The spheres: the P1 N=8000 bed, settled, tiled in x and y to the membrane's particle
+count, so that the comparison is with as many *packed* free spheres, as the bar asks.
 """
 
 from __future__ import annotations
@@ -30,8 +33,9 @@ def main(argv=None) -> int:
     ap.add_argument("--height", type=float, default=0.6)
     ap.add_argument("--pressure", type=float, default=5.0e4)
     ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--p1-n", type=int, default=32000, choices=(8000, 32000))
-    ap.add_argument("--p1-steps", type=int, default=3000)
+    ap.add_argument("--p1-steps", type=int, default=200, help="steps timed on the packed bed")
+    ap.add_argument("--settle-steps", type=int, default=None,
+                    help="steps to settle the P1 N=8000 bed (default: its 20000)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
 
@@ -67,25 +71,52 @@ def main(argv=None) -> int:
     rate = n * args.steps / secs
     print(f"membrane_particle_steps_per_s={rate:.6g}")
 
+    import math
     import subprocess
     import tempfile
 
+    import numpy as np
+
     import p1_gravity_packing as p1
 
-    nx, ny, nz, _ = p1.GRIDS[args.p1_n]
+    # as many *packed* free spheres: the P1 N=8000 bed settled (its 20000 steps), then
+    # tiled side by side in x and y until it has the membrane's particle count (the tiles
+    # touch at most, as each bed kept r off its box walls); a fresh P1 lattice would be
+    # mostly in free fall and its step far cheaper than a packed one
+    nx, ny, nz, settle = p1.GRIDS[8000]
     out = Path(tempfile.mkdtemp(prefix="p5_p1_"))
-    prefix = out / f"p1_N{args.p1_n}"
+    prefix = out / "p1_N8000"
     subprocess.run([sys.executable, str(p1.SHARED / "benchmarks" / "gen_init.py"), str(nx),
                     str(ny), str(nz), str(prefix)], check=True, capture_output=True)
     pos, box, r = p1.read_init(Path(str(prefix) + ".txt"))
-    s1 = p1.build(pos, box, r, args.threads, None)
+    bed = p1.build(pos, box, r, args.threads, None)
+    bed.prepare()
+    t3 = time.perf_counter()
+    bed.step(args.settle_steps if args.settle_steps is not None else settle)
+    t_settle = time.perf_counter() - t3
+    settled = bed.state.position.copy()
+    tiles = math.ceil(n / len(settled))
+    tx = math.ceil(math.sqrt(tiles))
+    ty = math.ceil(tiles / tx)
+    lx, ly, lz = box
+    packed = np.concatenate([settled + np.array([ix * lx, iy * ly, 0.0])
+                             for ix in range(tx) for iy in range(ty)][:tiles])
+    s1 = p1.build(packed, (tx * lx, ty * ly, lz), r, args.threads, None)
     s1.prepare()
     s1.step(1)
     t2 = time.perf_counter()
     s1.step(args.p1_steps)
-    sph = args.p1_n * args.p1_steps / (time.perf_counter() - t2)
-    print(f"sphere_steps_per_s={sph:.6g} (P1 N={args.p1_n})")
-    print(f"cost_ratio={sph / rate:.3f}  (a membrane particle-step costs this many sphere-steps)")
+    secs_p = time.perf_counter() - t2
+    n_p = len(packed)
+    sph = n_p * args.p1_steps / secs_p
+    cn = 2.0 * s1.n_contacts / n_p
+    print(f"packed spheres: {n_p} ({tiles} tiles of the P1 N=8000 bed settled in "
+          f"{t_settle:.1f} s), {args.p1_steps} steps, coordination 2 c/N = {cn:.2f}, "
+          f"{secs_p / args.p1_steps * 1e3:.2f} ms/step")
+    print(f"membrane step {secs / args.steps * 1e3:.2f} ms for {n} particles")
+    print(f"sphere_steps_per_s={sph:.6g} (packed P1 bed, N={n_p})")
+    print(f"cost_ratio={sph / rate:.3f}  (a membrane particle-step costs this many packed "
+          f"sphere-steps; bar: 1.5)")
     return 0
 
 

@@ -9,7 +9,8 @@ angles of a sliding test or four confining pressures share the cores.
 ``OUT/results.h5`` is the summary (same conventions as a single run's file):
 
 * attributes ``scenario`` (the scenario as given), ``status`` (``completed`` when every
-  run completed, else ``partial``), ``message`` (which runs failed and how);
+  run completed, else ``partial``), ``message`` (which runs failed and how, and the notes
+  of runs whose protocol found no answer, its ``/results/message``);
 * ``/sweep/values`` (with attribute ``key``) and ``/sweep/status`` (one per run);
 * ``/results/<name>``: each run's result of that name, stacked in the order of the values
   (NaN where a run has none); for a real-valued scalar also ``<name>_mean`` and
@@ -137,7 +138,11 @@ def write_summary(out: Path, key: str, values: list, scenario_text: str,
                     messages.append(f"run {i} ({key}={v}): {st}: {f.attrs['message']}")
                 for name, d in f.get("results", {}).items():
                     res[name] = (d[()], str(d.attrs.get("units", "")))
-        if st != "completed" and not any(m.startswith(f"run {i} ") for m in messages):
+                if "message" in res:  # a protocol's own note (e.g. it found no answer)
+                    note = res["message"][0]
+                    note = note.decode() if isinstance(note, bytes) else str(note)
+                    messages.append(f"run {i} ({key}={v}): {note}")
+        if st != "completed" and not any(m.startswith(f"run {i} (") for m in messages):
             messages.append(f"run {i} ({key}={v}): {st}")
         per_run.append(res if st == "completed" else {})
         status.append(st)

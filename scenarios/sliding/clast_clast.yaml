@@ -1,8 +1,9 @@
 # Sliding test, clast on clast (the paper's section 4.3, Fig. 19): a 50 mm clump of the
 # scanned stone E34 laid on its flattest face on the same face, turned up, of a fixed
 # 100 mm one.  Pebble on pebble, the contact is rough: this pair scatters most, as in the
-# paper.  The 20 angles are illustrative readings around the paper's mu_c = 0.65
-# (33 degrees): replace them with your own.
+# paper.  While the slope is raised at a trial friction just above tan(alpha), B often
+# rocks off its seat on A's pebbles: the trial here is tan(alpha) + 0.4.  The 20 angles
+# are illustrative readings around the paper's mu_c = 0.65 (33 degrees): replace them.
 # Takes: a few minutes on 2 cores.  Run: `demrun scenarios/sliding/clast_clast.yaml`.
 name: sliding_clast_clast
 groups: [lower, upper]
@@ -19,7 +20,7 @@ contacts:
 protocol:
   type: sliding
   params: {slope_angle: 33.0, lower_group: lower, upper_group: upper, friction_step: 0.01,
-           trial_margin: 0.05}
+           trial_margin: 0.4}
 stages:
   - name: slide
     time: 60.0

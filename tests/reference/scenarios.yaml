@@ -13,10 +13,10 @@ values:
     time: 0.05836481472408645
     wall_force_z: -8.483365210246674
   membrane_consolidation.yaml:
-    contacts: 35827
-    kinetic_energy: 0.005904100516688847
+    contacts: 35839
+    kinetic_energy: 0.007820659277192037
     time: 0.02946092220895754
-    wall_force_z: 20.42548106666548
+    wall_force_z: 14.878856932466242
   servo_compression.yaml:
     contacts: 26
     kinetic_energy: 0.003101314422620796
@@ -29,7 +29,7 @@ values:
     wall_force_z: -0.022016749360770492
   suspension.yaml:
     contacts: 2629
-    kinetic_energy: 2.479250914972163e-05
+    kinetic_energy: 2.4792373407811486e-05
     time: 0.03857921853599221
     wall_force_z: 0.0
   tensile.yaml:

@@ -247,8 +247,13 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
                     spin = 0.5 * dt * ((omg[i, 0] + omg[j, 0]) * ax + (omg[i, 1] + omg[j, 1]) * ay
                                        + (omg[i, 2] + omg[j, 2]) * az) / am
                 if spin != 0.0:
-                    ca = math.cos(spin)
-                    sa = math.sin(spin)
+                    if abs(spin) < 1e-3:  # the usual case (omega dt): the series is exact
+                        s2 = spin * spin  # to round-off (next terms < 2e-21) and far
+                        ca = 1.0 - 0.5 * s2 * (1.0 - s2 / 12.0)  # cheaper than cos, sin
+                        sa = spin * (1.0 - s2 / 6.0 * (1.0 - s2 / 20.0))
+                    else:
+                        ca = math.cos(spin)
+                        sa = math.sin(spin)
                     fx, fy, fz = _rotate_about(fx, fy, fz, nx, ny, nz, ca, sa)
                     mx, my, mz = _rotate_about(mx, my, mz, nx, ny, nz, ca, sa)
                 # increments (j relative to i)
@@ -269,22 +274,23 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
                 mx -= kt_ * tn * nx + kb_ * (tx - tn * nx)
                 my -= kt_ * tn * ny + kb_ * (ty - tn * ny)
                 mz -= kt_ * tn * nz + kb_ * (tz - tn * nz)
-                # strength
-                fn_t = -(fx * nx + fy * ny + fz * nz)  # > 0: tension
-                mt = mx * nx + my * ny + mz * nz
-                sx = fx + fn_t * nx
-                sy = fy + fn_t * ny
-                sz = fz + fn_t * nz
-                bx = mx - mt * nx
-                by = my - mt * ny
-                bz = mz - mt * nz
-                sigma = fn_t / area + math.sqrt(bx * bx + by * by + bz * bz) * rb / i2
-                tau = math.sqrt(sx * sx + sy * sy + sz * sz) / area + abs(mt) * rb / j2
-                if sigma > row[C_TENSILE] or tau > row[C_SHEAR]:
-                    for h in range(H_BROKEN):
-                        hist[k, h] = 0.0
-                    hist[k, H_BROKEN] = 1.0
-                    continue
+                # strength (unbreakable by default: infinite strengths, nothing to check)
+                if row[C_TENSILE] < math.inf or row[C_SHEAR] < math.inf:
+                    fn_t = -(fx * nx + fy * ny + fz * nz)  # > 0: tension
+                    mt = mx * nx + my * ny + mz * nz
+                    sx = fx + fn_t * nx
+                    sy = fy + fn_t * ny
+                    sz = fz + fn_t * nz
+                    bx = mx - mt * nx
+                    by = my - mt * ny
+                    bz = mz - mt * nz
+                    sigma = fn_t / area + math.sqrt(bx * bx + by * by + bz * bz) * rb / i2
+                    tau = math.sqrt(sx * sx + sy * sy + sz * sz) / area + abs(mt) * rb / j2
+                    if sigma > row[C_TENSILE] or tau > row[C_SHEAR]:
+                        for h in range(H_BROKEN):
+                            hist[k, h] = 0.0
+                        hist[k, H_BROKEN] = 1.0
+                        continue
             hist[k, H_F] = fx
             hist[k, H_F + 1] = fy
             hist[k, H_F + 2] = fz
