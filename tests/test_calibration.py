@@ -63,7 +63,8 @@ def test_bond_stiffnesses_are_recovered_from_their_own_results(tmp_path, capsys)
              "shear_stiffness": 0.75 * TRUE["shear_stiffness"]}
     f = tmp_path / "cal.yaml"
     f.write_text(yaml.safe_dump(_calibration(truth, start, 1e-3)))
-    assert main(["calibrate", str(f), "--out", str(tmp_path / "out"), "--workers", "2"]) == 0
+    assert main(["calibrate", str(f), "--out", str(tmp_path / "out"), "--workers", "2",
+                 "--no-progress"]) == 0
     printed = capsys.readouterr().out
     assert "iteration 0:" in printed and "iteration 1:" in printed
     assert "Jacobian condition" in printed
@@ -98,7 +99,8 @@ def test_friction_is_assigned_by_the_sliding_procedure(tmp_path, capsys):
                       "assign": {"mu": "friction_coefficient_mean"}}]}
     f = tmp_path / "cal.yaml"
     f.write_text(yaml.safe_dump(cal))
-    assert main(["calibrate", str(f), "--out", str(tmp_path / "out"), "--workers", "2"]) == 0
+    assert main(["calibrate", str(f), "--out", str(tmp_path / "out"), "--workers", "2",
+                 "--no-progress"]) == 0
     with h5py.File(tmp_path / "out" / "calibration.h5") as h:
         mu = float(h["parameters/mu"][()])
         assert h.attrs["runs"] == 2  # one job per angle

@@ -185,3 +185,17 @@ def test_sweep_summary_keeps_each_run_and_names_failures(tmp_path):
         assert f["results/friction_coefficient_std"][()] == 0.0
         assert f["runs/00/results/slope_angle"][()] == 20.0
         assert f["runs/01"].attrs["status"] == "completed"
+
+
+def test_sweep_summary_names_runs_whose_protocol_found_no_answer(tmp_path):
+    """A trial friction below tan(alpha): every run completes but finds no friction; the
+    summary keeps NaN for them and says why in its message."""
+    out = tmp_path / "s"
+    assert main([str(BLOCK), "--no-progress", "--out", str(out), "--workers", "1",
+                 "--set", "sweep.values=[20.0, 25.0]",
+                 "--set", "protocol.params.trial_friction=0.1"]) == 0
+    with h5py.File(out / "results.h5") as f:
+        assert np.all(np.isnan(f["results/friction_coefficient"][()]))
+        msg = f.attrs["message"]
+        assert "run 0 (protocol.params.slope_angle=20.0)" in msg and "raise trial_friction" in msg
+        assert "run 1 (protocol.params.slope_angle=25.0)" in msg

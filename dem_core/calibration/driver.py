@@ -181,10 +181,11 @@ class Driver:
     """Runs a calibration (see the module doc); :meth:`run` returns the final values."""
 
     def __init__(self, cal: Calibration, source: str | Path, out: str | Path,
-                 workers: int | None = None, executor=None, echo=print):
+                 workers: int | None = None, executor=None, echo=print, progress: bool = False):
         self.cal, self.source, self.out = cal, Path(source), Path(out)
         self.base = self.source.parent
         self.workers, self._executor, self.echo = workers, executor, echo
+        self.progress = progress
         self.fit_names = [p.name for p in cal.parameters
                           if not any(p.name in t.assign for t in cal.tests)]
         self.history: list[dict] = []
@@ -218,7 +219,18 @@ class Driver:
                         argv += ["--set", o]
                     jobs.append(argv)
                 where.append((k, t.name, d))
-        codes = self.executor.map(_run_variant, jobs)
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(jobs), desc=tag, unit="run", file=sys.stderr, dynamic_ncols=True,
+                       leave=False)
+        try:
+            codes = self.executor.map(_run_variant, jobs,
+                                      progress=bar.update if bar is not None else None)
+        finally:
+            if bar is not None:
+                bar.close()
         self.n_runs += len(jobs)
         for argv, c in zip(jobs, codes):
             if c != 0:
@@ -387,6 +399,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
     parser.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
     parser.add_argument("--check", action="store_true", help="validate only, run nothing")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     try:
         args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
     except SystemExit as exc:
@@ -401,7 +414,7 @@ def main(argv: list[str] | None = None) -> int:
               f"parameter(s), {len(cal.tests)} test(s))")
         return 0
     out = Path(args.out) if args.out else Path("runs") / cal.name
-    d = Driver(cal, args.calibration, out, workers=args.workers)
+    d = Driver(cal, args.calibration, out, workers=args.workers, progress=not args.no_progress)
     try:
         values = d.run()
     except CalibrationError as exc:
