@@ -36,6 +36,8 @@ def main(argv=None) -> int:
     ap.add_argument("--p1-steps", type=int, default=200, help="steps timed on the packed bed")
     ap.add_argument("--settle-steps", type=int, default=None,
                     help="steps to settle the P1 N=8000 bed (default: its 20000)")
+    ap.add_argument("--resettle-steps", type=int, default=5000,
+                    help="steps the tiled bed settles again before it is timed")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
 
@@ -103,15 +105,19 @@ def main(argv=None) -> int:
                              for ix in range(tx) for iy in range(ty)][:tiles])
     s1 = p1.build(packed, (tx * lx, ty * ly, lz), r, args.threads, None)
     s1.prepare()
-    s1.step(1)
+    # the tiles start without their contacts' tangential history: let them settle again
+    s1.step(args.resettle_steps)
     t2 = time.perf_counter()
     s1.step(args.p1_steps)
     secs_p = time.perf_counter() - t2
     n_p = len(packed)
     sph = n_p * args.p1_steps / secs_p
-    cn = 2.0 * s1.n_contacts / n_p
+    i_, j_, _ = s1.particle_pairs()
+    dij = np.linalg.norm(s1.state.position[i_] - s1.state.position[j_], axis=1)
+    cn = 2.0 * float(np.sum(dij < 2.0 * r)) / n_p  # sphere-sphere, as P1.md counts it
     print(f"packed spheres: {n_p} ({tiles} tiles of the P1 N=8000 bed settled in "
-          f"{t_settle:.1f} s), {args.p1_steps} steps, coordination 2 c/N = {cn:.2f}, "
+          f"{t_settle:.1f} s, then {args.resettle_steps} steps together), {args.p1_steps} steps, "
+          f"coordination 2 c/N = {cn:.2f} (P1 N=8000 at its end: 4.26), "
           f"{secs_p / args.p1_steps * 1e3:.2f} ms/step")
     print(f"membrane step {secs / args.steps * 1e3:.2f} ms for {n} particles")
     print(f"sphere_steps_per_s={sph:.6g} (packed P1 bed, N={n_p})")
