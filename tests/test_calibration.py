@@ -61,10 +61,18 @@ def test_bond_stiffnesses_are_recovered_from_their_own_results(tmp_path, capsys)
     truth = _forward(tmp_path)
     start = {"normal_stiffness": 1.3 * TRUE["normal_stiffness"],
              "shear_stiffness": 0.75 * TRUE["shear_stiffness"]}
+    cal = _calibration(truth, start, 1e-3)
+    # with a friction assigned by a (one-angle) sliding test beside the fit: it runs once
+    cal["parameters"].append({"name": "mu", "start": 0.5, "min": 0.01, "max": 2.0})
+    cal["tests"].append({"name": "sliding", "scenario": str(BLOCK),
+                         "set": ["sweep.values=[25.0]"],
+                         "assign": {"mu": "friction_coefficient_mean"}})
     f = tmp_path / "cal.yaml"
-    f.write_text(yaml.safe_dump(_calibration(truth, start, 1e-3)))
+    f.write_text(yaml.safe_dump(cal))
     assert main(["calibrate", str(f), "--out", str(tmp_path / "out"), "--workers", "2",
                  "--no-progress"]) == 0
+    assert list((tmp_path / "out" / "runs").glob("*/*/sliding")) == [
+        tmp_path / "out" / "runs" / "assign" / "point00" / "sliding"]
     printed = capsys.readouterr().out
     assert "iteration 0:" in printed and "iteration 1:" in printed
     assert "Jacobian condition" in printed

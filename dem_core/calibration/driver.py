@@ -300,9 +300,11 @@ class Driver:
             v.update({n: float(math.exp(xi)) for n, xi in zip(fit, xv)})
             return v
 
+        fitting = {t.name for t in cal.tests if t.targets}  # assign-only tests ran above
+
         def batch(xv, it):
             pts = [point(xv)] + [point(xv + h * e) for e in np.eye(len(fit))]
-            res = self._evaluate(pts, f"iter{it:02d}")
+            res = self._evaluate(pts, f"iter{it:02d}", tests=fitting)
             r = [_residuals(cal, rr) for rr in res]
             J = np.stack([(ri - r[0]) / h for ri in r[1:]], axis=1)
             return r[0], J, res[0]
