@@ -364,9 +364,10 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
             total = max(1, int(math.ceil(stage.time / sim.dt)))
         chunk = max(1, min(o.record_every, total // 200 or 1))
         criterion = None
+        check = 0
         if stage.until_protocol:
             criterion = run.protocol.criterion
-            chunk = min(chunk, int(getattr(run.protocol, "check_every", chunk)))
+            check = int(getattr(run.protocol, "check_every", chunk))
         done = first_done if (resume and k_stage == first) else 0
         reason = "steps" if stage.steps is not None else "time"
         t0 = time.perf_counter()
@@ -374,6 +375,8 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
                    file=out, dynamic_ncols=True)
         while done < total:
             k = min(chunk, total - done)
+            if check:  # the criterion runs every check_every steps, whatever the outputs
+                k = min(k, check - sim.step_count % check)
             sim.step(k)
             done += k
             bar.update(k)
@@ -391,7 +394,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
                     and sim.unbalanced_force_ratio < stage.unbalanced_force_ratio):
                 reason = "unbalanced_force_ratio"
                 break
-            if criterion is not None and criterion(sim):
+            if criterion is not None and sim.step_count % check == 0 and criterion(sim):
                 reason = "protocol"
                 break
         bar.close()

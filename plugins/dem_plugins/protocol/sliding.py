@@ -63,7 +63,10 @@ class Params(BaseModel):
     slip_distance: float = Field(1.0e-3, gt=0, description="downslope travel within one "
                                                            "level that counts as slip [m]")
     upper_rotation: str = Field("free", pattern="^(free|fixed)$")
-    check_every: int = Field(200, gt=0)
+    tilt_slip_distance: float = Field(5.0e-3, gt=0, description="travel while the slope is "
+                                                                 "raised that counts as slip at "
+                                                                 "the trial value [m]")
+    check_every: int = Field(100, gt=0)
 
 
 class Handle:
@@ -180,7 +183,7 @@ class Handle:
             return False
         moved = self._x(sim) - self.reference
         if self.phase == "tilt":
-            if moved > p.slip_distance:
+            if moved > p.tilt_slip_distance:
                 self.message = (f"B slipped at the trial friction {self.trial:.4g} while the slope "
                                 "was raised: raise trial_friction (or B tipped over)")
                 self.phase = "failed"
@@ -188,8 +191,23 @@ class Handle:
             f = min(1.0, (sim.time - self.level_start) / p.tilt_time)
             self._tilt(sim, f * a)
             if f >= 1.0:
+                self.phase, self.level_start = "seat", sim.time
+            return False
+        if self.phase == "seat":  # B may rock to a new seat on a rough A: wait for rest
+            if moved > p.tilt_slip_distance:
+                self.message = (f"B slipped at the trial friction {self.trial:.4g} on the raised "
+                                "slope: raise trial_friction (or B tipped over)")
+                self.phase = "failed"
+                return True
+            v = sim.state.velocity[self.upper_particles]
+            if float(np.sqrt((v * v).sum(axis=1).max())) < p.rest_speed:
                 self.phase = "lower"
                 self._new_level(sim)
+            elif sim.time - self.level_start > max(2.0, 10.0 * p.settle_time):
+                self.message = (f"B did not come to rest on the raised slope at the trial "
+                                f"friction {self.trial:.4g}: raise trial_friction")
+                self.phase = "failed"
+                return True
             return False
         if moved > p.slip_distance:
             if self.step > p.friction_step * (1 + 1e-9):
