@@ -51,6 +51,10 @@ RESOLUTION_FACTOR = 2.5
 MAX_WINDOW = 0.5
 #: the corner radius r_i is this area-weighted quantile of the local radii in the corner
 CORNER_QUANTILE = 0.5
+#: a corner covers at least this many window footprints (pi h^2 each): the curvature at a
+#: sample is a fit over the disc of radius h around it, so a smaller group is a fluctuation
+#: of the fit, not a resolved corner
+MIN_CORNER_FOOTPRINTS = 1.0
 #: default spherical-harmonic degrees of the 'original' and the 'benchmark' surface (Eq. 6)
 HIGH_DEGREE = 20
 LOW_DEGREE = 5
@@ -638,7 +642,11 @@ def roundness(
        and corners of a rounded cube form one connected region);
     3. corner points: r < (1 - `corner_tolerance`) R_insc (Wadell: corners are sharper than
        the inscribed sphere). Corners: groups of corner samples connected within h, of area
-       at least pi (h/2)^2 (smaller groups are noise);
+       at least MIN_CORNER_FOOTPRINTS * pi h^2. r at a sample comes from the disc of radius
+       h around it, so a group smaller than one such footprint is a fluctuation of the fit,
+       not a resolved corner. (The former bound, pi (h/2)^2, let such specks through: on the
+       scans they were 0.3-0.8 pi h^2 each, at r = 0.7-0.9 R_insc, up to 12 of 13 corners,
+       and they raised the plain mean from 0.43-0.52 to 0.69-0.75.);
     4. r_i: the area-weighted median of r over the corner (robust to the band of width ~h at
        its rim, where the window sees both the corner and the flatter surface around it),
        capped at R_insc.
@@ -650,6 +658,23 @@ def roundness(
     only show curvature over a few facets, so on coarse meshes h grows to RESOLUTION_FACTOR
     times the median facet size (sqrt of facet area; 0.15-0.26 R_insc on the 3.7k-12.5k face
     scans); `window` in the result says which h was used.
+
+    Smoothing scale and roughness: the smoothing is the fit of step 2, a low-pass at the
+    scale h (0.1 R_insc by default, in the input's length units as `window`): relief narrower
+    than h is averaged out, curvature over more than h is kept. It is not, and cannot be, a
+    filter that drops the relief Eq. 6 calls roughness: Eq. 6 counts spherical-harmonic
+    degrees 6-20, wavelengths 2 pi R_eq / l = 0.3-1 R_eq, i.e. ~0.5-2 R_insc, wider than the
+    corners to be kept (r = 0.2-0.4 R_insc), and at Rg >= 0.05 its crests are curved more
+    sharply than the inscribed sphere (a degree-l relief of amplitude A R_eq has crest radii
+    ~ R_eq / (l^2 A); median local radius 0.3-0.4 R_insc on a sphere textured at degrees
+    6-12, Rg = 0.05-0.1): they are corners by Wadell's definition and count as such. A
+    low-pass wide enough to flatten them flattens corners of the same size first (tried:
+    heat-kernel smoothing of the surface by sigma before this method): at sigma = 0.1 R_insc
+    a 0.2 R_insc fillet already reads 39 % too round while textured clasts (Rg 0.05-0.1)
+    still read 0.38-0.62 whatever their corner radius (0.05-0.4 R_insc); at 0.2-0.45 R_insc
+    every clast, textured or not, reads 0.4-0.8 whatever its corners. On a rough clast Rd
+    therefore measures the sharpness of its relief as much as that of its edges (see
+    dem_core.shapes.synthetic).
 
     Returns Rd, Rd_area_weighted (corners weighted by their area: less sensitive to small
     corners just below the threshold), R_insc [length], corner_radii (n,) [length],
@@ -679,7 +704,7 @@ def roundness(
         _, label = connected_components(graph, directed=False)
         order = np.argsort(label, kind="stable")
         groups = np.split(index[order], np.flatnonzero(np.diff(label[order])) + 1)
-        minimum_area = math.pi * (0.5 * h) ** 2
+        minimum_area = MIN_CORNER_FOOTPRINTS * math.pi * h**2
         for group in groups:
             group_area = float(weights[group].sum())
             if group_area < minimum_area:

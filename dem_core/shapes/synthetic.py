@@ -7,45 +7,90 @@ A clast is built in four steps, each tied to one shape index:
    ellipsoid of semi-axes a >= b >= c: each plane is tangent to the ellipsoid (support
    distance ``h(n) = sqrt(a^2 nx^2 + b^2 ny^2 + c^2 nz^2)``) pushed inwards by a random
    fraction up to ``cut_depth``, plus six planes bounding the axes, so the crushed facets
-   keep the ellipsoid's proportions.  b/a and c/a are then corrected by measuring the
-   extents along the principal directions until EI and FI are met (a few iterations).
+   keep the ellipsoid's proportions.  b/a and c/a are then corrected (secant steps in
+   logs) by measuring the extents along the principal directions until EI and FI are met;
+   the closest of ``iterations`` trials is kept.
 2. *Corners* (Rd, Eq. 5): every edge and corner is rounded to one radius rho: the
    polyhedron is eroded by rho (each plane moved in by rho) and dilated by a ball of rho
    (the convex hull of balls at the eroded vertices is exactly that Minkowski sum), which
    keeps the faces and so the largest inscribed sphere R_insc (a linear programme over the
-   planes).  Corners of radius rho give Rd = rho / R_insc, so rho = Rd R_insc.
+   planes).  Geometrically, corners of radius rho give Rd = rho / R_insc.
 3. *Surface*: a geodesic sphere of ``subdivisions`` levels is projected radially onto the
    rounded body (ray-plane distances to its convex hull: exact for a convex body).
-4. *Texture* (Rg, Eq. 6): each vertex moves radially by ``Rg R_eq f(u)``, where f is a sum
-   of random real spherical harmonics of degrees 6..12 (above the benchmark degree 5 of
-   :func:`~dem_core.shapes.indices.roughness`, below its degree 20, and gentle enough
-   not to fold the surface) normalised to mean |f| = 1, so the mean deviation over the
-   equivalent radius is Rg.
+4. *Texture* (Rg, Eq. 6): each vertex moves radially by ``A R_eq f(u)``, where f is a random
+   sum of real spherical harmonics of degrees 6..20 (above the benchmark degree 5 of
+   :func:`~dem_core.shapes.indices.roughness` and up to its degree 20, so all of it counts)
+   weighted by a Gaussian window of width 2 degrees around a centre degree l_t, normalised
+   to mean |f| = 1: the mean deviation over the equivalent radius is A.
 
-Steps 1-4 set the geometry; the indices *as measured* by :mod:`dem_core.shapes.indices`
-differ from it: the measured Rg includes the form's own content above degree 5 (about
-0.03 for these polyhedra), and the measured Rd counts every region curved more sharply
-than the inscribed sphere, so a texture in the Rg band (whose bumps have radii of
-curvature ~ R^2 / (l^2 A) for degree l and amplitude A, i.e. 0.1-0.3 R) reads as corners.
-Measured EI and FI match the targets (the correction loop measures them); with
-``match="indices"`` (default) the texture amplitude is corrected in quadrature from the
-measured Rg until it is within ``tolerance``; Rd stays the *geometric* value (every edge
-and corner rounded to Rd R_insc).  On an untextured clast the measured Rd rises
-monotonically with it (0.22, 0.27, 0.34, 0.43 for 0.1-0.4); on a textured one it is
-dominated by the texture (0.34-0.39 for the same inputs at Rg = 0.08): the measured
-indices are in ``mesh.metadata["shape_indices"]``.  ``match="geometry"`` skips the Rg
-correction (faster).
-Everything is seeded (``numpy.random.default_rng(seed)``).
+The indices *as measured* by :mod:`dem_core.shapes.indices` (what ``demrun shapes``
+reports) differ from the geometry: the measured Rg includes the form's own content above
+degree 5 (about 0.03 for these polyhedra), and the measured Rd counts every region curved
+more sharply than the inscribed sphere.  A texture in Eq. 6's band at Rg >= 0.05 has crests
+of radius ~ R_eq / (l_t^2 A), 0.1-0.5 R_insc, wider (wavelength 0.5-2 R_insc) than the
+corners, so they are corners by Wadell's definition and no smoothing separates them (see
+:func:`~dem_core.shapes.indices.roundness`): on a textured clast the measured Rd is set by
+the texture's sharpness, not by rho (0.34-0.41 for any rho / R_insc in 0.1-0.4 with the
+former fixed band 6..12).  So with ``match="indices"`` (default) the generator measures
+each mesh and corrects (up to ``rounds`` times) the texture amplitude A from the measured
+Rg (in quadrature) and the centre degree l_t from the measured Rd (a secant step in logs:
+finer relief, sharper crests, lower Rd: the measured Rd falls from ~0.45 at l_t = 6 to
+~0.22 at l_t = 20, ~ l_t^-0.65 in between); rho stays Rd R_insc.  On an untextured clast (Rg = 0)
+the corner radius is the knob instead (measured Rd 0.20, 0.27, 0.35, 0.43 for
+rho / R_insc = 0.05, 0.2, 0.3, 0.4).  The closest mesh is returned, with its measured
+indices in ``mesh.metadata["shape_indices"]``; a RuntimeWarning says when a target was
+missed.
+
+Reachable region (default 5 subdivisions, 20480 faces; tolerances 0.01 on EI, FI, Rg and
+0.03 on Rd), from the grid Rd = 0.2-0.4 x Rg = 0.05-0.14 on three forms (EI, FI, seed =
+0.75, 0.6, 3; 0.9, 0.75, 8; 0.6, 0.5, 5): met for Rd 0.25-0.4 with Rg 0.05-0.08 (24 of
+24), Rd 0.3-0.4 with Rg 0.11 (8 of 9) and Rd 0.35-0.4 with Rg 0.14 (5 of 6).  Rd = 0.2
+was met with Rg <= 0.08 on 3 of 6 (it reads 0.21-0.25: the curvature window is at least
+2.5 facets, 0.1-0.2 R_insc, and R_insc shrinks as the texture's valleys deepen); Rd <= 0.25
+with Rg >= 0.11 and Rd = 0.3 with Rg = 0.14 were not: relief that sharp (centre degree
+15-20) and that deep needs amplitude x degree above MAX_TEXTURE_SLOPE, where the surface
+overhangs as seen from its centroid and the measured Rg stops rising (0.08-0.12).  A clast
+takes 2-30 s (1-7 rounds).  ``match="geometry"`` builds one mesh with
+rho = Rd R_insc and A = Rg at ``texture_degree`` (default 9, about the former band 6..12)
+and measures nothing (faster).  Everything is seeded (``numpy.random.default_rng(seed)``).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
 #: the paper's ranges of the shape indices of its 100 clasts (section 2.3, Fig. 5)
 PAPER_RANGES = {"EI": (0.5, 1.0), "FI": (0.5, 1.0), "Rd": (0.2, 0.4), "Rg": (0.05, 0.14)}
+#: spherical-harmonic degrees of the texture: above the benchmark degree (5) of Eq. 6 and
+#: up to its high degree (20), so all of the texture counts in the measured Rg
+TEXTURE_DEGREES = (6, 20)
+#: standard deviation [degrees] of the texture's spectral window around its centre degree
+TEXTURE_BANDWIDTH = 2.0
+#: range of the texture's centre degree
+TEXTURE_DEGREE_RANGE = (6.0, 20.0)
+#: centre degree when Rd is not matched (match="geometry"): about the former band 6..12
+DEFAULT_TEXTURE_DEGREE = 9.0
+#: -d ln(measured Rd) / d ln(texture centre degree) on textured clasts (first guess of the
+#: Rd correction; measured over Rg 0.05-0.14, module docstring)
+RD_DEGREE_SLOPE = 0.65
+#: cap on texture amplitude * centre degree (~ the texture's slope): at 2.5 the surface
+#: already overhangs as seen from its centroid over ~15 % of its area; beyond it the
+#: measured Rg hardly rises with the amplitude any more while Eq. 6's ray casting slows down
+MAX_TEXTURE_SLOPE = 2.5
+#: d ln(measured Rd) / d ln(corner radius / R_insc) on untextured clasts (0.20-0.43 for 0.05-0.4)
+RD_CORNER_SLOPE = 0.4
+#: range of the corner radius / R_insc when it is the Rd knob (untextured clasts)
+CORNER_RATIO_RANGE = (0.02, 1.0)
+#: largest b/a of the ellipsoid the planes are tangent to, in the EI/FI correction: above 1
+#: when the cuts leave the body longer along x than the ellipsoid (EI near 1)
+MAX_AXIS_RATIO = 1.25
+#: default tolerance on the measured Rd (absolute)
+RD_TOLERANCE = 0.03
+#: tolerance on the measured EI and FI (absolute) below which a round counts as matched
+FORM_TOLERANCE = 0.01
 
 
 def _vertices(normals, h):
@@ -90,68 +135,43 @@ def _radial_projection(directions, fn, fd, centre):
     return t.min(axis=1)
 
 
-def _real_sph_harm(l, m, theta, phi):
-    from scipy.special import sph_harm_y
-
-    y = sph_harm_y(l, abs(m), theta, phi)
-    if m > 0:
-        return math.sqrt(2) * y.real
-    if m < 0:
-        return math.sqrt(2) * y.imag
-    return y.real
-
-
-def _texture(directions, rng, degrees=(6, 12)):
-    theta = np.arccos(np.clip(directions[:, 2], -1, 1))
-    phi = np.arctan2(directions[:, 1], directions[:, 0])
-    f = np.zeros(len(directions))
-    for l in range(degrees[0], degrees[1] + 1):
-        for m in range(-l, l + 1):
-            f += rng.normal() * _real_sph_harm(l, m, theta, phi)
-    return f
-
-
-def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: float = 0.08,
-                    equivalent_diameter: float = 0.04, seed: int = 0, n_cuts: int = 14,
-                    cut_depth: float = 0.25, subdivisions: int = 5, iterations: int = 8,
-                    match: str = "indices", rounds: int = 5, tolerance: float = 0.01):
-    """A crushed-rock mesh (``trimesh.Trimesh``, metres, watertight) aiming at the given
-    indices (module docstring).  EI, FI in (0, 1] with FI <= EI; Rd in (0, 1]; Rg >= 0 [-];
-    equivalent_diameter [m].  ``tolerance``: absolute, on the measured Rd and Rg."""
-    if match not in ("indices", "geometry"):
-        raise ValueError("match must be 'indices' or 'geometry'")
-    args = dict(EI=EI, FI=FI, equivalent_diameter=equivalent_diameter, seed=seed,
-                n_cuts=n_cuts, cut_depth=cut_depth, subdivisions=subdivisions,
-                iterations=iterations)
-    mesh = _build_clast(Rd=Rd, Rg=Rg, **args)
-    if match == "geometry":
-        return mesh
-    from dem_core.shapes.indices import shape_indices
-
-    import warnings
-
-    rg_in = Rg
-    best = None
-    for _ in range(rounds):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            ind = shape_indices(mesh)
-        err = abs(ind["Rg"] - Rg)
-        if best is None or err < best[0]:
-            best = (err, mesh, ind)
-        if err <= tolerance or Rg == 0:
-            break
-        rg_in = float(math.sqrt(max(0.0, rg_in**2 + Rg**2 - ind["Rg"] ** 2)))
-        mesh = _build_clast(Rd=Rd, Rg=rg_in, **args)
-    err, mesh, ind = best
-    mesh.metadata["shape_indices"] = {k: float(ind[k]) for k in ("EI", "FI", "Rd", "Rg")}
-    return mesh
-
-
-def _build_clast(EI, FI, Rd, Rg, equivalent_diameter, seed, n_cuts, cut_depth, subdivisions,
-                 iterations):
+@functools.lru_cache(maxsize=2)
+def _texture_basis(subdivisions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Geodesic sphere of ``subdivisions`` levels and the real spherical harmonics of the
+    texture's degrees at its vertices: (faces, unit directions (n, 3), basis (k, n), degree
+    of each basis row (k,)).  Cached (36 MB at the default 5 levels); read-only."""
     import trimesh
 
+    from dem_core.shapes.indices import _real_spherical_harmonics
+
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    u = sphere.vertices / np.linalg.norm(sphere.vertices, axis=1)[:, None]
+    low, high = TEXTURE_DEGREES
+    theta = np.arccos(np.clip(u[:, 2], -1.0, 1.0))
+    phi = np.arctan2(u[:, 1], u[:, 0])
+    basis = _real_spherical_harmonics(theta, phi, high)[low**2:]  # rows l^2 + l + m, l >= low
+    degree = np.floor(np.sqrt(np.arange(low**2, (high + 1) ** 2))).astype(np.int64)
+    out = (np.asarray(sphere.faces), u, basis, degree)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _texture(basis: np.ndarray, degree: np.ndarray, z: np.ndarray, centre_degree: float) -> np.ndarray:
+    """Random field sum_lm w_l z_lm Y_lm at the basis points: z_lm standard normal (fixed by
+    the seed), w_l = exp(-(l - centre_degree)^2 / (2 TEXTURE_BANDWIDTH^2)) over the degrees
+    TEXTURE_DEGREES, so the field changes continuously with ``centre_degree``."""
+    weight = np.exp(-0.5 * ((degree - centre_degree) / TEXTURE_BANDWIDTH) ** 2)
+    return (z * weight) @ basis
+
+
+def _initial_texture_degree(Rd: float) -> float:
+    """First guess of the texture's centre degree for a measured Rd: on the default clasts
+    the measured Rd is ~ 0.4 (l / 9)^-0.65 (module docstring)."""
+    return float(np.clip(9.0 * (Rd / 0.4) ** (-1.0 / RD_DEGREE_SLOPE), *TEXTURE_DEGREE_RANGE))
+
+
+def _validate(EI, FI, Rd, Rg, equivalent_diameter) -> None:
     for name, v, lo, hi in (("EI", EI, 0.0, 1.0), ("FI", FI, 0.0, 1.0), ("Rd", Rd, 0.0, 1.0),
                             ("Rg", Rg, -1e-12, 0.5)):
         if not lo < v <= hi:
@@ -160,35 +180,178 @@ def _build_clast(EI, FI, Rd, Rg, equivalent_diameter, seed, n_cuts, cut_depth, s
         raise ValueError(f"FI = {FI} exceeds EI = {EI}: S <= I, so FI = S/L <= EI = I/L")
     if not equivalent_diameter > 0:
         raise ValueError("equivalent_diameter must be > 0 [m]")
+
+
+def _log_secant(x: float, y: float, target: float, previous: tuple[float, float] | None,
+                default_slope: float, bounds: tuple[float, float]) -> float:
+    """Next value of a positive knob x for a measured positive y(x) to reach ``target``:
+    a secant step in (ln x, ln y) from the previous (x, y), or the slope ``default_slope``
+    d ln y / d ln x when the secant is missing or has the wrong sign or a size outside
+    [0.3, 3] times the default; steps are limited to a factor e^0.5, x stays in ``bounds``."""
+    slope = default_slope
+    if previous is not None and abs(math.log(x / previous[0])) > 1e-6:
+        secant = (math.log(y) - math.log(previous[1])) / (math.log(x) - math.log(previous[0]))
+        if 0.3 <= secant / default_slope <= 3.0:
+            slope = secant
+    step = float(np.clip((math.log(target) - math.log(y)) / slope, -0.5, 0.5))
+    return float(np.clip(x * math.exp(step), *bounds))
+
+
+def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: float = 0.08,
+                    equivalent_diameter: float = 0.04, seed: int = 0, n_cuts: int = 14,
+                    cut_depth: float = 0.25, subdivisions: int = 5, iterations: int = 8,
+                    match: str = "indices", rounds: int = 8, tolerance: float = 0.01,
+                    rd_tolerance: float = RD_TOLERANCE, texture_degree: float | None = None):
+    """A crushed-rock mesh (``trimesh.Trimesh``, metres, watertight) aiming at the given
+    indices (module docstring).  EI, FI in (0, 1] with FI <= EI; Rd in (0, 1]; Rg >= 0 [-];
+    equivalent_diameter [m].
+
+    ``match="indices"``: up to ``rounds`` meshes are built and measured
+    (:func:`~dem_core.shapes.indices.shape_indices`, as ``demrun shapes`` does); the texture
+    amplitude is corrected from the measured Rg (target ``tolerance``, absolute) and the
+    texture's centre degree from the measured Rd (target ``rd_tolerance``, absolute; on an
+    untextured clast, Rg = 0, the corner radius instead).  The closest mesh is returned;
+    a RuntimeWarning says when Rd or Rg missed its tolerance (targets outside the reachable
+    region, module docstring).  ``texture_degree`` (6-20) fixes the centre degree instead
+    (Rd is then not matched).  ``match="geometry"``: one mesh, corners rounded to
+    Rd R_insc, texture amplitude Rg R_eq at ``texture_degree`` (default
+    DEFAULT_TEXTURE_DEGREE); nothing is measured.
+
+    The measured indices are in ``mesh.metadata["shape_indices"]``, the generator's inputs
+    (corner_ratio = rho / R_insc, texture_amplitude, texture_degree, rounds) in
+    ``mesh.metadata["synthetic"]``.  Deterministic for a given seed.
+    """
+    if match not in ("indices", "geometry"):
+        raise ValueError("match must be 'indices' or 'geometry'")
+    _validate(EI, FI, Rd, Rg, equivalent_diameter)
+    if texture_degree is not None and not (TEXTURE_DEGREE_RANGE[0] <= texture_degree
+                                           <= TEXTURE_DEGREE_RANGE[1]):
+        raise ValueError(f"texture_degree = {texture_degree} is outside {TEXTURE_DEGREE_RANGE}")
+    args = dict(EI=EI, FI=FI, equivalent_diameter=equivalent_diameter, seed=seed,
+                n_cuts=n_cuts, cut_depth=cut_depth, subdivisions=subdivisions,
+                iterations=iterations)
+    if match == "geometry":
+        degree = DEFAULT_TEXTURE_DEGREE if texture_degree is None else texture_degree
+        mesh = _build_clast(corner_ratio=Rd, amplitude=Rg, texture_degree=degree, **args)
+        mesh.metadata["synthetic"] = dict(corner_ratio=Rd, texture_amplitude=Rg,
+                                          texture_degree=float(degree), rounds=0)
+        return mesh
+    import warnings
+
+    from dem_core.shapes.indices import shape_indices
+
+    # the knob that moves the measured Rd: the texture's centre degree on a textured clast
+    # (its bumps are the corners), the corner radius on an untextured one
+    if texture_degree is not None:
+        knob = None
+    elif Rg > 0:
+        knob, default_slope, bounds = "texture_degree", -RD_DEGREE_SLOPE, TEXTURE_DEGREE_RANGE
+    else:
+        knob, default_slope, bounds = "corner_ratio", RD_CORNER_SLOPE, CORNER_RATIO_RANGE
+    state = dict(corner_ratio=Rd, amplitude=Rg,
+                 texture_degree=(_initial_texture_degree(Rd) if texture_degree is None
+                                 else float(texture_degree)))
+    if knob == "corner_ratio":
+        state["corner_ratio"] = float(np.clip(Rd, *bounds))
+    state["amplitude"] = float(min(Rg, MAX_TEXTURE_SLOPE / state["texture_degree"]))
+    best, previous, tried, built, stalled = None, None, set(), 0, 0
+    for k in range(rounds):
+        key = (state["corner_ratio"], state["amplitude"], state["texture_degree"])
+        if key in tried:  # the knobs are at their bounds: nothing new to build
+            break
+        tried.add(key)
+        built += 1
+        mesh = _build_clast(**state, **args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ind = shape_indices(mesh)
+        rd_miss = abs(ind["Rd"] - Rd) / rd_tolerance if knob is not None else 0.0
+        rg_miss = abs(ind["Rg"] - Rg) / tolerance if Rg > 0 else 0.0
+        form_miss = max(abs(ind["EI"] - EI), abs(ind["FI"] - FI)) / FORM_TOLERANCE
+        misfit = max(rd_miss, rg_miss, form_miss)
+        stalled = 0 if best is None or misfit < best[0] - 0.05 else stalled + 1
+        if best is None or misfit < best[0]:
+            best = (misfit, mesh, ind, dict(state, rounds=k + 1))
+        if misfit <= 1.0 or stalled >= 3:  # matched, or three rounds without progress
+            break
+        if knob is not None:
+            x = state[knob]
+            state[knob] = _log_secant(x, max(ind["Rd"], 1e-3), Rd, previous, default_slope, bounds)
+            previous = (x, max(ind["Rd"], 1e-3))
+        if Rg > 0:  # texture amplitude, corrected in quadrature (the form adds its own ~0.03)
+            amplitude = math.sqrt(max(0.0, state["amplitude"] ** 2 + Rg**2 - ind["Rg"] ** 2))
+            state["amplitude"] = float(min(amplitude, MAX_TEXTURE_SLOPE / state["texture_degree"]))
+    misfit, mesh, ind, used = best
+    mesh.metadata["shape_indices"] = {key: float(ind[key]) for key in ("EI", "FI", "Rd", "Rg")}
+    mesh.metadata["synthetic"] = dict(corner_ratio=used["corner_ratio"],
+                                      texture_amplitude=used["amplitude"],
+                                      texture_degree=used["texture_degree"], rounds=used["rounds"])
+    if misfit > 1.0:
+        warnings.warn(
+            f"synthetic clast (seed {seed}): measured EI, FI, Rd, Rg = {ind['EI']:.3f}, "
+            f"{ind['FI']:.3f}, {ind['Rd']:.3f}, {ind['Rg']:.3f} for targets {EI:g}, {FI:g}, "
+            f"{Rd:g}, {Rg:g} (tolerances {FORM_TOLERANCE:g}, {FORM_TOLERANCE:g}, "
+            f"{rd_tolerance:g}, {tolerance:g}) after {built} rounds; see "
+            "dem_core.shapes.synthetic for the reachable region",
+            RuntimeWarning, stacklevel=2)
+    return mesh
+
+
+def _build_clast(EI, FI, corner_ratio, amplitude, texture_degree, equivalent_diameter, seed,
+                 n_cuts, cut_depth, subdivisions, iterations):
+    """One mesh: form matched to EI, FI (steps 1 and 3 of the module docstring), every edge
+    and corner rounded to corner_ratio * R_insc (step 2), radial texture of mean |.| =
+    amplitude * R_eq centred on degree texture_degree (step 4)."""
+    import trimesh
+
     rng = np.random.default_rng(seed)
     unit_n = rng.normal(size=(n_cuts, 3))
     unit_n /= np.linalg.norm(unit_n, axis=1)[:, None]
     depth = rng.uniform(0.0, cut_depth, n_cuts)
     tex_rng_state = rng.integers(0, 2**63 - 1)
-    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
-    u = sphere.vertices / np.linalg.norm(sphere.vertices, axis=1)[:, None]
-    f = _texture(u, np.random.default_rng(tex_rng_state)) if Rg > 0 else np.zeros(len(u))
-    b_over_a, c_over_a = EI, FI
+    faces, u, basis, degree = _texture_basis(subdivisions)
+    if amplitude > 0:
+        z = np.random.default_rng(tex_rng_state).normal(size=len(basis))
+        f = _texture(basis, degree, z, texture_degree)
+    else:
+        f = np.zeros(len(u))
+    normals = np.vstack([unit_n, np.eye(3), -np.eye(3)])
+    ratios = np.array([EI, FI])  # b/a and c/a of the ellipsoid the planes are tangent to
+    best, previous = None, None
     for _ in range(iterations):
-        normals = np.vstack([unit_n, np.eye(3), -np.eye(3)])
-        h = np.sqrt(normals[:, 0] ** 2 + (b_over_a * normals[:, 1]) ** 2
-                    + (c_over_a * normals[:, 2]) ** 2) * np.r_[1.0 - depth, np.ones(6)]
+        h = np.sqrt(normals[:, 0] ** 2 + (ratios[0] * normals[:, 1]) ** 2
+                    + (ratios[1] * normals[:, 2]) ** 2) * np.r_[1.0 - depth, np.ones(6)]
         r_insc, centre = _inscribed(normals, h)
-        fn, fd = _rounded_hull(normals, h, Rd * r_insc)
+        fn, fd = _rounded_hull(normals, h, corner_ratio * r_insc)
         t = _radial_projection(u, fn, fd, centre)
-        mesh = trimesh.Trimesh(centre + u * t[:, None], sphere.faces, process=False)
-        if Rg > 0:  # texture: radial displacement of mean |.| = Rg * R_eq
+        mesh = trimesh.Trimesh(centre + u * t[:, None], faces, process=False)
+        if amplitude > 0:  # texture: radial displacement of mean |.| = amplitude * R_eq
             r_eq = (3.0 * mesh.volume / (4.0 * math.pi)) ** (1.0 / 3.0)
             w = _vertex_areas(mesh)
             g = f / (np.sum(np.abs(f) * w) / np.sum(w))
-            mesh = trimesh.Trimesh(mesh.vertices + (Rg * r_eq * g)[:, None] * u, sphere.faces,
+            mesh = trimesh.Trimesh(mesh.vertices + (amplitude * r_eq * g)[:, None] * u, faces,
                                    process=False)
         L, I, S = _principal_extents(mesh.vertices, mesh.faces)
-        if abs(I / L - EI) < 2e-3 and abs(S / L - FI) < 2e-3:
+        measured = np.array([I / L, S / L])
+        miss = float(np.max(np.abs(measured - [EI, FI])))
+        if best is None or miss < best[0]:
+            best = (miss, mesh)
+        if miss < 2e-3:
             break
-        # correct the axis ratios towards the targets (extents scale ~ with the axes)
-        b_over_a = min(1.0, b_over_a * EI / (I / L))
-        c_over_a = min(b_over_a, c_over_a * FI / (S / L))
+        # correct the axis ratios towards the targets: a secant step in logs per ratio (the
+        # texture and the cuts add to the extents, so they follow the axes less than 1:1)
+        gain = np.ones(2)
+        if previous is not None:
+            d_ratio = np.log(ratios / previous[0])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                secant = np.log(measured / previous[1]) / d_ratio
+            gain = np.where((np.abs(d_ratio) > 1e-9) & (secant > 0.2) & (secant < 2.0), secant, 1.0)
+        previous = (ratios.copy(), measured)
+        step = np.clip(np.log(np.array([EI, FI]) / measured) / gain, -0.3, 0.3)
+        ratios = ratios * np.exp(step)
+        ratios[0] = min(MAX_AXIS_RATIO, ratios[0])
+        ratios[1] = min(ratios[0], ratios[1])
+    mesh = best[1]
     # scale to the equivalent diameter, centre on the centroid
     mesh.apply_translation(-mesh.center_mass)
     d_eq = (6.0 * mesh.volume / math.pi) ** (1.0 / 3.0)
