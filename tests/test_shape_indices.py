@@ -142,6 +142,31 @@ def test_rounded_cube_roundness(ratio):
     assert result["Rd"] == pytest.approx(2.0 * ratio, rel=0.10)
 
 
+def _gaussian_bump(curvature_rise: float, width: float = 0.15) -> trimesh.Trimesh:
+    """Unit sphere with one radial Gaussian bump of angular width `width` [rad] and
+    amplitude curvature_rise * width^2, so that its crest is curved by about
+    1 + curvature_rise (radius ~ 1 / (1 + curvature_rise), R_insc ~ 1)."""
+    sphere = trimesh.creation.icosphere(5)
+    unit = sphere.vertices / np.linalg.norm(sphere.vertices, axis=1)[:, None]
+    top = np.array([0.3, 0.5, 0.81]) / np.linalg.norm([0.3, 0.5, 0.81])
+    angle = np.arccos(np.clip(unit @ top, -1.0, 1.0))
+    radius = 1.0 + curvature_rise * width**2 * np.exp(-(angle**2) / (2.0 * width**2))
+    return trimesh.Trimesh(unit * radius[:, None], sphere.faces, process=False)
+
+
+def test_corners_must_cover_a_window_footprint():
+    """A corner must cover at least pi h^2 (the disc each local radius is fitted over). A
+    faint bump (crest radius ~0.93 R_insc) is sharper than 0.95 R_insc over only ~0.6 pi h^2:
+    no corner, Rd = 1. A stronger one (crest radius ~0.77) is one corner, larger than the
+    footprint, with r_i below R_insc."""
+    faint = roundness(_gaussian_bump(0.07))
+    assert faint["n_corners"] == 0 and faint["Rd"] == 1.0
+    strong = roundness(_gaussian_bump(0.3))
+    assert strong["n_corners"] == 1
+    assert strong["corner_areas"][0] >= math.pi * strong["window"] ** 2
+    assert 0.7 < strong["Rd"] < 0.95
+
+
 # ----------------------------------------------------------------------------- Eq. 6
 @pytest.mark.parametrize("degree, order", [(12, 5), (14, 7), (16, 3)])
 def test_bumpy_sphere_roughness(degree, order):
