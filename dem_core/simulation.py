@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -42,9 +42,10 @@ class TimeStepTooLarge(ValueError):
 class _Binding:
     model: object
     model_id: int
-    pairs: list  # [(between, packed row)]: between = list of (g1, g2) or None (all)
+    #: [(between, packed row, Params)] in the order assigned: between = list of (g1, g2)
+    #: or None (all); later entries override earlier ones
+    pairs: list
     table: np.ndarray | None = None
-    given: list = field(default_factory=list)  # [(between, row, Params)] as assigned
 
 
 @dataclass
@@ -201,8 +202,7 @@ class Simulation:
         if binding is None:
             binding = _Binding(model, len(self._bindings), [])
             self._bindings.append(binding)
-        binding.pairs.append((between, row))
-        binding.given.append((None if between is None else [tuple(x) for x in between], row, p))
+        binding.pairs.append((None if between is None else [tuple(x) for x in between], row, p))
         if self._prepared:
             # a running scene (e.g. a new friction between stages): repack the tables,
             # keep every contact and its history
@@ -217,7 +217,7 @@ class Simulation:
         """(model, Params) of the contact model between groups g1 and g2 (the latest
         assignment that covers the pair); ``None`` if no model covers it."""
         for b in reversed(self._bindings):
-            for between, _row, p in reversed(b.given):
+            for between, _row, p in reversed(b.pairs):
                 if between is None or (g1, g2) in between or (g2, g1) in between:
                     return b.model, p
         return None
@@ -429,7 +429,7 @@ class Simulation:
         self.model_of = np.full((G, G), -1, dtype=np.int32)
         for b in self._bindings:
             b.table = np.zeros((G, G, b.model.n_coefficients))
-            for between, row in b.pairs:
+            for between, row, _ in b.pairs:
                 pairs = [(g1, g2) for g1 in range(G) for g2 in range(G)] if between is None \
                     else [tuple(x) for x in between]
                 for g1, g2 in pairs:

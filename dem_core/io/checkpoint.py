@@ -90,7 +90,6 @@ class MemorySnapshot:
         self.file = h5py.File(f"snapshot-{id(self)}-{MemorySnapshot._count}.h5", "w",
                               driver="core", backing_store=False)
         write_simulation(self.file, sim)
-        self.step = sim.step_count
 
     @classmethod
     def from_image(cls, image: bytes) -> MemorySnapshot:
@@ -100,7 +99,6 @@ class MemorySnapshot:
 
         self = cls.__new__(cls)
         self.file = h5py.File(io.BytesIO(image), "r")
-        self.step = -1
         return self
 
     def image(self) -> bytes:

@@ -21,6 +21,7 @@ angles of a sliding test or four confining pressures share the cores.
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -176,7 +177,7 @@ def write_summary(out: Path, key: str, values: list, scenario_text: str,
 
     def fill(f):
         f.attrs["scenario"] = scenario_text
-        f.attrs["versions"] = __import__("json").dumps(versions())
+        f.attrs["versions"] = json.dumps(versions())
         f.attrs["status"] = "completed" if all(s == "completed" for s in status) else "partial"
         f.attrs["message"] = "; ".join(messages)
         g = f.create_group("sweep")
