@@ -32,14 +32,20 @@ def main(argv=None) -> int:
     ap.add_argument("--radius", type=float, default=0.15)
     ap.add_argument("--height", type=float, default=0.6)
     ap.add_argument("--pressure", type=float, default=5.0e4)
-    ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--p1-steps", type=int, default=200, help="steps timed on the packed bed")
+    ap.add_argument("--steps", type=int, default=300, help="membrane steps timed, in all")
+    ap.add_argument("--p1-steps", type=int, default=200,
+                    help="steps timed on the packed bed, in all")
+    ap.add_argument("--rounds", type=int, default=5,
+                    help="the two timings alternate in this many rounds (each gets "
+                         "steps/rounds), so that both see the same machine")
     ap.add_argument("--settle-steps", type=int, default=None,
                     help="steps to settle the P1 N=8000 bed (default: its 20000)")
     ap.add_argument("--resettle-steps", type=int, default=5000,
                     help="steps the tiled bed settles again before it is timed")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
+
+    import numpy as np
 
     from dem_core import SceneBuilder, Simulation
     from dem_core.config import set_threads
@@ -59,25 +65,14 @@ def main(argv=None) -> int:
     h = mb.setup(sim, p, particles=range(0, len(blk["position"])))
     sim.prepare()
     sim.step(1)
+    sim.step(20)  # warm: the first steps after set-up are not timed
     t_setup = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    sim.step(args.steps)
-    secs = time.perf_counter() - t1
     n = sim.state.n_particles
     m = sum(len(bs.pairs) for bs in sim._bonds)
-    print(f"membrane: {n} particles, {m} bonds, dt={sim.dt:.4g} s (critical {sim.dt_critical:.4g} s), "
-          f"{args.steps} steps, threads={args.threads}, setup+compile {t_setup:.1f} s, "
-          f"unbalanced ratio {sim.unbalanced_force_ratio:.3g}, "
-          f"mid-height radius {h.mid_height_radius():.5f} m")
-    print(f"bond_steps_per_s={m * args.steps / secs:.6g}")
-    rate = n * args.steps / secs
-    print(f"membrane_particle_steps_per_s={rate:.6g}")
 
     import math
     import subprocess
     import tempfile
-
-    import numpy as np
 
     import p1_gravity_packing as p1
 
@@ -107,22 +102,43 @@ def main(argv=None) -> int:
     s1.prepare()
     # the tiles start without their contacts' tangential history: let them settle again
     s1.step(args.resettle_steps)
-    t2 = time.perf_counter()
-    s1.step(args.p1_steps)
-    secs_p = time.perf_counter() - t2
     n_p = len(packed)
-    sph = n_p * args.p1_steps / secs_p
+    # the two timings alternate, round by round, so that a change of the machine's speed
+    # during the run (other work, frequency) shows in both; the medians are compared
+    R = max(1, args.rounds)
+    ms_m, ms_p = [], []
+    for _ in range(R):
+        k = max(1, args.steps // R)
+        t1 = time.perf_counter()
+        sim.step(k)
+        ms_m.append((time.perf_counter() - t1) / k * 1e3)
+        k = max(1, args.p1_steps // R)
+        t2 = time.perf_counter()
+        s1.step(k)
+        ms_p.append((time.perf_counter() - t2) / k * 1e3)
+    med_m = float(np.median(ms_m))
+    med_p = float(np.median(ms_p))
+    print(f"membrane: {n} particles, {m} bonds, dt={sim.dt:.4g} s (critical {sim.dt_critical:.4g} s), "
+          f"{args.steps} steps, threads={args.threads}, setup+compile {t_setup:.1f} s, "
+          f"unbalanced ratio {sim.unbalanced_force_ratio:.3g}, "
+          f"mid-height radius {h.mid_height_radius():.5f} m")
+    print(f"bond_steps_per_s={m / (med_m * 1e-3):.6g}")
+    rate = n / (med_m * 1e-3)
+    print(f"membrane_particle_steps_per_s={rate:.6g}")
+    sph = n_p / (med_p * 1e-3)
     i_, j_, _ = s1.particle_pairs()
     dij = np.linalg.norm(s1.state.position[i_] - s1.state.position[j_], axis=1)
     cn = 2.0 * float(np.sum(dij < 2.0 * r)) / n_p  # sphere-sphere, as P1.md counts it
     print(f"packed spheres: {n_p} ({tiles} tiles of the P1 N=8000 bed settled in "
           f"{t_settle:.1f} s, then {args.resettle_steps} steps together), {args.p1_steps} steps, "
           f"coordination 2 c/N = {cn:.2f} (P1 N=8000 at its end: 4.26), "
-          f"{secs_p / args.p1_steps * 1e3:.2f} ms/step")
-    print(f"membrane step {secs / args.steps * 1e3:.2f} ms for {n} particles")
+          f"{med_p:.2f} ms/step")
+    print(f"membrane step {med_m:.2f} ms for {n} particles")
+    print("rounds (membrane ms/step, packed ms/step, cost ratio): "
+          + ", ".join(f"({a:.1f}, {b:.1f}, {(a / n) / (b / n_p):.2f})" for a, b in zip(ms_m, ms_p)))
     print(f"sphere_steps_per_s={sph:.6g} (packed P1 bed, N={n_p})")
-    print(f"cost_ratio={sph / rate:.3f}  (a membrane particle-step costs this many packed "
-          f"sphere-steps; bar: 1.5)")
+    print(f"cost_ratio={sph / rate:.3f}  (medians of the rounds: a membrane particle-step "
+          f"costs this many packed sphere-steps; bar: 1.5)")
     return 0
 
 

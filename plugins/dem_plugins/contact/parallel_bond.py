@@ -34,9 +34,13 @@ History (11 values per bond, world frame), updated every step:
 * 10 broken flag (1: the bond has broken and carries nothing any more).
 
 One update: ``F`` and ``M`` are turned with the bond, first by the smallest rotation that
-takes ``n_old`` to ``n_new`` (which carries the normal part exactly along), then about
-``n_new`` by the mean spin of the two particles about the bond, ``(w_i + w_j)/2 . n dt``;
-then the increments are added, each resisting the relative motion of j::
+takes ``n_old`` to ``n_new`` (which carries the normal part exactly along; computed as two
+reflections, ``v + 2 (n_old.v) n_new - (a.v) a / (1 + n_old.n_new)`` with
+``a = n_old + n_new``, a third cheaper than the rotation matrix), then about ``n_new`` by
+the mean spin of the two particles about the bond, ``(w_i + w_j)/2 . a/2 dt`` (the
+mid-step axis ``a/2`` is left unnormalised: its length is 1 less a term of second order
+in the bond's rotation per step); then the increments are added, each resisting the
+relative motion of j::
 
     F += -A kn du_n n - A kt du_s        M += -J kt dtheta_t n - I kn dtheta_b
 
@@ -75,7 +79,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dem_core.config import jit, pjit
-from dem_core.kernels.pairs import STAT_ACTIVE, STAT_FORCE_SUM, add_pair_force, relative_velocity
+from dem_core.kernels.pairs import STAT_ACTIVE, STAT_FORCE_SUM, dot3, fma, relative_velocity
 
 # coefficient row layout
 C_KN, C_KS, C_RADIUS, C_MULT, C_TENSILE, C_SHEAR, C_ZETA = range(7)
@@ -151,16 +155,6 @@ def stiffness(row: np.ndarray, r_i: float, r_j: float | None) -> tuple[float, fl
 
 
 @jit(inline="always")
-def _rotate_min(vx, vy, vz, kx, ky, kz, c):
-    """Turn v by the smallest rotation taking unit a to unit b, given k = a x b and
-    c = a . b (Rodrigues with (1 - cos)/sin^2 = 1/(1 + c); c > -1)."""
-    kv = (kx * vx + ky * vy + kz * vz) / (1.0 + c)
-    return (c * vx + (ky * vz - kz * vy) + kv * kx,
-            c * vy + (kz * vx - kx * vz) + kv * ky,
-            c * vz + (kx * vy - ky * vx) + kv * kz)
-
-
-@jit(inline="always")
 def _rotate_about(vx, vy, vz, nx, ny, nz, ca, sa):
     """Turn v about unit n by the angle with cosine ca and sine sa."""
     nv = (nx * vx + ny * vy + nz * vz) * (1.0 - ca)
@@ -200,13 +194,14 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             dz = pos[j, 2] - pos[i, 2]
-            d2 = dx * dx + dy * dy + dz * dz
+            d2 = dot3(dx, dy, dz, dx, dy, dz)
             if d2 == 0.0:  # coincident centres: no direction, nothing to apply
                 continue
             d = math.sqrt(d2)
-            nx = dx / d
-            ny = dy / d
-            nz = dz / d
+            inv_d = 1.0 / d
+            nx = dx * inv_d
+            ny = dy * inv_d
+            nz = dz * inv_d
             ri = rad[i]
             rj = rad[j]
             li = 0.5 * (d + ri - rj)
@@ -230,22 +225,37 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             if ox == 0.0 and oy == 0.0 and oz == 0.0:
                 pass  # first update: record the geometry only (no load at formation)
             else:
-                # turn F, M with the bond: n_old -> n_new, then the mean spin about n
-                c = ox * nx + oy * ny + oz * nz
+                # turn F, M with the bond: the smallest rotation n_old -> n_new, as the
+                # two reflections v -> v + 2 (o.v) n - (a.v) a / (1 + c) with a = o + n
+                c = dot3(ox, oy, oz, nx, ny, nz)
+                ax = ox + nx
+                ay = oy + ny
+                az = oz + nz
                 if c > -0.999999:
-                    kx = oy * nz - oz * ny
-                    ky = oz * nx - ox * nz
-                    kz = ox * ny - oy * nx
-                    fx, fy, fz = _rotate_min(fx, fy, fz, kx, ky, kz, c)
-                    mx, my, mz = _rotate_min(mx, my, mz, kx, ky, kz, c)
-                ax = 0.5 * (ox + nx)
-                ay = 0.5 * (oy + ny)
-                az = 0.5 * (oz + nz)
-                am = math.sqrt(ax * ax + ay * ay + az * az)
-                spin = 0.0
-                if am > 0.0:
-                    spin = 0.5 * dt * ((omg[i, 0] + omg[j, 0]) * ax + (omg[i, 1] + omg[j, 1]) * ay
-                                       + (omg[i, 2] + omg[j, 2]) * az) / am
+                    q = -1.0 / (1.0 + c)
+                    tf = 2.0 * dot3(ox, oy, oz, fx, fy, fz)
+                    sf = q * dot3(ax, ay, az, fx, fy, fz)
+                    fx = fma(sf, ax, fma(tf, nx, fx))
+                    fy = fma(sf, ay, fma(tf, ny, fy))
+                    fz = fma(sf, az, fma(tf, nz, fz))
+                    tm = 2.0 * dot3(ox, oy, oz, mx, my, mz)
+                    sm = q * dot3(ax, ay, az, mx, my, mz)
+                    mx = fma(sm, ax, fma(tm, nx, mx))
+                    my = fma(sm, ay, fma(tm, ny, my))
+                    mz = fma(sm, az, fma(tm, nz, mz))
+                # the mid-step axis (o + n) / 2, left unnormalised (its length is
+                # 1 - O(rotation per step ^ 2)), for the spin and the lever arms
+                ax *= 0.5
+                ay *= 0.5
+                az *= 0.5
+                wix = omg[i, 0]
+                wiy = omg[i, 1]
+                wiz = omg[i, 2]
+                wjx = omg[j, 0]
+                wjy = omg[j, 1]
+                wjz = omg[j, 2]
+                # then about n by the mean spin of the two particles about the bond
+                spin = 0.5 * dt * dot3(wix + wjx, wiy + wjy, wiz + wjz, ax, ay, az)
                 if spin != 0.0:
                     if abs(spin) < 1e-3:  # the usual case (omega dt): the series is exact
                         s2 = spin * spin  # to round-off (next terms < 2e-21) and far
@@ -256,36 +266,41 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
                         sa = math.sin(spin)
                     fx, fy, fz = _rotate_about(fx, fy, fz, nx, ny, nz, ca, sa)
                     mx, my, mz = _rotate_about(mx, my, mz, nx, ny, nz, ca, sa)
-                # increments (j relative to i)
-                dun = d - hist[k, H_D]
-                ux, uy, uz = relative_velocity(vel, omg, i, j, li, lj, ax, ay, az)
-                un = ux * nx + uy * ny + uz * nz
-                fn_inc = kn * area * dun
+                # increments (j relative to i): the velocity of j's material point at c
+                # relative to i's, lever arms along the mid-step axis
+                px = fma(li, wix, lj * wjx)
+                py = fma(li, wiy, lj * wjy)
+                pz = fma(li, wiz, lj * wjz)
+                ux = vel[j, 0] - vel[i, 0] - fma(py, az, -pz * ay)
+                uy = vel[j, 1] - vel[i, 1] - fma(pz, ax, -px * az)
+                uz = vel[j, 2] - vel[i, 2] - fma(px, ay, -py * ax)
+                un = dot3(ux, uy, uz, nx, ny, nz)
+                fn_inc = kn * area * (d - hist[k, H_D])
                 fs_k = ks * area * dt
-                fx -= fn_inc * nx + fs_k * (ux - un * nx)
-                fy -= fn_inc * ny + fs_k * (uy - un * ny)
-                fz -= fn_inc * nz + fs_k * (uz - un * nz)
-                tx = (omg[j, 0] - omg[i, 0]) * dt
-                ty = (omg[j, 1] - omg[i, 1]) * dt
-                tz = (omg[j, 2] - omg[i, 2]) * dt
-                tn = tx * nx + ty * ny + tz * nz
-                kt_ = ks * j2
+                fx -= fma(fn_inc, nx, fs_k * fma(-un, nx, ux))
+                fy -= fma(fn_inc, ny, fs_k * fma(-un, ny, uy))
+                fz -= fma(fn_inc, nz, fs_k * fma(-un, nz, uz))
+                tx = (wjx - wix) * dt
+                ty = (wjy - wiy) * dt
+                tz = (wjz - wiz) * dt
+                tn = dot3(tx, ty, tz, nx, ny, nz)
+                ktn = ks * j2 * tn
                 kb_ = kn * i2
-                mx -= kt_ * tn * nx + kb_ * (tx - tn * nx)
-                my -= kt_ * tn * ny + kb_ * (ty - tn * ny)
-                mz -= kt_ * tn * nz + kb_ * (tz - tn * nz)
+                mx -= fma(ktn, nx, kb_ * fma(-tn, nx, tx))
+                my -= fma(ktn, ny, kb_ * fma(-tn, ny, ty))
+                mz -= fma(ktn, nz, kb_ * fma(-tn, nz, tz))
                 # strength (unbreakable by default: infinite strengths, nothing to check)
                 if row[C_TENSILE] < math.inf or row[C_SHEAR] < math.inf:
-                    fn_t = -(fx * nx + fy * ny + fz * nz)  # > 0: tension
-                    mt = mx * nx + my * ny + mz * nz
+                    fn_t = -dot3(fx, fy, fz, nx, ny, nz)  # > 0: tension
+                    mt = dot3(mx, my, mz, nx, ny, nz)
                     sx = fx + fn_t * nx
                     sy = fy + fn_t * ny
                     sz = fz + fn_t * nz
                     bx = mx - mt * nx
                     by = my - mt * ny
                     bz = mz - mt * nz
-                    sigma = fn_t / area + math.sqrt(bx * bx + by * by + bz * bz) * rb / i2
-                    tau = math.sqrt(sx * sx + sy * sy + sz * sz) / area + abs(mt) * rb / j2
+                    sigma = fn_t / area + math.sqrt(dot3(bx, by, bz, bx, by, bz)) * rb / i2
+                    tau = math.sqrt(dot3(sx, sy, sz, sx, sy, sz)) / area + abs(mt) * rb / j2
                     if sigma > row[C_TENSILE] or tau > row[C_SHEAR]:
                         for h in range(H_BROKEN):
                             hist[k, h] = 0.0
@@ -313,15 +328,24 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
                     fx -= cn * vn * nx + cs * (vx - vn * nx)
                     fy -= cn * vn * ny + cs * (vy - vn * ny)
                     fz -= cn * vn * nz + cs * (vz - vn * nz)
-            # -F on i and F on j at c, then the moments -M on i and M on j
-            add_pair_force(force, torque, t, i, j, -fx, -fy, -fz, li, lj, nx, ny, nz)
-            torque[t, i, 0] -= mx
-            torque[t, i, 1] -= my
-            torque[t, i, 2] -= mz
-            torque[t, j, 0] += mx
-            torque[t, j, 1] += my
-            torque[t, j, 2] += mz
-            fsum += math.sqrt(fx * fx + fy * fy + fz * fz)
+            # -F on i and F on j at c, with the moments -M on i and M on j: the torque
+            # on i is (li n) x (-F) - M, on j (-lj n) x F + M = lj n x (-F) + M
+            force[t, i, 0] -= fx
+            force[t, i, 1] -= fy
+            force[t, i, 2] -= fz
+            force[t, j, 0] += fx
+            force[t, j, 1] += fy
+            force[t, j, 2] += fz
+            cx = fma(nz, fy, -ny * fz)
+            cy = fma(nx, fz, -nz * fx)
+            cz = fma(ny, fx, -nx * fy)
+            torque[t, i, 0] += fma(li, cx, -mx)
+            torque[t, i, 1] += fma(li, cy, -my)
+            torque[t, i, 2] += fma(li, cz, -mz)
+            torque[t, j, 0] += fma(lj, cx, mx)
+            torque[t, j, 1] += fma(lj, cy, my)
+            torque[t, j, 2] += fma(lj, cz, mz)
+            fsum += math.sqrt(dot3(fx, fy, fz, fx, fy, fz))
             nact += 1.0
         stats[t, STAT_FORCE_SUM] += fsum
         stats[t, STAT_ACTIVE] += nact
