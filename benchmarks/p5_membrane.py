@@ -8,8 +8,8 @@ many packed free spheres.
 
 Usage::
 
-    python benchmarks/p5_membrane.py [--radius 0.15] [--height 0.6] [--steps 300]
-        [--p1-steps 200] [--settle-steps 20000] [--threads 1]
+    python benchmarks/p5_membrane.py [--radius 0.15] [--height 0.6] [--steps 400]
+        [--p1-steps 300] [--rounds 10] [--settle-steps 20000] [--threads 1]
 
 The spheres: the P1 N=8000 bed, settled, tiled in x and y to the membrane's particle
 count, so that the comparison is with as many *packed* free spheres, as the bar asks.
@@ -32,10 +32,10 @@ def main(argv=None) -> int:
     ap.add_argument("--radius", type=float, default=0.15)
     ap.add_argument("--height", type=float, default=0.6)
     ap.add_argument("--pressure", type=float, default=5.0e4)
-    ap.add_argument("--steps", type=int, default=300, help="membrane steps timed, in all")
-    ap.add_argument("--p1-steps", type=int, default=200,
+    ap.add_argument("--steps", type=int, default=400, help="membrane steps timed, in all")
+    ap.add_argument("--p1-steps", type=int, default=300,
                     help="steps timed on the packed bed, in all")
-    ap.add_argument("--rounds", type=int, default=5,
+    ap.add_argument("--rounds", type=int, default=10,
                     help="the two timings alternate in this many rounds (each gets "
                          "steps/rounds), so that both see the same machine")
     ap.add_argument("--settle-steps", type=int, default=None,
@@ -137,8 +137,10 @@ def main(argv=None) -> int:
     print("rounds (membrane ms/step, packed ms/step, cost ratio): "
           + ", ".join(f"({a:.1f}, {b:.1f}, {(a / n) / (b / n_p):.2f})" for a, b in zip(ms_m, ms_p)))
     print(f"sphere_steps_per_s={sph:.6g} (packed P1 bed, N={n_p})")
+    ratios = [(a / n) / (b / n_p) for a, b in zip(ms_m, ms_p)]
     print(f"cost_ratio={sph / rate:.3f}  (medians of the rounds: a membrane particle-step "
-          f"costs this many packed sphere-steps; bar: 1.5)")
+          f"costs this many packed sphere-steps; bar: 1.5); per round: median "
+          f"{np.median(ratios):.3f}, range {min(ratios):.2f}-{max(ratios):.2f}")
     return 0
 
 

@@ -404,8 +404,12 @@ class Simulation:
         self.wall_stiffness = np.zeros(nw)  # sum of contact normal stiffness [N/m]
         self.wall_normal_force = np.zeros(nw)  # sum of contact normal forces [N]
         self.wall_displacement = np.zeros(nw)
-        self.wall_force_buf = np.zeros((T, nw, 3))
-        self.wall_stiffness_buf = np.zeros((T, nw, 2))
+        # per-thread rows padded past a cache line: the wall kernels add to them in their
+        # inner loop, and two threads adding to one line (a scene with one wall: 24 bytes
+        # per row) made the wall kernel twice as slow on two threads as on one; the rows
+        # past nw stay zero (finish_step reads the first nw)
+        self.wall_force_buf = np.zeros((T, nw + 3, 3))
+        self.wall_stiffness_buf = np.zeros((T, nw + 4, 2))
 
     def _append_wall_arrays(self, v):
         for name, key in (("wall_kind", "kind"), ("wall_radius", "radius"),
@@ -596,13 +600,14 @@ class Simulation:
         wnew["count"] = cnt
         self._wcur = 1 - self._wcur
         self.n_wall_pairs = cnt
-        # wall pairs are sorted by particle: cut them where the pair rows are cut, so that
-        # each thread's force buffer covers one index range
+        # wall pairs are sorted by particle: an even split by count gives each thread one
+        # index range of particles and its share of the work (the wall kernel is a parallel
+        # loop of its own; cutting where the pair rows are cut left every wall pair to one
+        # thread in a scene without particle pairs, e.g. a membrane on a rigid core)
         if self.threads == 1:
             self.wall_pair_chunks = offsets
         else:
-            cuts = np.searchsorted(wnew["particle"][:cnt], self._cut_rows)
-            self.wall_pair_chunks = np.concatenate([[0], cuts, [cnt]]).astype(np.int64)
+            self.wall_pair_chunks = ki.even_chunks(cnt, self.threads)
         st.reference_position[:] = st.position
         self.wall_displacement[:] = 0.0
         self._needs_rebuild = False
@@ -651,8 +656,8 @@ class Simulation:
         if T == 1:
             return np.array([0, total], dtype=np.int64)
         work = np.cumsum(self._row_count + self.CONTACT_WORK * self._row_touch)
-        self._cut_rows = np.searchsorted(work, work[-1] * np.arange(1, T) / T, side="right")
-        return np.concatenate([[0], row_start[self._cut_rows], [total]]).astype(np.int64)
+        cut_rows = np.searchsorted(work, work[-1] * np.arange(1, T) / T, side="right")
+        return np.concatenate([[0], row_start[cut_rows], [total]]).astype(np.int64)
 
     def _buffer_ranges(self) -> None:
         """Index range of particles each thread's force buffer can receive: the union over

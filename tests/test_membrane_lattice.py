@@ -216,6 +216,13 @@ def test_pressure_forces_on_a_closed_surface_sum_to_zero():
         g = np.zeros_like(pts)
         ml.pressure_forces_parallel(pts, tri, start, node_tri, sigma, np.zeros((len(tri), 3)), g)
         np.testing.assert_allclose(g, f, rtol=0, atol=1e-14 * np.abs(f).max())
+        # split among 3 threads (interior triangles race-free, the borders serial): the
+        # same forces; only the borders (here 17 % of this small surface) are serial
+        h = np.zeros_like(pts)
+        start, interior, shared = ml.thread_split(tri, len(pts), 3)
+        assert len(interior) + len(shared) == len(tri) and len(shared) < 0.2 * len(tri)
+        ml.pressure_forces_threads(pts, tri, start, interior, shared, sigma, h)
+        np.testing.assert_allclose(h, f, rtol=0, atol=1e-14 * np.abs(f).max())
     # every force points inward on the undeformed membrane (Eq. 16: into the specimen)
     f = np.zeros_like(lat.position)
     ml.pressure_forces(lat.position, lat.triangles, sigma, f)

@@ -13,10 +13,10 @@ values:
     time: 0.05836481472408645
     wall_force_z: -8.483365210246674
   membrane_consolidation.yaml:
-    contacts: 35839
-    kinetic_energy: 0.007820659277192037
+    contacts: 35796
+    kinetic_energy: 0.006060819467482656
     time: 0.02946092220895754
-    wall_force_z: 14.878856932466242
+    wall_force_z: 27.13874215836981
   servo_compression.yaml:
     contacts: 26
     kinetic_energy: 0.003101314422620796
@@ -29,12 +29,12 @@ values:
     wall_force_z: -0.022016749360770492
   suspension.yaml:
     contacts: 2629
-    kinetic_energy: 2.4792373407811486e-05
+    kinetic_energy: 2.4792009563785703e-05
     time: 0.03857921853599221
     wall_force_z: 0.0
   tensile.yaml:
     contacts: 1643
-    kinetic_energy: 1.9573744465587838e-17
+    kinetic_energy: 7.692874058349406e-17
     time: 0.03857921853599221
     wall_force_z: 0.0
   two_sphere_impact.yaml:

@@ -94,6 +94,7 @@ class Membrane:
         #: membrane servo corrects it so that the *measured* pressure meets the target
         #: (the membrane's own hoop stiffness carries part of the applied load)
         self.applied_pressure = float(params.confining_pressure)
+        self._split = None  # race-free split of the triangles (threads > 1)
 
     def state(self) -> dict:
         return {"applied_pressure": self.applied_pressure}
@@ -104,9 +105,15 @@ class Membrane:
     # ---------------------------------------------------------------- per step
     def apply_pressure(self, sim) -> None:
         """post_force hook: the nodal forces of Eq. 16-17 into force_buf[0]."""
-        if self.applied_pressure != 0.0:
-            ml.pressure_forces(sim.state.position[self.sl], self.triangles,
-                               self.applied_pressure, sim.force_buf[0][self.sl])
+        if self.applied_pressure == 0.0:
+            return
+        pos, out = sim.state.position[self.sl], sim.force_buf[0][self.sl]
+        if sim.threads == 1:
+            ml.pressure_forces(pos, self.triangles, self.applied_pressure, out)
+            return
+        if self._split is None or self._split[0].shape[0] != sim.threads + 1:
+            self._split = ml.thread_split(self.triangles, self.n, sim.threads)
+        ml.pressure_forces_threads(pos, self.triangles, *self._split, self.applied_pressure, out)
 
     # ---------------------------------------------------------------- measures
     def plate_heights(self) -> tuple[float, float]:

@@ -56,8 +56,10 @@ polygons), i.e. ``sigma (A_top - A_bottom) e_z`` for end rings lying in horizont
 planes: zero when the two end polygons have equal area, as the fixed end rows do; what
 is left is carried by the plates (the end caps), which the axial servo sees.  Tests close
 the surface with :func:`closed_surface`.  :func:`pressure_forces` is serial;
-:func:`pressure_forces_parallel` gathers per node from a node->triangle index (race-free,
-and bitwise independent of the thread count).
+:func:`pressure_forces_threads` scatters on several threads, each into nodes no other
+thread touches, then the few triangles along the borders serially (what a scene on
+several threads uses); :func:`pressure_forces_parallel` gathers per node from a
+node->triangle index (race-free, and bitwise independent of the thread count, but slower).
 
 Volume (Eq. 18) and the inner face
 ----------------------------------
@@ -358,6 +360,18 @@ def _doubled_area(position, triangles, t):
 
 
 # ---------------------------------------------------------------------------- pressure
+@jit(inline="always")
+def _add_pressure(position, triangles, k, c, out_force):
+    sx, sy, sz = _doubled_area(position, triangles, k)
+    fx = c * sx
+    fy = c * sy
+    fz = c * sz
+    for q in (triangles[k, 0], triangles[k, 1], triangles[k, 2]):
+        out_force[q, 0] += fx
+        out_force[q, 1] += fy
+        out_force[q, 2] += fz
+
+
 @jit
 def pressure_forces(position, triangles, pressure, out_force):
     """Add the nodal forces of a pressure ``pressure`` [Pa] on the outward-wound triangles
@@ -365,14 +379,45 @@ def pressure_forces(position, triangles, pressure, out_force):
     [m^2]) into ``out_force`` (n, 3) [N].  Serial."""
     c = -pressure / 6.0
     for t in range(triangles.shape[0]):
-        sx, sy, sz = _doubled_area(position, triangles, t)
-        fx = c * sx
-        fy = c * sy
-        fz = c * sz
-        for q in (triangles[t, 0], triangles[t, 1], triangles[t, 2]):
-            out_force[q, 0] += fx
-            out_force[q, 1] += fy
-            out_force[q, 2] += fz
+        _add_pressure(position, triangles, t, c, out_force)
+
+
+def thread_split(triangles: np.ndarray, n: int, threads: int) -> tuple[np.ndarray, np.ndarray,
+                                                                       np.ndarray]:
+    """Race-free split of the triangles for :func:`pressure_forces_threads`: the triangles
+    are cut into ``threads`` contiguous chunks; a node touched by one chunk only belongs
+    to it, and a triangle whose three nodes all belong to its chunk is *interior*.
+    Returns (start (threads + 1,), interior (CSR by chunk), shared): on the ring-ordered
+    lattice all but the triangles along the chunk borders (two rings' worth) are
+    interior."""
+    m = triangles.shape[0]
+    cut = np.linspace(0, m, threads + 1).round().astype(np.int64)
+    chunk = np.repeat(np.arange(threads), np.diff(cut))
+    owner = np.full(n, -1, dtype=np.int64)
+    shared_node = np.zeros(n, dtype=bool)
+    for t in range(threads):
+        nodes = np.unique(triangles[cut[t]:cut[t + 1]])
+        shared_node[nodes[owner[nodes] >= 0]] = True
+        owner[nodes] = t
+    owner[shared_node] = -1
+    inside = np.all(owner[triangles] == chunk[:, None], axis=1)
+    interior = np.flatnonzero(inside)
+    start = np.searchsorted(interior, cut).astype(np.int64)
+    return start, interior.astype(np.int64), np.flatnonzero(~inside).astype(np.int64)
+
+
+@pjit
+def pressure_forces_threads(position, triangles, start, interior, shared, pressure, out_force):
+    """Same forces as :func:`pressure_forces` on several threads, with the split of
+    :func:`thread_split`: each thread scatters its interior triangles straight into
+    ``out_force`` (no two threads share a node), then the shared triangles are added
+    serially.  Deterministic for a given split."""
+    c = -pressure / 6.0
+    for t in numba.prange(start.shape[0] - 1):
+        for q in range(start[t], start[t + 1]):
+            _add_pressure(position, triangles, interior[q], c, out_force)
+    for q in range(shared.shape[0]):
+        _add_pressure(position, triangles, shared[q], c, out_force)
 
 
 def node_triangles(triangles: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
