@@ -61,19 +61,22 @@ def _measured(mesh) -> dict:
         return shape_indices(mesh)
 
 
-@pytest.mark.parametrize("target, seed", [
-    (dict(EI=0.75, FI=0.6, Rd=0.25, Rg=0.05), 3),
-    (dict(EI=0.75, FI=0.6, Rd=0.4, Rg=0.05), 3),
-    (dict(EI=0.9, FI=0.75, Rd=0.2, Rg=0.05), 8),
-    (dict(EI=0.6, FI=0.5, Rd=0.3, Rg=0.08), 5),
-    (dict(EI=0.75, FI=0.6, Rd=0.3, Rg=0.11), 3),
-    (dict(EI=0.75, FI=0.6, Rd=0.35, Rg=0.14), 3),
-    (dict(EI=0.9, FI=0.75, Rd=0.4, Rg=0.14), 8),
+@pytest.mark.parametrize("target, seed, shape", [
+    (dict(EI=0.75, FI=0.6, Rd=0.25, Rg=0.05), 3, 'smooth'),
+    (dict(EI=0.75, FI=0.6, Rd=0.4, Rg=0.05), 3, 'smooth'),
+    (dict(EI=0.9, FI=0.75, Rd=0.2, Rg=0.05), 8, 'smooth'),
+    (dict(EI=0.6, FI=0.5, Rd=0.3, Rg=0.08), 5, 'smooth'),
+    (dict(EI=0.75, FI=0.6, Rd=0.3, Rg=0.11), 3, 'smooth'),
+    (dict(EI=0.75, FI=0.6, Rd=0.35, Rg=0.14), 3, 'smooth'),
+    (dict(EI=0.9, FI=0.75, Rd=0.4, Rg=0.14), 8, 'smooth'),
+    # sharp and deep: out of the smooth texture's reach, met by the peaked one
+    (dict(EI=0.6, FI=0.5, Rd=0.2, Rg=0.11), 5, 'peaked'),
+    (dict(EI=0.9, FI=0.75, Rd=0.3, Rg=0.14), 8, 'peaked'),
 ])
-def test_measured_roundness_hits_the_target_on_textured_clasts(target, seed):
+def test_measured_roundness_hits_the_target_on_textured_clasts(target, seed, shape):
     """Pairs across the paper's ranges (Rd 0.2-0.4, Rg 0.05-0.14) inside the reachable
-    region of dem_core.shapes.synthetic (not the low-Rd, high-Rg corner), texture on: the
-    measured Rd within 0.03 and EI, FI, Rg within 0.01, without a warning."""
+    region of dem_core.shapes.synthetic, texture on: the measured Rd within 0.03 and EI,
+    FI, Rg within 0.01, without a warning."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         mesh = synthetic_clast(**target, equivalent_diameter=0.04, seed=seed)
@@ -86,6 +89,7 @@ def test_measured_roundness_hits_the_target_on_textured_clasts(target, seed):
     assert ind["FI"] == pytest.approx(target["FI"], abs=0.01)
     assert mesh.metadata["shape_indices"]["Rd"] == pytest.approx(ind["Rd"], abs=1e-9)
     assert mesh.metadata["synthetic"]["texture_amplitude"] > 0
+    assert mesh.metadata["synthetic"]["texture_shape"] == shape
 
 
 def test_measured_roundness_is_set_by_the_target_not_by_the_texture():
@@ -116,10 +120,11 @@ def test_matching_is_seeded():
 
 
 def test_unreachable_target_warns_with_the_measured_indices():
-    """Rd 0.2 with Rg 0.14 needs relief both sharp and deep, beyond the slope cap: the
-    closest mesh comes back with its measured indices and a RuntimeWarning."""
+    """Rd 0.25 with Rg 0.14 is out of reach of both textures (the smooth one's slope cap,
+    the peaked one reads ~0.2 or ~0.3 there): the closest mesh comes back with its
+    measured indices and a RuntimeWarning."""
     with pytest.warns(RuntimeWarning, match="synthetic clast"):
-        mesh = synthetic_clast(0.75, 0.6, 0.2, 0.14, seed=3, rounds=2)
+        mesh = synthetic_clast(0.75, 0.6, 0.25, 0.14, seed=3, rounds=1)
     ind = _measured(mesh)
     assert mesh.metadata["shape_indices"]["Rd"] == pytest.approx(ind["Rd"], abs=1e-9)
     assert mesh.metadata["shape_indices"]["Rg"] == pytest.approx(ind["Rg"], abs=1e-9)

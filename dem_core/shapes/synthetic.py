@@ -41,16 +41,27 @@ rho / R_insc = 0.05, 0.2, 0.3, 0.4).  The closest mesh is returned, with its mea
 indices in ``mesh.metadata["shape_indices"]``; a RuntimeWarning says when a target was
 missed.
 
+Sharp and deep relief (low Rd at high Rg) is out of the smooth texture's reach: its crests
+sharpen only with the centre degree, and amplitude x degree is capped (MAX_TEXTURE_SLOPE,
+beyond which the surface overhangs as seen from its centroid and the measured Rg stops
+rising).  When the smooth search misses, a second search uses a *peaked* texture,
+``max(f, 0)^2`` (isolated outward peaks, sharp at any degree, the rest of the surface
+left alone), with the same knobs; the closer of the two meshes is returned and
+``mesh.metadata["synthetic"]["texture_shape"]`` says which.  Its response is noisier
+(the measured Rd jumps between ~0.2 and ~0.3 with small changes of degree and amplitude),
+so it gets ``PEAKED_EXTRA_ROUNDS`` more rounds.  Tried and dropped: ridge networks
+(``-|f|``, ``max(0, 1 - |f|)``): their crests join into one corner and read Rd 0.3-0.56
+at Rg >= 0.11.
+
 Reachable region (default 5 subdivisions, 20480 faces; tolerances 0.01 on EI, FI, Rg and
-0.03 on Rd), from the grid Rd = 0.2-0.4 x Rg = 0.05-0.14 on three forms (EI, FI, seed =
-0.75, 0.6, 3; 0.9, 0.75, 8; 0.6, 0.5, 5): met for Rd 0.25-0.4 with Rg 0.05-0.08 (24 of
-24), Rd 0.3-0.4 with Rg 0.11 (8 of 9) and Rd 0.35-0.4 with Rg 0.14 (5 of 6).  Rd = 0.2
-was met with Rg <= 0.08 on 3 of 6 (it reads 0.21-0.25: the curvature window is at least
-2.5 facets, 0.1-0.2 R_insc, and R_insc shrinks as the texture's valleys deepen); Rd <= 0.25
-with Rg >= 0.11 and Rd = 0.3 with Rg = 0.14 were not: relief that sharp (centre degree
-15-20) and that deep needs amplitude x degree above MAX_TEXTURE_SLOPE, where the surface
-overhangs as seen from its centroid and the measured Rg stops rising (0.08-0.12).  A clast
-takes 2-30 s (1-7 rounds).  ``match="geometry"`` builds one mesh with
+0.03 on Rd), measured on the grid Rd = 0.2, 0.25, ..., 0.4 x Rg = 0.05, 0.08, 0.11, 0.14
+on three forms (EI, FI, seed = 0.75, 0.6, 3; 0.9, 0.75, 8; 0.6, 0.5, 5): 48 of 60 met (the
+smooth texture alone: 41).  Met everywhere (3 of 3) for Rg <= 0.08 at every Rd, and for
+Rd 0.2, 0.3 and 0.4 with Rg 0.11 and Rd 0.35 with Rg 0.14; missed: Rd 0.25 with Rg >= 0.11
+(0 of 6: the peaked texture reads ~0.2 or ~0.3 there), Rd 0.2 and 0.3 with Rg 0.14 (1 of 3
+each), Rd 0.35 with Rg 0.11 and Rd 0.4 with Rg 0.14 (2 of 3 each).  A clast
+takes 2-10 s where the smooth texture meets it, 20-70 s where the peaked search runs
+(median 6 s over the grid).  ``match="geometry"`` builds one mesh with
 rho = Rd R_insc and A = Rg at ``texture_degree`` (default 9, about the former band 6..12)
 and measures nothing (faster).  Everything is seeded (``numpy.random.default_rng(seed)``).
 """
@@ -87,6 +98,17 @@ CORNER_RATIO_RANGE = (0.02, 1.0)
 #: largest b/a of the ellipsoid the planes are tangent to, in the EI/FI correction: above 1
 #: when the cuts leave the body longer along x than the ellipsoid (EI near 1)
 MAX_AXIS_RATIO = 1.25
+#: peaked texture (the fallback for sharp, deep relief): measured Rg / amplitude, about
+#: (1.9-3 over degrees 9-15, amplitudes 0.04-0.1), and the centre degree it starts from
+PEAKED_RG_GAIN = 2.2
+#: peaked texture: measured Rd ~ 0.2 (l / 15)^-0.9 (0.17-0.2 at l = 15, ~0.3 at l = 7-10):
+#: the first guess of its centre degree and its secant's default slope
+PEAKED_RD_SLOPE = 0.9
+#: rounds without progress after which a search gives up (the peaked texture's response
+#: is noisier: it gets more)
+STALL_ROUNDS = {"smooth": 3, "peaked": 5}
+#: rounds the peaked search gets beyond ``rounds``
+PEAKED_EXTRA_ROUNDS = 6
 #: default tolerance on the measured Rd (absolute)
 RD_TOLERANCE = 0.03
 #: tolerance on the measured EI and FI (absolute) below which a round counts as matched
@@ -210,7 +232,8 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
     (:func:`~dem_core.shapes.indices.shape_indices`, as ``demrun shapes`` does); the texture
     amplitude is corrected from the measured Rg (target ``tolerance``, absolute) and the
     texture's centre degree from the measured Rd (target ``rd_tolerance``, absolute; on an
-    untextured clast, Rg = 0, the corner radius instead).  The closest mesh is returned;
+    untextured clast, Rg = 0, the corner radius instead); where that misses, a peaked
+    texture is tried too (module docstring).  The closest mesh is returned;
     a RuntimeWarning says when Rd or Rg missed its tolerance (targets outside the reachable
     region, module docstring).  ``texture_degree`` (6-20) fixes the centre degree instead
     (Rd is then not matched).  ``match="geometry"``: one mesh, corners rounded to
@@ -234,7 +257,8 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
         degree = DEFAULT_TEXTURE_DEGREE if texture_degree is None else texture_degree
         mesh = _build_clast(corner_ratio=Rd, amplitude=Rg, texture_degree=degree, **args)
         mesh.metadata["synthetic"] = dict(corner_ratio=Rd, texture_amplitude=Rg,
-                                          texture_degree=float(degree), rounds=0)
+                                          texture_degree=float(degree), rounds=0,
+                                          texture_shape="smooth")
         return mesh
     import warnings
 
@@ -248,44 +272,67 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
         knob, default_slope, bounds = "texture_degree", -RD_DEGREE_SLOPE, TEXTURE_DEGREE_RANGE
     else:
         knob, default_slope, bounds = "corner_ratio", RD_CORNER_SLOPE, CORNER_RATIO_RANGE
-    state = dict(corner_ratio=Rd, amplitude=Rg,
+
+    def search(state, shape, amplitude_rule, slope, rounds):
+        """Up to ``rounds`` meshes with one texture shape: (best, meshes built), best =
+        (misfit, mesh, indices, knobs used)."""
+        best, previous, tried, built, stalled = None, None, set(), 0, 0
+        state["amplitude"] = float(min(state["amplitude"], MAX_TEXTURE_SLOPE / state["texture_degree"]))
+        for k in range(rounds):
+            key = (state["corner_ratio"], state["amplitude"], state["texture_degree"])
+            if key in tried:  # the knobs are at their bounds: nothing new to build
+                break
+            tried.add(key)
+            built += 1
+            mesh = _build_clast(**state, **args, texture_shape=shape)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ind = shape_indices(mesh)
+            rd_miss = abs(ind["Rd"] - Rd) / rd_tolerance if knob is not None else 0.0
+            rg_miss = abs(ind["Rg"] - Rg) / tolerance if Rg > 0 else 0.0
+            form_miss = max(abs(ind["EI"] - EI), abs(ind["FI"] - FI)) / FORM_TOLERANCE
+            misfit = max(rd_miss, rg_miss, form_miss)
+            stalled = 0 if best is None or misfit < best[0] - 0.05 else stalled + 1
+            if best is None or misfit < best[0]:
+                best = (misfit, mesh, ind, dict(state, rounds=k + 1, texture_shape=shape))
+            if misfit <= 1.0 or stalled >= STALL_ROUNDS[shape]:  # matched, or no progress
+                break
+            if knob is not None:
+                x = state[knob]
+                state[knob] = _log_secant(x, max(ind["Rd"], 1e-3), Rd, previous, slope, bounds)
+                previous = (x, max(ind["Rd"], 1e-3))
+            if Rg > 0:
+                amplitude = amplitude_rule(state["amplitude"], ind["Rg"])
+                state["amplitude"] = float(min(amplitude, MAX_TEXTURE_SLOPE / state["texture_degree"]))
+        return best, built
+
+    # smooth texture; the amplitude corrected in quadrature (the form adds its own ~0.03)
+    start = dict(corner_ratio=Rd, amplitude=Rg,
                  texture_degree=(_initial_texture_degree(Rd) if texture_degree is None
                                  else float(texture_degree)))
     if knob == "corner_ratio":
-        state["corner_ratio"] = float(np.clip(Rd, *bounds))
-    state["amplitude"] = float(min(Rg, MAX_TEXTURE_SLOPE / state["texture_degree"]))
-    best, previous, tried, built, stalled = None, None, set(), 0, 0
-    for k in range(rounds):
-        key = (state["corner_ratio"], state["amplitude"], state["texture_degree"])
-        if key in tried:  # the knobs are at their bounds: nothing new to build
-            break
-        tried.add(key)
-        built += 1
-        mesh = _build_clast(**state, **args)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            ind = shape_indices(mesh)
-        rd_miss = abs(ind["Rd"] - Rd) / rd_tolerance if knob is not None else 0.0
-        rg_miss = abs(ind["Rg"] - Rg) / tolerance if Rg > 0 else 0.0
-        form_miss = max(abs(ind["EI"] - EI), abs(ind["FI"] - FI)) / FORM_TOLERANCE
-        misfit = max(rd_miss, rg_miss, form_miss)
-        stalled = 0 if best is None or misfit < best[0] - 0.05 else stalled + 1
-        if best is None or misfit < best[0]:
-            best = (misfit, mesh, ind, dict(state, rounds=k + 1))
-        if misfit <= 1.0 or stalled >= 3:  # matched, or three rounds without progress
-            break
-        if knob is not None:
-            x = state[knob]
-            state[knob] = _log_secant(x, max(ind["Rd"], 1e-3), Rd, previous, default_slope, bounds)
-            previous = (x, max(ind["Rd"], 1e-3))
-        if Rg > 0:  # texture amplitude, corrected in quadrature (the form adds its own ~0.03)
-            amplitude = math.sqrt(max(0.0, state["amplitude"] ** 2 + Rg**2 - ind["Rg"] ** 2))
-            state["amplitude"] = float(min(amplitude, MAX_TEXTURE_SLOPE / state["texture_degree"]))
+        start["corner_ratio"] = float(np.clip(Rd, *bounds))
+    best, built = search(start, "smooth", lambda a, rg: math.sqrt(max(0.0, a**2 + Rg**2 - rg**2)),
+                         default_slope if knob is not None else 0.0, rounds)
+    if best[0] > 1.0 and knob == "texture_degree":
+        # sharp and deep relief (low Rd at high Rg) is out of the smooth texture's reach:
+        # isolated peaks instead; their Rg is ~2-3 times the amplitude, corrected in
+        # proportion
+        peaked, more = search(
+            dict(corner_ratio=Rd, amplitude=Rg / PEAKED_RG_GAIN,
+                 texture_degree=float(np.clip(15.0 * (Rd / 0.2) ** (-1.0 / PEAKED_RD_SLOPE),
+                                              *TEXTURE_DEGREE_RANGE))),
+            "peaked", lambda a, rg: a * Rg / max(rg, 1e-3), -PEAKED_RD_SLOPE,
+            rounds + PEAKED_EXTRA_ROUNDS)
+        built += more
+        if peaked[0] < best[0]:
+            best = peaked
     misfit, mesh, ind, used = best
     mesh.metadata["shape_indices"] = {key: float(ind[key]) for key in ("EI", "FI", "Rd", "Rg")}
     mesh.metadata["synthetic"] = dict(corner_ratio=used["corner_ratio"],
                                       texture_amplitude=used["amplitude"],
-                                      texture_degree=used["texture_degree"], rounds=used["rounds"])
+                                      texture_degree=used["texture_degree"], rounds=used["rounds"],
+                                      texture_shape=used["texture_shape"])
     if misfit > 1.0:
         warnings.warn(
             f"synthetic clast (seed {seed}): measured EI, FI, Rd, Rg = {ind['EI']:.3f}, "
@@ -298,10 +345,11 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
 
 
 def _build_clast(EI, FI, corner_ratio, amplitude, texture_degree, equivalent_diameter, seed,
-                 n_cuts, cut_depth, subdivisions, iterations):
+                 n_cuts, cut_depth, subdivisions, iterations, texture_shape="smooth"):
     """One mesh: form matched to EI, FI (steps 1 and 3 of the module docstring), every edge
     and corner rounded to corner_ratio * R_insc (step 2), radial texture of mean |.| =
-    amplitude * R_eq centred on degree texture_degree (step 4)."""
+    amplitude * R_eq centred on degree texture_degree (step 4), ``texture_shape`` "smooth"
+    (the field f) or "peaked" (max(f, 0)^2: isolated outward peaks, module docstring)."""
     import trimesh
 
     rng = np.random.default_rng(seed)
@@ -313,6 +361,8 @@ def _build_clast(EI, FI, corner_ratio, amplitude, texture_degree, equivalent_dia
     if amplitude > 0:
         z = np.random.default_rng(tex_rng_state).normal(size=len(basis))
         f = _texture(basis, degree, z, texture_degree)
+        if texture_shape == "peaked":
+            f = np.maximum(f, 0.0) ** 2
     else:
         f = np.zeros(len(u))
     normals = np.vstack([unit_n, np.eye(3), -np.eye(3)])
