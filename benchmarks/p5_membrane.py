@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     s1.step(args.resettle_steps)
     n_p = len(packed)
     # the two timings alternate, round by round, so that a change of the machine's speed
-    # during the run (other work, frequency) shows in both; the medians are compared
+    # during the run (other work, frequency) shows in both
     R = max(1, args.rounds)
     ms_m, ms_p = [], []
     for _ in range(R):
@@ -116,29 +116,31 @@ def main(argv=None) -> int:
         t2 = time.perf_counter()
         s1.step(k)
         ms_p.append((time.perf_counter() - t2) / k * 1e3)
-    med_m = float(np.median(ms_m))
-    med_p = float(np.median(ms_p))
+    # the mean over all timed steps: the bed's neighbour rebuilds fall in some rounds only
+    # and are part of its cost; the rounds' spread shows the machine's noise
+    mean_m = float(np.mean(ms_m))
+    mean_p = float(np.mean(ms_p))
     print(f"membrane: {n} particles, {m} bonds, dt={sim.dt:.4g} s (critical {sim.dt_critical:.4g} s), "
           f"{args.steps} steps, threads={args.threads}, setup+compile {t_setup:.1f} s, "
           f"unbalanced ratio {sim.unbalanced_force_ratio:.3g}, "
           f"mid-height radius {h.mid_height_radius():.5f} m")
-    print(f"bond_steps_per_s={m / (med_m * 1e-3):.6g}")
-    rate = n / (med_m * 1e-3)
+    print(f"bond_steps_per_s={m / (mean_m * 1e-3):.6g}")
+    rate = n / (mean_m * 1e-3)
     print(f"membrane_particle_steps_per_s={rate:.6g}")
-    sph = n_p / (med_p * 1e-3)
+    sph = n_p / (mean_p * 1e-3)
     i_, j_, _ = s1.particle_pairs()
     dij = np.linalg.norm(s1.state.position[i_] - s1.state.position[j_], axis=1)
     cn = 2.0 * float(np.sum(dij < 2.0 * r)) / n_p  # sphere-sphere, as P1.md counts it
     print(f"packed spheres: {n_p} ({tiles} tiles of the P1 N=8000 bed settled in "
           f"{t_settle:.1f} s, then {args.resettle_steps} steps together), {args.p1_steps} steps, "
           f"coordination 2 c/N = {cn:.2f} (P1 N=8000 at its end: 4.26), "
-          f"{med_p:.2f} ms/step")
-    print(f"membrane step {med_m:.2f} ms for {n} particles")
+          f"{mean_p:.2f} ms/step")
+    print(f"membrane step {mean_m:.2f} ms for {n} particles")
     print("rounds (membrane ms/step, packed ms/step, cost ratio): "
           + ", ".join(f"({a:.1f}, {b:.1f}, {(a / n) / (b / n_p):.2f})" for a, b in zip(ms_m, ms_p)))
     print(f"sphere_steps_per_s={sph:.6g} (packed P1 bed, N={n_p})")
     ratios = [(a / n) / (b / n_p) for a, b in zip(ms_m, ms_p)]
-    print(f"cost_ratio={sph / rate:.3f}  (medians of the rounds: a membrane particle-step "
+    print(f"cost_ratio={sph / rate:.3f}  (all timed steps: a membrane particle-step "
           f"costs this many packed sphere-steps; bar: 1.5); per round: median "
           f"{np.median(ratios):.3f}, range {min(ratios):.2f}-{max(ratios):.2f}")
     return 0
