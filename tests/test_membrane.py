@@ -16,16 +16,37 @@ KN, KT = 3.4e8, 2.4e8  # Table 1 [Pa/m]
 T = 0.0025  # thickness [m]
 
 
-def _empty_membrane(pressure, radius=0.015, height=0.09, **kw):
+def _empty_membrane(pressure, radius=0.015, height=0.09, threads=1, local_damping=0.7, **kw):
     p = mb.Params(radius=radius, height=height, thickness=T, confining_pressure=pressure, **kw)
     blk = mb.particles(p)
     b = SceneBuilder()
     b.add_spheres(blk["position"], blk["radius"], density=blk["density"])
-    sim = Simulation(b.build(), local_damping=0.7)
+    sim = Simulation(b.build(), local_damping=local_damping, threads=threads)
     sim.add_contact_model("linear_elastic", dict(effective_modulus=1.06e6, stiffness_ratio=1.46,
                                                  friction_coefficient=0.5))
     h = mb.setup(sim, p, particles=range(0, len(blk["position"])))
     return sim, h, p
+
+
+def test_two_threads_give_the_one_thread_answer():
+    """The pressure on several threads (interior triangles race-free, borders serial) and
+    the bonds on per-thread buffers: an inflating membrane after 500 steps sits where the
+    one-thread run puts it, to round-off (summation order only: 2e-16 m for displacements
+    of 3e-5 m).  Undamped: local damping's sign(F) jumps where the forces are at round-off
+    level, as they are at the start, which made the runs differ by 2e-8 m."""
+    from dem_core.config import set_threads
+
+    runs = []
+    for threads in (1, 2):
+        sim, h, _ = _empty_membrane(-400.0, threads=threads, local_damping=0.0)
+        start = sim.state.position.copy()
+        sim.step(500)
+        runs.append(sim.state.position.copy())
+        assert (h._split is not None) == (threads > 1)
+    set_threads(1)
+    moved = np.abs(runs[0] - start).max()
+    assert moved > 1e-5
+    np.testing.assert_allclose(runs[1], runs[0], rtol=0, atol=1e-9 * moved)
 
 
 def test_registered_and_density_conserves_mass_per_area():

@@ -212,10 +212,6 @@ def test_pressure_forces_on_a_closed_surface_sum_to_zero():
         scale = np.abs(f).sum()
         assert np.abs(f.sum(axis=0)).max() < 1e-13 * scale
         assert np.abs(np.cross(pts, f).sum(axis=0)).max() < 1e-13 * scale * np.abs(pts).max()
-        start, node_tri = ml.node_triangles(tri, len(pts))
-        g = np.zeros_like(pts)
-        ml.pressure_forces_parallel(pts, tri, start, node_tri, sigma, np.zeros((len(tri), 3)), g)
-        np.testing.assert_allclose(g, f, rtol=0, atol=1e-14 * np.abs(f).max())
         # split among 3 threads (interior triangles race-free, the borders serial): the
         # same forces; only the borders (here 17 % of this small surface) are serial
         h = np.zeros_like(pts)

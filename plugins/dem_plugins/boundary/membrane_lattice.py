@@ -58,8 +58,8 @@ is left is carried by the plates (the end caps), which the axial servo sees.  Te
 the surface with :func:`closed_surface`.  :func:`pressure_forces` is serial;
 :func:`pressure_forces_threads` scatters on several threads, each into nodes no other
 thread touches, then the few triangles along the borders serially (what a scene on
-several threads uses); :func:`pressure_forces_parallel` gathers per node from a
-node->triangle index (race-free, and bitwise independent of the thread count, but slower).
+several threads uses; a gather per node from a node->triangle index, tried before, was
+independent of the thread count but 2x slower than the serial scatter on one thread).
 
 Volume (Eq. 18) and the inner face
 ----------------------------------
@@ -418,43 +418,6 @@ def pressure_forces_threads(position, triangles, start, interior, shared, pressu
             _add_pressure(position, triangles, interior[q], c, out_force)
     for q in range(shared.shape[0]):
         _add_pressure(position, triangles, shared[q], c, out_force)
-
-
-def node_triangles(triangles: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Node -> triangle index (CSR): triangles of node i are
-    ``tri[start[i]:start[i + 1]]`` (ascending), for :func:`pressure_forces_parallel`."""
-    flat = triangles.astype(np.int64).ravel()
-    tid = np.repeat(np.arange(triangles.shape[0], dtype=np.int32), 3)
-    order = np.lexsort((tid, flat))
-    start = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(flat, minlength=n), out=start[1:])
-    return start, np.ascontiguousarray(tid[order])
-
-
-@pjit
-def pressure_forces_parallel(position, triangles, node_start, node_triangle, pressure,
-                             area_vector, out_force):
-    """Same forces as :func:`pressure_forces`, in two race-free parallel passes: area
-    vectors per triangle into ``area_vector`` (t, 3) scratch, then a gather per node in a
-    fixed order (results do not depend on the thread count)."""
-    for t in numba.prange(triangles.shape[0]):
-        sx, sy, sz = _doubled_area(position, triangles, t)
-        area_vector[t, 0] = 0.5 * sx
-        area_vector[t, 1] = 0.5 * sy
-        area_vector[t, 2] = 0.5 * sz
-    c = -pressure / 3.0
-    for i in numba.prange(node_start.shape[0] - 1):
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        for q in range(node_start[i], node_start[i + 1]):
-            t = node_triangle[q]
-            sx += area_vector[t, 0]
-            sy += area_vector[t, 1]
-            sz += area_vector[t, 2]
-        out_force[i, 0] += c * sx
-        out_force[i, 1] += c * sy
-        out_force[i, 2] += c * sz
 
 
 @jit
