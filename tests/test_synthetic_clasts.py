@@ -72,6 +72,8 @@ def _measured(mesh) -> dict:
     # sharp and deep: out of the smooth texture's reach, met by the peaked one
     (dict(EI=0.6, FI=0.5, Rd=0.2, Rg=0.11), 5, 'peaked'),
     (dict(EI=0.9, FI=0.75, Rd=0.3, Rg=0.14), 8, 'peaked'),
+    # and where both miss, their blend
+    (dict(EI=0.6, FI=0.5, Rd=0.4, Rg=0.14), 5, 'blend'),
 ])
 def test_measured_roundness_hits_the_target_on_textured_clasts(target, seed, shape):
     """Pairs across the paper's ranges (Rd 0.2-0.4, Rg 0.05-0.14) inside the reachable
@@ -120,9 +122,9 @@ def test_matching_is_seeded():
 
 
 def test_unreachable_target_warns_with_the_measured_indices():
-    """Rd 0.25 with Rg 0.14 is out of reach of both textures (the smooth one's slope cap,
-    the peaked one reads ~0.2 or ~0.3 there): the closest mesh comes back with its
-    measured indices and a RuntimeWarning."""
+    """Rd 0.25 with Rg 0.14 is out of reach of the three textures (the smooth one's slope
+    cap, the peaked one reads ~0.2 or ~0.3 there, the blend misses the form): the closest
+    mesh comes back with its measured indices and a RuntimeWarning."""
     with pytest.warns(RuntimeWarning, match="synthetic clast"):
         mesh = synthetic_clast(0.75, 0.6, 0.25, 0.14, seed=3, rounds=1)
     ind = _measured(mesh)

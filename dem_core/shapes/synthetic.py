@@ -49,19 +49,21 @@ rising).  When the smooth search misses, a second search uses a *peaked* texture
 left alone), with the same knobs; the closer of the two meshes is returned and
 ``mesh.metadata["synthetic"]["texture_shape"]`` says which.  Its response is noisier
 (the measured Rd jumps between ~0.2 and ~0.3 with small changes of degree and amplitude),
-so it gets ``PEAKED_EXTRA_ROUNDS`` more rounds.  Tried and dropped: ridge networks
-(``-|f|``, ``max(0, 1 - |f|)``): their crests join into one corner and read Rd 0.3-0.56
-at Rg >= 0.11.
+so it gets ``PEAKED_EXTRA_ROUNDS`` more rounds.  Where it misses too, a third search uses
+the mean of the two fields (each normalised), which reads between them.  Tried and
+dropped: ridge networks (``-|f|``, ``max(0, 1 - |f|)``): their crests join into one corner
+and read Rd 0.3-0.56 at Rg >= 0.11; correcting the form targets of the peaked searches by
+the measured EI, FI (it met no more points and lost two).
 
 Reachable region (default 5 subdivisions, 20480 faces; tolerances 0.01 on EI, FI, Rg and
 0.03 on Rd), measured on the grid Rd = 0.2, 0.25, ..., 0.4 x Rg = 0.05, 0.08, 0.11, 0.14
-on three forms (EI, FI, seed = 0.75, 0.6, 3; 0.9, 0.75, 8; 0.6, 0.5, 5): 48 of 60 met (the
-smooth texture alone: 41).  Met everywhere (3 of 3) for Rg <= 0.08 at every Rd, and for
-Rd 0.2, 0.3 and 0.4 with Rg 0.11 and Rd 0.35 with Rg 0.14; missed: Rd 0.25 with Rg >= 0.11
-(0 of 6: the peaked texture reads ~0.2 or ~0.3 there), Rd 0.2 and 0.3 with Rg 0.14 (1 of 3
-each), Rd 0.35 with Rg 0.11 and Rd 0.4 with Rg 0.14 (2 of 3 each).  A clast
-takes 2-10 s where the smooth texture meets it, 20-70 s where the peaked search runs
-(median 6 s over the grid).  ``match="geometry"`` builds one mesh with
+on three forms (EI, FI, seed = 0.75, 0.6, 3; 0.9, 0.75, 8; 0.6, 0.5, 5): 51 of 60 met (the
+smooth texture alone: 41).  Met everywhere (3 of 3) for Rg <= 0.08 at every Rd, and with
+Rg 0.11 at Rd 0.2, 0.3, 0.35 and 0.4, with Rg 0.14 at Rd 0.35 and 0.4; missed: Rd 0.25
+with Rg 0.11 (1 of 3 met) and 0.14 (0 of 3: the peaked texture reads ~0.2 or ~0.3 there
+and the blend misses the form by 0.015-0.02), Rd 0.2 and 0.3 with Rg 0.14 (1 of 3 each);
+most misses are within twice the tolerances.  A clast takes 2-10 s where the smooth
+texture meets it, 20-115 s where the later searches run (median 6 s over the grid).  ``match="geometry"`` builds one mesh with
 rho = Rd R_insc and A = Rg at ``texture_degree`` (default 9, about the former band 6..12)
 and measures nothing (faster).  Everything is seeded (``numpy.random.default_rng(seed)``).
 """
@@ -101,12 +103,15 @@ MAX_AXIS_RATIO = 1.25
 #: peaked texture (the fallback for sharp, deep relief): measured Rg / amplitude, about
 #: (1.9-3 over degrees 9-15, amplitudes 0.04-0.1), and the centre degree it starts from
 PEAKED_RG_GAIN = 2.2
+#: blended texture (half smooth, half peaked; the third search): measured Rg / amplitude
+#: (~1.25 at degree 15), and its Rd ~ 0.23 (l / 15)^-0.9 at degrees 15-18
+BLEND_RG_GAIN = 1.25
 #: peaked texture: measured Rd ~ 0.2 (l / 15)^-0.9 (0.17-0.2 at l = 15, ~0.3 at l = 7-10):
 #: the first guess of its centre degree and its secant's default slope
 PEAKED_RD_SLOPE = 0.9
 #: rounds without progress after which a search gives up (the peaked texture's response
 #: is noisier: it gets more)
-STALL_ROUNDS = {"smooth": 3, "peaked": 5}
+STALL_ROUNDS = {"smooth": 3, "peaked": 5, "blend": 5}
 #: rounds the peaked search gets beyond ``rounds``
 PEAKED_EXTRA_ROUNDS = 6
 #: default tolerance on the measured Rd (absolute)
@@ -327,6 +332,16 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
         built += more
         if peaked[0] < best[0]:
             best = peaked
+        if best[0] > 1.0:  # between the two (the peaked one reads ~0.2 or ~0.3 at Rd 0.25)
+            blend, more = search(
+                dict(corner_ratio=Rd, amplitude=Rg / BLEND_RG_GAIN,
+                     texture_degree=float(np.clip(15.0 * (Rd / 0.23) ** (-1.0 / PEAKED_RD_SLOPE),
+                                                  *TEXTURE_DEGREE_RANGE))),
+                "blend", lambda a, rg: a * Rg / max(rg, 1e-3), -PEAKED_RD_SLOPE,
+                rounds + PEAKED_EXTRA_ROUNDS)
+            built += more
+            if blend[0] < best[0]:
+                best = blend
     misfit, mesh, ind, used = best
     mesh.metadata["shape_indices"] = {key: float(ind[key]) for key in ("EI", "FI", "Rd", "Rg")}
     mesh.metadata["synthetic"] = dict(corner_ratio=used["corner_ratio"],
@@ -349,7 +364,8 @@ def _build_clast(EI, FI, corner_ratio, amplitude, texture_degree, equivalent_dia
     """One mesh: form matched to EI, FI (steps 1 and 3 of the module docstring), every edge
     and corner rounded to corner_ratio * R_insc (step 2), radial texture of mean |.| =
     amplitude * R_eq centred on degree texture_degree (step 4), ``texture_shape`` "smooth"
-    (the field f) or "peaked" (max(f, 0)^2: isolated outward peaks, module docstring)."""
+    (the field f), "peaked" (max(f, 0)^2: isolated outward peaks, module docstring) or
+    "blend" (the mean of the two, each normalised)."""
     import trimesh
 
     rng = np.random.default_rng(seed)
@@ -361,8 +377,12 @@ def _build_clast(EI, FI, corner_ratio, amplitude, texture_degree, equivalent_dia
     if amplitude > 0:
         z = np.random.default_rng(tex_rng_state).normal(size=len(basis))
         f = _texture(basis, degree, z, texture_degree)
-        if texture_shape == "peaked":
-            f = np.maximum(f, 0.0) ** 2
+        if texture_shape in ("peaked", "blend"):
+            peaks = np.maximum(f, 0.0) ** 2
+            if texture_shape == "peaked":
+                f = peaks
+            else:  # half smooth, half peaked, each of mean |.| = 1
+                f = 0.5 * f / np.mean(np.abs(f)) + 0.5 * peaks / np.mean(np.abs(peaks))
     else:
         f = np.zeros(len(u))
     normals = np.vstack([unit_n, np.eye(3), -np.eye(3)])
