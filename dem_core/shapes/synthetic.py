@@ -319,29 +319,24 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
         start["corner_ratio"] = float(np.clip(Rd, *bounds))
     best, built = search(start, "smooth", lambda a, rg: math.sqrt(max(0.0, a**2 + Rg**2 - rg**2)),
                          default_slope if knob is not None else 0.0, rounds)
-    if best[0] > 1.0 and knob == "texture_degree":
+    if knob == "texture_degree":
         # sharp and deep relief (low Rd at high Rg) is out of the smooth texture's reach:
-        # isolated peaks instead; their Rg is ~2-3 times the amplitude, corrected in
-        # proportion
-        peaked, more = search(
-            dict(corner_ratio=Rd, amplitude=Rg / PEAKED_RG_GAIN,
-                 texture_degree=float(np.clip(15.0 * (Rd / 0.2) ** (-1.0 / PEAKED_RD_SLOPE),
-                                              *TEXTURE_DEGREE_RANGE))),
-            "peaked", lambda a, rg: a * Rg / max(rg, 1e-3), -PEAKED_RD_SLOPE,
-            rounds + PEAKED_EXTRA_ROUNDS)
-        built += more
-        if peaked[0] < best[0]:
-            best = peaked
-        if best[0] > 1.0:  # between the two (the peaked one reads ~0.2 or ~0.3 at Rd 0.25)
-            blend, more = search(
-                dict(corner_ratio=Rd, amplitude=Rg / BLEND_RG_GAIN,
-                     texture_degree=float(np.clip(15.0 * (Rd / 0.23) ** (-1.0 / PEAKED_RD_SLOPE),
-                                                  *TEXTURE_DEGREE_RANGE))),
-                "blend", lambda a, rg: a * Rg / max(rg, 1e-3), -PEAKED_RD_SLOPE,
+        # isolated peaks instead, then, where those miss too, the blend of the two (it reads
+        # between them); their Rg is a fixed multiple of the amplitude, corrected in
+        # proportion, their Rd ~ rd_at_15 (l / 15)^-PEAKED_RD_SLOPE
+        for shape, rg_gain, rd_at_15 in (("peaked", PEAKED_RG_GAIN, 0.2),
+                                         ("blend", BLEND_RG_GAIN, 0.23)):
+            if best[0] <= 1.0:
+                break
+            degree = 15.0 * (Rd / rd_at_15) ** (-1.0 / PEAKED_RD_SLOPE)
+            found, more = search(
+                dict(corner_ratio=Rd, amplitude=Rg / rg_gain,
+                     texture_degree=float(np.clip(degree, *TEXTURE_DEGREE_RANGE))),
+                shape, lambda a, rg: a * Rg / max(rg, 1e-3), -PEAKED_RD_SLOPE,
                 rounds + PEAKED_EXTRA_ROUNDS)
             built += more
-            if blend[0] < best[0]:
-                best = blend
+            if found[0] < best[0]:
+                best = found
     misfit, mesh, ind, used = best
     mesh.metadata["shape_indices"] = {key: float(ind[key]) for key in ("EI", "FI", "Rd", "Rg")}
     mesh.metadata["synthetic"] = dict(corner_ratio=used["corner_ratio"],
