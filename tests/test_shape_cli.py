@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import shutil
+import warnings
 from pathlib import Path
 
 import h5py
@@ -12,6 +13,8 @@ import trimesh
 
 from dem_core.cli import main
 from dem_core.shapes.clump import load_template
+from dem_core.shapes.indices import shape_indices
+from dem_core.shapes.mesh import load_mesh
 
 STONES = Path(__file__).resolve().parent / "data" / "stones"
 
@@ -98,3 +101,14 @@ def test_synth_writes_meshes_that_load(tmp_path, capsys):
     with open(out / "targets.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 and all(0.5 <= float(r["EI"]) <= 1.0 for r in rows)
+    # the measured indices beside the targets, as `demrun shapes` measures the written file
+    for r in rows:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            measured = shape_indices(load_mesh(out / r["file"]))
+        for key in ("EI", "FI", "Rd", "Rg"):
+            assert float(r[f"{key}_measured"]) == pytest.approx(measured[key], abs=2e-3)
+        met = all(abs(float(r[f"{k}_measured"]) - float(r[k])) <= tol
+                  for k, tol in (("EI", 0.01), ("FI", 0.01), ("Rd", 0.03), ("Rg", 0.01)))
+        assert r["met"] == str(int(met))
+    assert "within tolerance of their targets for" in capsys.readouterr().out

@@ -69,11 +69,13 @@ def _measured(mesh) -> dict:
     (dict(EI=0.75, FI=0.6, Rd=0.3, Rg=0.11), 3, 'smooth'),
     (dict(EI=0.75, FI=0.6, Rd=0.35, Rg=0.14), 3, 'smooth'),
     (dict(EI=0.9, FI=0.75, Rd=0.4, Rg=0.14), 8, 'smooth'),
-    # sharp and deep: out of the smooth texture's reach, met by the peaked one
-    (dict(EI=0.6, FI=0.5, Rd=0.2, Rg=0.11), 5, 'peaked'),
-    (dict(EI=0.9, FI=0.75, Rd=0.3, Rg=0.14), 8, 'peaked'),
+    # sharp and deep: out of the smooth texture's reach, met by the peaked one (the low-Rd,
+    # high-Rg corner of the paper's box, out of reach before the form's final stretch)
+    (dict(EI=0.75, FI=0.6, Rd=0.2, Rg=0.14), 3, 'peaked'),
+    (dict(EI=0.9, FI=0.75, Rd=0.25, Rg=0.14), 8, 'peaked'),
+    (dict(EI=0.6, FI=0.5, Rd=0.4, Rg=0.14), 5, 'peaked'),
     # and where both miss, their blend
-    (dict(EI=0.6, FI=0.5, Rd=0.4, Rg=0.14), 5, 'blend'),
+    (dict(EI=0.75, FI=0.6, Rd=0.2, Rg=0.11), 3, 'blend'),
 ])
 def test_measured_roundness_hits_the_target_on_textured_clasts(target, seed, shape):
     """Pairs across the paper's ranges (Rd 0.2-0.4, Rg 0.05-0.14) inside the reachable
@@ -122,11 +124,65 @@ def test_matching_is_seeded():
 
 
 def test_unreachable_target_warns_with_the_measured_indices():
-    """Rd 0.25 with Rg 0.14 is out of reach of the three textures (the smooth one's slope
-    cap, the peaked one reads ~0.2 or ~0.3 there, the blend misses the form): the closest
-    mesh comes back with its measured indices and a RuntimeWarning."""
+    """Rd 0.1 with Rg 0.14 is out of reach (below the paper's range: relief that sharp needs
+    harmonics above degree 20, beyond Eq. 6's band; the closest mesh reads ~0.15): it comes
+    back with its measured indices and a RuntimeWarning."""
     with pytest.warns(RuntimeWarning, match="synthetic clast"):
-        mesh = synthetic_clast(0.75, 0.6, 0.25, 0.14, seed=3, rounds=1)
+        mesh = synthetic_clast(0.75, 0.6, 0.1, 0.14, seed=3, rounds=1, texture_draws=1)
     ind = _measured(mesh)
     assert mesh.metadata["shape_indices"]["Rd"] == pytest.approx(ind["Rd"], abs=1e-9)
     assert mesh.metadata["shape_indices"]["Rg"] == pytest.approx(ind["Rg"], abs=1e-9)
+
+
+def test_form_polish_stretches_a_clast_onto_its_form_targets():
+    """The last step of the form (dem_core.shapes.synthetic._polish_form): stretching a
+    textured clast along its measured I and S directions sets EI and FI (Eq. 1-4, as
+    `elongation_flatness` measures them) from 0.04-0.05 off to within 1e-3, and keeps the
+    mesh closed."""
+    import trimesh
+
+    from dem_core.shapes.indices import elongation_flatness
+    from dem_core.shapes.synthetic import _polish_form
+
+    clast = synthetic_clast(0.8, 0.6, 0.3, 0.1, seed=4, match="geometry")
+    off = trimesh.Trimesh(clast.vertices * [1.0, 0.94, 1.06], clast.faces, process=False)
+    before = elongation_flatness(off)
+    assert max(abs(before["EI"] - 0.8), abs(before["FI"] - 0.6)) > 0.03
+    polished = _polish_form(off, 0.8, 0.6)
+    after = elongation_flatness(polished)
+    assert after["EI"] == pytest.approx(0.8, abs=1e-3)
+    assert after["FI"] == pytest.approx(0.6, abs=1e-3)
+    assert polished.is_watertight and polished.volume > 0
+
+
+def test_texture_draws_are_seeded_and_keep_the_form():
+    """Another draw of the texture's coefficients (the generator's retry where every search
+    misses) is another surface of the same form, the same on every call."""
+    from dem_core.shapes.indices import elongation_flatness
+    from dem_core.shapes.synthetic import _build_clast
+
+    kw = dict(EI=0.75, FI=0.6, corner_ratio=0.3, amplitude=0.1, texture_degree=12.0,
+              equivalent_diameter=0.04, seed=3, n_cuts=14, cut_depth=0.25, subdivisions=5,
+              iterations=8)
+    first, second, again = (_build_clast(**kw, texture_draw=d) for d in (0, 1, 1))
+    assert np.array_equal(second.vertices, again.vertices)
+    assert np.abs(second.vertices - first.vertices).max() > 1e-3 * 0.04
+    for mesh in (first, second):
+        form = elongation_flatness(mesh)
+        assert form["EI"] == pytest.approx(0.75, abs=2e-3)
+        assert form["FI"] == pytest.approx(0.6, abs=2e-3)
+
+
+@pytest.mark.slow
+def test_another_texture_draw_meets_what_the_first_misses():
+    """EI 0.75, FI 0.6, Rd 0.3, Rg 0.14 (seed 3): every search misses on the first draw of
+    the texture's coefficients (the smooth texture's slope cap holds Rg at ~0.12 where Rd is
+    0.3, the peaked and blended ones jump across 0.3), the smooth search on the second draw
+    meets it (~110 s)."""
+    mesh = synthetic_clast(0.75, 0.6, 0.3, 0.14, seed=3)
+    ind = _measured(mesh)
+    assert ind["Rd"] == pytest.approx(0.3, abs=0.03)
+    assert ind["Rg"] == pytest.approx(0.14, abs=0.01)
+    assert ind["EI"] == pytest.approx(0.75, abs=0.01)
+    assert ind["FI"] == pytest.approx(0.6, abs=0.01)
+    assert mesh.metadata["synthetic"]["texture_draw"] == 1

@@ -205,6 +205,15 @@ def clump_main(argv: list[str]) -> int:
     return 0
 
 
+def _synthetic_met(target: dict, measured: dict) -> bool:
+    """Whether a synthetic clast's measured indices are within the generator's tolerances
+    of its targets (EI, FI and Rg 0.01, Rd 0.03)."""
+    from dem_core.shapes.synthetic import FORM_TOLERANCE, RD_TOLERANCE
+
+    tol = dict(EI=FORM_TOLERANCE, FI=FORM_TOLERANCE, Rd=RD_TOLERANCE, Rg=0.01)
+    return all(abs(measured[k] - target[k]) <= tol[k] for k in tol)
+
+
 def synth_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(
         prog="demrun synth",
@@ -228,17 +237,27 @@ def synth_main(argv: list[str]) -> int:
                            equivalent_diameter=args.equivalent_diameter)
     with open(args.out / "targets.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["file", "EI", "FI", "Rd", "Rg", "equivalent_diameter [m]", "seed"])
+        w.writerow(["file", "EI", "FI", "Rd", "Rg", "equivalent_diameter [m]", "seed",
+                    "EI_measured", "FI_measured", "Rd_measured", "Rg_measured", "met", "texture"])
+        missed = []
         try:
             for k, (t, seed, mesh) in enumerate(tqdm(clasts, total=args.count, desc="synth",
                                                      unit="mesh", disable=args.no_progress,
                                                      file=sys.stderr)):
                 name = f"synthetic_{k:04d}.stl"
                 mesh.export(args.out / name)
+                got = mesh.metadata["shape_indices"]
+                met = _synthetic_met(t, got)
+                if not met:
+                    missed.append(name)
                 w.writerow([name] + [f"{t[x]:.4f}" for x in ("EI", "FI", "Rd", "Rg")]
-                           + [f"{args.equivalent_diameter:.6g}", seed])
+                           + [f"{args.equivalent_diameter:.6g}", seed]
+                           + [f"{got[x]:.4f}" for x in ("EI", "FI", "Rd", "Rg")]
+                           + [int(met), mesh.metadata["synthetic"]["texture_shape"]])
         except ValueError as exc:
             print(f"demrun synth: {exc}", file=sys.stderr)
             return 2
-    print(f"written: {args.count} meshes and targets.csv in {args.out}")
+    print(f"written: {args.count} meshes and targets.csv in {args.out}; measured indices "
+          f"within tolerance of their targets for {args.count - len(missed)} of {args.count}"
+          + (f" (missed: {', '.join(missed)})" if missed else ""))
     return 0

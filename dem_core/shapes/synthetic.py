@@ -9,7 +9,11 @@ A clast is built in four steps, each tied to one shape index:
    fraction up to ``cut_depth``, plus six planes bounding the axes, so the crushed facets
    keep the ellipsoid's proportions.  b/a and c/a are then corrected (secant steps in
    logs) by measuring the extents along the principal directions until EI and FI are met;
-   the closest of ``iterations`` trials is kept.
+   the closest of ``iterations`` trials is kept.  Last (after step 4), the mesh is
+   stretched along its measured I and S directions (:func:`_polish_form`): a stretch
+   along a principal direction scales that extent exactly, so EI and FI land within ~1e-3
+   whatever the texture added (tall peaks move the extents by up to 0.05, which the
+   ellipsoid's correction alone did not follow).
 2. *Corners* (Rd, Eq. 5): every edge and corner is rounded to one radius rho: the
    polyhedron is eroded by rho (each plane moved in by rho) and dilated by a ball of rho
    (the convex hull of balls at the eroded vertices is exactly that Minkowski sum), which
@@ -50,22 +54,31 @@ left alone), with the same knobs; the closer of the two meshes is returned and
 ``mesh.metadata["synthetic"]["texture_shape"]`` says which.  Its response is noisier
 (the measured Rd jumps between ~0.2 and ~0.3 with small changes of degree and amplitude),
 so it gets ``PEAKED_EXTRA_ROUNDS`` more rounds.  Where it misses too, a third search uses
-the mean of the two fields (each normalised), which reads between them.  Tried and
-dropped: ridge networks (``-|f|``, ``max(0, 1 - |f|)``): their crests join into one corner
-and read Rd 0.3-0.56 at Rg >= 0.11; correcting the form targets of the peaked searches by
-the measured EI, FI (it met no more points and lost two).
+the mean of the two fields (each normalised), which reads between them.  The measured Rd
+of a textured clast is a step function of the knobs (it jumps, e.g. 0.34 -> 0.57, where
+two corners merge into one region or one splits), so a round that comes out worse than
+the best so far is not stepped from: the next step starts from the best knobs, half as
+far.  Where every search misses on one draw of the texture's random coefficients, the
+searches run again on the next draw (up to ``texture_draws``, default TEXTURE_DRAWS;
+``mesh.metadata["synthetic"]["texture_draw"]``).  Tried and dropped: ridge networks
+(``-|f|``, ``max(0, 1 - |f|)``): their crests join into one corner and read Rd 0.3-0.56
+at Rg >= 0.11; correcting the form targets of the peaked searches by the measured EI, FI
+(it met no more points and lost two; the final stretch replaced it).
 
 Reachable region (default 5 subdivisions, 20480 faces; tolerances 0.01 on EI, FI, Rg and
-0.03 on Rd), measured on the grid Rd = 0.2, 0.25, ..., 0.4 x Rg = 0.05, 0.08, 0.11, 0.14
-on three forms (EI, FI, seed = 0.75, 0.6, 3; 0.9, 0.75, 8; 0.6, 0.5, 5): 51 of 60 met (the
-smooth texture alone: 41).  Met everywhere (3 of 3) for Rg <= 0.08 at every Rd, and with
-Rg 0.11 at Rd 0.2, 0.3, 0.35 and 0.4, with Rg 0.14 at Rd 0.35 and 0.4; missed: Rd 0.25
-with Rg 0.11 (1 of 3 met) and 0.14 (0 of 3: the peaked texture reads ~0.2 or ~0.3 there
-and the blend misses the form by 0.015-0.02), Rd 0.2 and 0.3 with Rg 0.14 (1 of 3 each);
-most misses are within twice the tolerances.  A clast takes 2-10 s where the smooth
-texture meets it, 20-115 s where the later searches run (median 6 s over the grid).  ``match="geometry"`` builds one mesh with
+0.03 on Rd; ``benchmarks/synthetic_reach.py``): on the grid Rd = 0.2, 0.25, ..., 0.4 x
+Rg = 0.05, 0.08, 0.11, 0.14 on three forms (EI, FI, seed = 0.75, 0.6, 3; 0.9, 0.75, 8;
+0.6, 0.5, 5) every one of the 60 points is met (41 with the smooth texture alone, 51
+with the three textures before the form's final stretch, 59 before the second draw);
+41 by the smooth texture, 18 peaked, 1 blend, 1 of them on the second draw.  On the
+corners of the paper's box (Rd 0.2, 0.4 x Rg 0.05, 0.14 on the forms 0.5, 0.5; 1.0, 0.5;
+0.98, 0.95 and 0.75, 0.62): 16 of 16.  Out of reach: Rd below ~0.15 at Rg 0.14 (sharper
+relief needs harmonics above degree 20, beyond Eq. 6's band).  A clast takes 1-12 s where
+the smooth texture meets it, 6-45 s where the peaked or blended one does, ~110 s on a
+second draw (median 4.3 s, 90th percentile 22 s over the 60 points, one core).
+``match="geometry"`` builds one mesh with
 rho = Rd R_insc and A = Rg at ``texture_degree`` (default 9, about the former band 6..12)
-and measures nothing (faster).  Everything is seeded (``numpy.random.default_rng(seed)``).
+and measures nothing but the form (faster).  Everything is seeded (``numpy.random.default_rng(seed)``).
 """
 
 from __future__ import annotations
@@ -114,6 +127,8 @@ PEAKED_RD_SLOPE = 0.9
 STALL_ROUNDS = {"smooth": 3, "peaked": 5, "blend": 5}
 #: rounds the peaked search gets beyond ``rounds``
 PEAKED_EXTRA_ROUNDS = 6
+#: draws of the texture's random coefficients tried in turn where every search misses
+TEXTURE_DRAWS = 3
 #: default tolerance on the measured Rd (absolute)
 RD_TOLERANCE = 0.03
 #: tolerance on the measured EI and FI (absolute) below which a round counts as matched
@@ -210,7 +225,7 @@ def _validate(EI, FI, Rd, Rg, equivalent_diameter) -> None:
 
 
 def _log_secant(x: float, y: float, target: float, previous: tuple[float, float] | None,
-                default_slope: float, bounds: tuple[float, float]) -> float:
+                default_slope: float, bounds: tuple[float, float], reach: float = 1.0) -> float:
     """Next value of a positive knob x for a measured positive y(x) to reach ``target``:
     a secant step in (ln x, ln y) from the previous (x, y), or the slope ``default_slope``
     d ln y / d ln x when the secant is missing or has the wrong sign or a size outside
@@ -220,7 +235,7 @@ def _log_secant(x: float, y: float, target: float, previous: tuple[float, float]
         secant = (math.log(y) - math.log(previous[1])) / (math.log(x) - math.log(previous[0]))
         if 0.3 <= secant / default_slope <= 3.0:
             slope = secant
-    step = float(np.clip((math.log(target) - math.log(y)) / slope, -0.5, 0.5))
+    step = reach * float(np.clip((math.log(target) - math.log(y)) / slope, -0.5, 0.5))
     return float(np.clip(x * math.exp(step), *bounds))
 
 
@@ -228,7 +243,8 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
                     equivalent_diameter: float = 0.04, seed: int = 0, n_cuts: int = 14,
                     cut_depth: float = 0.25, subdivisions: int = 5, iterations: int = 8,
                     match: str = "indices", rounds: int = 8, tolerance: float = 0.01,
-                    rd_tolerance: float = RD_TOLERANCE, texture_degree: float | None = None):
+                    rd_tolerance: float = RD_TOLERANCE, texture_degree: float | None = None,
+                    texture_draws: int = TEXTURE_DRAWS):
     """A crushed-rock mesh (``trimesh.Trimesh``, metres, watertight) aiming at the given
     indices (module docstring).  EI, FI in (0, 1] with FI <= EI; Rd in (0, 1]; Rg >= 0 [-];
     equivalent_diameter [m].
@@ -238,7 +254,8 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
     amplitude is corrected from the measured Rg (target ``tolerance``, absolute) and the
     texture's centre degree from the measured Rd (target ``rd_tolerance``, absolute; on an
     untextured clast, Rg = 0, the corner radius instead); where that misses, a peaked
-    texture is tried too (module docstring).  The closest mesh is returned;
+    and a blended texture are tried too, and then other draws of the texture's
+    coefficients, up to ``texture_draws`` (module docstring).  The closest mesh is returned;
     a RuntimeWarning says when Rd or Rg missed its tolerance (targets outside the reachable
     region, module docstring).  ``texture_degree`` (6-20) fixes the centre degree instead
     (Rd is then not matched).  ``match="geometry"``: one mesh, corners rounded to
@@ -246,8 +263,8 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
     DEFAULT_TEXTURE_DEGREE); nothing is measured.
 
     The measured indices are in ``mesh.metadata["shape_indices"]``, the generator's inputs
-    (corner_ratio = rho / R_insc, texture_amplitude, texture_degree, rounds) in
-    ``mesh.metadata["synthetic"]``.  Deterministic for a given seed.
+    (corner_ratio = rho / R_insc, texture_amplitude, texture_degree, rounds,
+    texture_shape, texture_draw) in ``mesh.metadata["synthetic"]``.  Deterministic for a given seed.
     """
     if match not in ("indices", "geometry"):
         raise ValueError("match must be 'indices' or 'geometry'")
@@ -263,7 +280,7 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
         mesh = _build_clast(corner_ratio=Rd, amplitude=Rg, texture_degree=degree, **args)
         mesh.metadata["synthetic"] = dict(corner_ratio=Rd, texture_amplitude=Rg,
                                           texture_degree=float(degree), rounds=0,
-                                          texture_shape="smooth")
+                                          texture_shape="smooth", texture_draw=0)
         return mesh
     import warnings
 
@@ -278,10 +295,10 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
     else:
         knob, default_slope, bounds = "corner_ratio", RD_CORNER_SLOPE, CORNER_RATIO_RANGE
 
-    def search(state, shape, amplitude_rule, slope, rounds):
-        """Up to ``rounds`` meshes with one texture shape: (best, meshes built), best =
-        (misfit, mesh, indices, knobs used)."""
-        best, previous, tried, built, stalled = None, None, set(), 0, 0
+    def search(state, shape, amplitude_rule, slope, rounds, draw):
+        """Up to ``rounds`` meshes with one texture shape and draw of its coefficients:
+        (best, meshes built), best = (misfit, mesh, indices, knobs used)."""
+        best, previous, tried, built, stalled, reach = None, None, set(), 0, 0, 1.0
         state["amplitude"] = float(min(state["amplitude"], MAX_TEXTURE_SLOPE / state["texture_degree"]))
         for k in range(rounds):
             key = (state["corner_ratio"], state["amplitude"], state["texture_degree"])
@@ -289,7 +306,7 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
                 break
             tried.add(key)
             built += 1
-            mesh = _build_clast(**state, **args, texture_shape=shape)
+            mesh = _build_clast(**state, **args, texture_shape=shape, texture_draw=draw)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ind = shape_indices(mesh)
@@ -298,27 +315,42 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
             form_miss = max(abs(ind["EI"] - EI), abs(ind["FI"] - FI)) / FORM_TOLERANCE
             misfit = max(rd_miss, rg_miss, form_miss)
             stalled = 0 if best is None or misfit < best[0] - 0.05 else stalled + 1
-            if best is None or misfit < best[0]:
-                best = (misfit, mesh, ind, dict(state, rounds=k + 1, texture_shape=shape))
+            improved = best is None or misfit < best[0]
+            if improved:
+                best = (misfit, mesh, ind, dict(state, rounds=k + 1, texture_shape=shape,
+                                                texture_draw=draw))
             if misfit <= 1.0 or stalled >= STALL_ROUNDS[shape]:  # matched, or no progress
                 break
+            if not improved:
+                # a worse round (the measured Rd jumps where corners merge or split): step
+                # again from the best knobs so far, half as far
+                reach *= 0.5
+                base = {name: best[3][name] for name in ("corner_ratio", "amplitude", "texture_degree")}
+                base_ind = best[2]
+                latest = (state[knob], max(ind["Rd"], 1e-3)) if knob is not None else None
+            else:
+                reach = 1.0
+                base, base_ind, latest = dict(state), ind, previous
+            state = dict(base)
             if knob is not None:
-                x = state[knob]
-                state[knob] = _log_secant(x, max(ind["Rd"], 1e-3), Rd, previous, slope, bounds)
-                previous = (x, max(ind["Rd"], 1e-3))
+                x, y = base[knob], max(base_ind["Rd"], 1e-3)
+                state[knob] = _log_secant(x, y, Rd, latest, slope, bounds, reach)
+                previous = (x, y)
             if Rg > 0:
-                amplitude = amplitude_rule(state["amplitude"], ind["Rg"])
+                amplitude = amplitude_rule(base["amplitude"], base_ind["Rg"])
+                if amplitude > 0 and reach < 1.0:
+                    amplitude = base["amplitude"] * (amplitude / base["amplitude"]) ** reach
                 state["amplitude"] = float(min(amplitude, MAX_TEXTURE_SLOPE / state["texture_degree"]))
         return best, built
 
     # smooth texture; the amplitude corrected in quadrature (the form adds its own ~0.03)
-    start = dict(corner_ratio=Rd, amplitude=Rg,
-                 texture_degree=(_initial_texture_degree(Rd) if texture_degree is None
-                                 else float(texture_degree)))
+    smooth_start = dict(corner_ratio=Rd, amplitude=Rg,
+                        texture_degree=(_initial_texture_degree(Rd) if texture_degree is None
+                                        else float(texture_degree)))
     if knob == "corner_ratio":
-        start["corner_ratio"] = float(np.clip(Rd, *bounds))
-    best, built = search(start, "smooth", lambda a, rg: math.sqrt(max(0.0, a**2 + Rg**2 - rg**2)),
-                         default_slope if knob is not None else 0.0, rounds)
+        smooth_start["corner_ratio"] = float(np.clip(Rd, *bounds))
+    searches = [("smooth", smooth_start, lambda a, rg: math.sqrt(max(0.0, a**2 + Rg**2 - rg**2)),
+                 default_slope if knob is not None else 0.0, rounds)]
     if knob == "texture_degree":
         # sharp and deep relief (low Rd at high Rg) is out of the smooth texture's reach:
         # isolated peaks instead, then, where those miss too, the blend of the two (it reads
@@ -326,23 +358,31 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
         # proportion, their Rd ~ rd_at_15 (l / 15)^-PEAKED_RD_SLOPE
         for shape, rg_gain, rd_at_15 in (("peaked", PEAKED_RG_GAIN, 0.2),
                                          ("blend", BLEND_RG_GAIN, 0.23)):
+            degree = 15.0 * (Rd / rd_at_15) ** (-1.0 / PEAKED_RD_SLOPE)
+            searches.append((shape, dict(corner_ratio=Rd, amplitude=Rg / rg_gain,
+                                         texture_degree=float(np.clip(degree, *TEXTURE_DEGREE_RANGE))),
+                             lambda a, rg: a * Rg / max(rg, 1e-3), -PEAKED_RD_SLOPE,
+                             rounds + PEAKED_EXTRA_ROUNDS))
+    # the measured Rd of a textured clast jumps where corners merge or split, so where every
+    # search misses on one draw of the texture's coefficients, the next draw gets its turn
+    best, built = None, 0
+    for draw in range(texture_draws if Rg > 0 else 1):
+        for shape, state, rule, slope, n_rounds in searches:
+            found, more = search(dict(state), shape, rule, slope, n_rounds, draw)
+            built += more
+            if best is None or found[0] < best[0]:
+                best = found
             if best[0] <= 1.0:
                 break
-            degree = 15.0 * (Rd / rd_at_15) ** (-1.0 / PEAKED_RD_SLOPE)
-            found, more = search(
-                dict(corner_ratio=Rd, amplitude=Rg / rg_gain,
-                     texture_degree=float(np.clip(degree, *TEXTURE_DEGREE_RANGE))),
-                shape, lambda a, rg: a * Rg / max(rg, 1e-3), -PEAKED_RD_SLOPE,
-                rounds + PEAKED_EXTRA_ROUNDS)
-            built += more
-            if found[0] < best[0]:
-                best = found
+        if best[0] <= 1.0:
+            break
     misfit, mesh, ind, used = best
     mesh.metadata["shape_indices"] = {key: float(ind[key]) for key in ("EI", "FI", "Rd", "Rg")}
     mesh.metadata["synthetic"] = dict(corner_ratio=used["corner_ratio"],
                                       texture_amplitude=used["amplitude"],
                                       texture_degree=used["texture_degree"], rounds=used["rounds"],
-                                      texture_shape=used["texture_shape"])
+                                      texture_shape=used["texture_shape"],
+                                      texture_draw=used["texture_draw"])
     if misfit > 1.0:
         warnings.warn(
             f"synthetic clast (seed {seed}): measured EI, FI, Rd, Rg = {ind['EI']:.3f}, "
@@ -355,7 +395,8 @@ def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: floa
 
 
 def _build_clast(EI, FI, corner_ratio, amplitude, texture_degree, equivalent_diameter, seed,
-                 n_cuts, cut_depth, subdivisions, iterations, texture_shape="smooth"):
+                 n_cuts, cut_depth, subdivisions, iterations, texture_shape="smooth",
+                 texture_draw=0):
     """One mesh: form matched to EI, FI (steps 1 and 3 of the module docstring), every edge
     and corner rounded to corner_ratio * R_insc (step 2), radial texture of mean |.| =
     amplitude * R_eq centred on degree texture_degree (step 4), ``texture_shape`` "smooth"
@@ -370,7 +411,8 @@ def _build_clast(EI, FI, corner_ratio, amplitude, texture_degree, equivalent_dia
     tex_rng_state = rng.integers(0, 2**63 - 1)
     faces, u, basis, degree = _texture_basis(subdivisions)
     if amplitude > 0:
-        z = np.random.default_rng(tex_rng_state).normal(size=len(basis))
+        z = np.random.default_rng(tex_rng_state if texture_draw == 0
+                                  else (int(tex_rng_state), texture_draw)).normal(size=len(basis))
         f = _texture(basis, degree, z, texture_degree)
         if texture_shape in ("peaked", "blend"):
             peaks = np.maximum(f, 0.0) ** 2
@@ -417,11 +459,36 @@ def _build_clast(EI, FI, corner_ratio, amplitude, texture_degree, equivalent_dia
         ratios[0] = min(MAX_AXIS_RATIO, ratios[0])
         ratios[1] = min(ratios[0], ratios[1])
     mesh = best[1]
+    mesh = _polish_form(mesh, EI, FI)
     # scale to the equivalent diameter, centre on the centroid
     mesh.apply_translation(-mesh.center_mass)
     d_eq = (6.0 * mesh.volume / math.pi) ** (1.0 / 3.0)
     mesh.apply_scale(equivalent_diameter / d_eq)
     return mesh
+
+
+def _polish_form(mesh, EI, FI, steps=4, tolerance=1e-3):
+    """Stretch ``mesh`` along its measured I and S directions (Eq. 1-4, as
+    :func:`~dem_core.shapes.indices.elongation_flatness` measures them) until I/L = EI and
+    S/L = FI: a stretch along a principal direction scales that extent exactly and leaves
+    the other two; the directions move a little with it, hence a few steps."""
+    import trimesh
+
+    from dem_core.shapes.indices import elongation_flatness
+
+    best = None
+    for _ in range(steps):
+        m = elongation_flatness(mesh)
+        miss = max(abs(m["EI"] - EI), abs(m["FI"] - FI))
+        if best is None or miss < best[0]:
+            best = (miss, mesh)
+        if miss < tolerance:
+            break
+        axes = m["axes"]
+        stretch = axes @ np.diag([1.0, EI / m["EI"], FI / m["FI"]]) @ axes.T
+        c = mesh.vertices.mean(axis=0)
+        mesh = trimesh.Trimesh(c + (mesh.vertices - c) @ stretch, mesh.faces, process=False)
+    return best[1]
 
 
 def _vertex_areas(mesh) -> np.ndarray:
