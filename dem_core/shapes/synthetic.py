@@ -73,9 +73,10 @@ with the three textures before the form's final stretch, 59 before the second dr
 41 by the smooth texture, 18 peaked, 1 blend, 1 of them on the second draw.  On the
 corners of the paper's box (Rd 0.2, 0.4 x Rg 0.05, 0.14 on the forms 0.5, 0.5; 1.0, 0.5;
 0.98, 0.95 and 0.75, 0.62): 16 of 16.  Out of reach: Rd below ~0.15 at Rg 0.14 (sharper
-relief needs harmonics above degree 20, beyond Eq. 6's band).  A clast takes 1-12 s where
-the smooth texture meets it, 6-45 s where the peaked or blended one does, ~110 s on a
-second draw (median 4.3 s, 90th percentile 22 s over the 60 points, one core).
+relief needs harmonics above degree 20, beyond Eq. 6's band).  A clast takes 1-8 s where
+the smooth texture meets it, 5-32 s where the peaked or blended one does, ~110 s on a
+second draw (median 3.7 s, 90th percentile 18 s, largest 110 s over the 60 points, one
+core).
 ``match="geometry"`` builds one mesh with
 rho = Rd R_insc and A = Rg at ``texture_degree`` (default 9, about the former band 6..12)
 and measures nothing but the form (faster).  Everything is seeded (``numpy.random.default_rng(seed)``).
