@@ -92,7 +92,10 @@ def test_clump_refuses_bad_parameters(args, words, tmp_path, capsys):
 
 def test_synth_writes_meshes_that_load(tmp_path, capsys):
     out = tmp_path / "syn"
-    assert main(["synth", "--count", "2", "--seed", "4", "--out", str(out), "--no-progress"]) == 0
+    # ranges inside the smooth texture's reach keep it quick (the reach itself is
+    # tests/test_synthetic_clasts.py's); the targets are drawn inside them
+    assert main(["synth", "--count", "2", "--seed", "4", "--Rd", "0.3", "0.4", "--Rg", "0.05",
+                 "0.08", "--out", str(out), "--no-progress"]) == 0
     meshes = sorted(out.glob("*.stl"))
     assert len(meshes) == 2
     for m in meshes:
@@ -101,6 +104,7 @@ def test_synth_writes_meshes_that_load(tmp_path, capsys):
     with open(out / "targets.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 and all(0.5 <= float(r["EI"]) <= 1.0 for r in rows)
+    assert all(0.3 <= float(r["Rd"]) <= 0.4 and 0.05 <= float(r["Rg"]) <= 0.08 for r in rows)
     # the measured indices beside the targets, as `demrun shapes` measures the written file
     for r in rows:
         with warnings.catch_warnings():
