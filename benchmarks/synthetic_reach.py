@@ -29,7 +29,7 @@ from collections import Counter
 import numpy as np
 
 from dem_core.shapes.indices import shape_indices
-from dem_core.shapes.synthetic import FORM_TOLERANCE, RD_TOLERANCE, synthetic_clast
+from dem_core.shapes.synthetic import synthetic_clast, targets_met
 
 GRIDS = {
     "box": dict(forms=[(0.75, 0.6, 3), (0.9, 0.75, 8), (0.6, 0.5, 5)],
@@ -37,7 +37,6 @@ GRIDS = {
     "corners": dict(forms=[(0.5, 0.5, 11), (1.0, 0.5, 12), (0.98, 0.95, 13), (0.75, 0.62, 14)],
                     Rd=[0.2, 0.4], Rg=[0.05, 0.14]),
 }
-RG_TOLERANCE = 0.01
 
 
 def main(argv=None) -> int:
@@ -58,8 +57,7 @@ def main(argv=None) -> int:
             seconds = time.perf_counter() - t0
             measured = shape_indices(mesh)  # again, from the mesh as it is returned
         got = {k: float(measured[k]) for k in ("EI", "FI", "Rd", "Rg")}
-        met = (abs(got["EI"] - ei) <= FORM_TOLERANCE and abs(got["FI"] - fi) <= FORM_TOLERANCE
-               and abs(got["Rd"] - rd) <= RD_TOLERANCE and abs(got["Rg"] - rg) <= RG_TOLERANCE)
+        met = targets_met(dict(EI=ei, FI=fi, Rd=rd, Rg=rg), got)
         info = mesh.metadata["synthetic"]
         rows.append(dict(target=dict(EI=ei, FI=fi, Rd=rd, Rg=rg, seed=seed), measured=got,
                          met=met, texture_shape=info["texture_shape"],

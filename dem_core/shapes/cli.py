@@ -205,15 +205,6 @@ def clump_main(argv: list[str]) -> int:
     return 0
 
 
-def _synthetic_met(target: dict, measured: dict) -> bool:
-    """Whether a synthetic clast's measured indices are within the generator's tolerances
-    of its targets (EI, FI and Rg 0.01, Rd 0.03)."""
-    from dem_core.shapes.synthetic import FORM_TOLERANCE, RD_TOLERANCE
-
-    tol = dict(EI=FORM_TOLERANCE, FI=FORM_TOLERANCE, Rd=RD_TOLERANCE, Rg=0.01)
-    return all(abs(measured[k] - target[k]) <= tol[k] for k in tol)
-
-
 def synth_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(
         prog="demrun synth",
@@ -229,7 +220,7 @@ def synth_main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     from tqdm import tqdm
 
-    from dem_core.shapes.synthetic import PAPER_RANGES, synthetic_set
+    from dem_core.shapes.synthetic import PAPER_RANGES, synthetic_set, targets_met
 
     ranges = {k: tuple(getattr(args, k) or PAPER_RANGES[k]) for k in PAPER_RANGES}
     args.out.mkdir(parents=True, exist_ok=True)
@@ -247,7 +238,7 @@ def synth_main(argv: list[str]) -> int:
                 name = f"synthetic_{k:04d}.stl"
                 mesh.export(args.out / name)
                 got = mesh.metadata["shape_indices"]
-                met = _synthetic_met(t, got)
+                met = targets_met(t, got)
                 if not met:
                     missed.append(name)
                 w.writerow([name] + [f"{t[x]:.4f}" for x in ("EI", "FI", "Rd", "Rg")]

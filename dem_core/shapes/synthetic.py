@@ -134,6 +134,17 @@ TEXTURE_DRAWS = 3
 RD_TOLERANCE = 0.03
 #: tolerance on the measured EI and FI (absolute) below which a round counts as matched
 FORM_TOLERANCE = 0.01
+#: default tolerance on the measured Rg (absolute)
+RG_TOLERANCE = 0.01
+#: the default tolerances of every index (absolute), as :func:`targets_met` applies them
+TOLERANCES = {"EI": FORM_TOLERANCE, "FI": FORM_TOLERANCE, "Rd": RD_TOLERANCE, "Rg": RG_TOLERANCE}
+
+
+def targets_met(target: dict, measured: dict) -> bool:
+    """Whether measured indices (``mesh.metadata["shape_indices"]`` or
+    :func:`~dem_core.shapes.indices.shape_indices`) are within the default
+    :data:`TOLERANCES` of their targets (dicts with keys EI, FI, Rd, Rg)."""
+    return all(abs(measured[k] - target[k]) <= tol for k, tol in TOLERANCES.items())
 
 
 def _vertices(normals, h):
@@ -243,7 +254,7 @@ def _log_secant(x: float, y: float, target: float, previous: tuple[float, float]
 def synthetic_clast(EI: float = 0.75, FI: float = 0.6, Rd: float = 0.3, Rg: float = 0.08,
                     equivalent_diameter: float = 0.04, seed: int = 0, n_cuts: int = 14,
                     cut_depth: float = 0.25, subdivisions: int = 5, iterations: int = 8,
-                    match: str = "indices", rounds: int = 8, tolerance: float = 0.01,
+                    match: str = "indices", rounds: int = 8, tolerance: float = RG_TOLERANCE,
                     rd_tolerance: float = RD_TOLERANCE, texture_degree: float | None = None,
                     texture_draws: int = TEXTURE_DRAWS):
     """A crushed-rock mesh (``trimesh.Trimesh``, metres, watertight) aiming at the given
