@@ -735,7 +735,7 @@ def _reference_update(pos, vel, omg, rad, pairs, hist, row, dt):
             angle = math.atan2(np.linalg.norm(axis), n_old @ nn)
             rot = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle)
             mid = 0.5 * (n_old + nn)
-            spin = 0.5 * dt * (omg[i] + omg[j]) @ mid / np.linalg.norm(mid)
+            spin = 0.5 * dt * (omg[i] + omg[j]) @ mid  # mid-step axis unnormalised, as documented
             rot = Rotation.from_rotvec(spin * nn) * rot
             F, M = rot.apply(F), rot.apply(M)
             u = (vel[j] - vel[i] - np.cross(li * omg[i] + lj * omg[j], mid)) * dt
@@ -757,7 +757,7 @@ def _reference_update(pos, vel, omg, rad, pairs, hist, row, dt):
 def test_kernel_matches_the_reference_update(chunks):
     """Random network (preloaded bonds, one new bond, one broken bond), one update, 1 or 2
     chunks (per-thread buffers): forces, torques and history match the NumPy reference to
-    1e-12 relative."""
+    64 machine epsilons of the magnitudes of the terms they are summed from."""
     rng = np.random.default_rng(11)
     n, m = 12, 20
     pos = rng.uniform(0, 5e-3, (n, 3))
@@ -789,9 +789,20 @@ def test_kernel_matches_the_reference_update(chunks):
     out = ForceOutput(force, torque, np.zeros((T, 0, 3)), np.zeros((T, 0, 2)), stats)
     ParallelBond.pair_kernel(view, particles, row[None, None, :].copy(),
                              np.zeros((1, 1), np.int32), 0, dt, out)
-    scale_f = np.abs(f_ref).max()
-    np.testing.assert_allclose(force.sum(0), f_ref, rtol=0, atol=1e-12 * scale_f)
-    np.testing.assert_allclose(torque.sum(0), t_ref, rtol=0, atol=1e-12 * np.abs(t_ref).max())
-    np.testing.assert_allclose(hist, h_ref, rtol=0, atol=1e-12 * np.abs(h_ref).max())
+    # round-off bounds from the magnitudes of the terms (not from one CPU's bits): the
+    # stretch d - d_old is a difference of lengths of size |x| (the positions), the
+    # rotated force and moment carry their own size, the moment arm is a bond length
+    eps = np.finfo(float).eps
+    x_scale = np.abs(pos).max() + rad.max()
+    A, I_, J_ = section(row[pb.C_MULT] * rad.max())
+    f_scale = np.abs(hist[:, 0:3]).max() + (KN + KT) * A * x_scale
+    m_scale = np.abs(hist[:, 3:6]).max() + (KN * I_ + KT * J_) * np.abs(omg).max() * dt
+    t_scale = m_scale + x_scale * f_scale
+    tol = 64 * eps
+    np.testing.assert_allclose(force.sum(0), f_ref, rtol=0, atol=tol * f_scale)
+    np.testing.assert_allclose(torque.sum(0), t_ref, rtol=0, atol=tol * t_scale)
+    h_scale = np.array([f_scale] * 3 + [m_scale] * 3 + [1.0] * 3 + [x_scale] + [1.0] * (hist.shape[1] - 10))
+    worst = np.max(np.abs(hist - h_ref) / h_scale, axis=0)
+    assert np.all(worst <= tol), worst
     assert stats[:, 1].sum() == m - 1  # every intact bond is an active contact
     assert stats[:, 2].max() == 0.0  # bonded overlap is not reported

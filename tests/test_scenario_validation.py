@@ -198,9 +198,35 @@ def test_time_step_above_critical_is_refused_before_running(tmp_path, capsys):
 REFERENCE = ROOT / "tests" / "reference" / "scenarios.yaml"
 REGENERATE = os.environ.get("DEM_REGENERATE_REFERENCES") == "1"
 SHORT_STEPS = 3000
+#: members of the regenerated ensemble: the run as given plus runs whose free bodies are
+#: moved by 1e-13 m at random (a perturbation far above round-off, far below physics)
+ENSEMBLE = 10
+PERTURBATION = 1e-13  # [m]
+#: spread of the ensemble allowed to a run on another machine, in standard deviations
+SIGMAS = 8.0
+#: floor of every tolerance, relative to the quantity's own scale over the run: round-off
+#: (1e-16) grown by at most 1e7 in 3000 steps of a scene that is not chaotic
+FLOOR = 1e-9
 
 
-def _headline(path, tmp_path):
+def _headline(ts) -> dict:
+    """The compared numbers of one short run, from its time series (a mapping of arrays):
+    means over the second half of the records (less noisy than one record of a chaotic
+    scene) and each quantity's largest magnitude over the run (its scale)."""
+    import numpy as np
+
+    wf = np.asarray(ts["wall_force"])
+    fz = wf[:, :, 2].sum(axis=1) if wf.ndim == 3 and wf.shape[1] else np.zeros(len(ts["time"]))
+    ke = np.asarray(ts["kinetic_energy"], float)
+    nc = np.asarray(ts["contacts"], float)
+    half = len(ke) // 2
+    return {"time": float(ts["time"][-1]), "kinetic_energy": float(ke[half:].mean()),
+            "kinetic_energy_scale": float(np.abs(ke).max()),
+            "contacts": float(nc[half:].mean()), "wall_force_z": float(fz[half:].mean()),
+            "wall_force_z_scale": float(np.abs(fz).max())}
+
+
+def _short_run_cli(path, tmp_path) -> dict:
     import h5py
 
     out = tmp_path / path.stem
@@ -208,33 +234,79 @@ def _headline(path, tmp_path):
                  f"stages.0.steps={SHORT_STEPS}", "--set", "threads=1",
                  "--set", "sweep=null"]) == 0  # a sweep's scene, once
     with h5py.File(out / "results.h5") as f:
-        ts = f["time_series"]
-        return {"time": float(ts["time"][-1]), "kinetic_energy": float(ts["kinetic_energy"][-1]),
-                "contacts": int(ts["contacts"][-1]),
-                "wall_force_z": float(ts["wall_force"][-1, :, 2].sum()) if ts["wall_force"].shape[1] else 0.0}
+        return _headline({k: d[()] for k, d in f["time_series"].items()})
+
+
+def _short_run_perturbed(path, seed: int) -> dict:
+    """The same short run in this process, every free body moved by PERTURBATION."""
+    import numpy as np
+
+    from dem_core import DOF_TRANSLATION
+    from dem_core.io.results import ResultsWriter
+    from dem_core.scenario.run import build, run_stages
+
+    sc, params = check_file(path, [f"stages.0.steps={SHORT_STEPS}", "threads=1", "sweep=null"])
+    run = build(sc, params, str(path))
+    st = run.sim.state
+    free = np.flatnonzero((st.fixed_dof & DOF_TRANSLATION) == 0)
+    rng = np.random.default_rng(seed)
+    st.body_position[free] += rng.normal(0.0, PERTURBATION, (len(free), 3))
+    st.refresh_particles()
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        writer = ResultsWriter(d, "", flush_seconds=1e9)
+        run_stages(run, progress=False, writer=writer)
+        return _headline(writer.series)
+
+
+def _statistics(members: list[dict]) -> dict:
+    """Mean, spread and tolerance of each compared quantity over an ensemble."""
+    import numpy as np
+
+    out = {}
+    for q in ("kinetic_energy", "wall_force_z", "contacts"):
+        v = np.array([m[q] for m in members], float)
+        mean, std = float(v.mean()), float(v.std(ddof=1))
+        if q == "contacts":
+            tol = max(SIGMAS * std, 2.0)  # contacts at their threshold may come or go
+        else:
+            scale = max(m[f"{q}_scale"] for m in members)
+            tol = max(SIGMAS * std, FLOOR * max(scale, abs(mean)))
+        out[q] = {"mean": mean, "std": std, "tolerance": tol}
+    out["time"] = {"mean": members[0]["time"]}
+    out["members"] = len(members)
+    return out
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
-def test_shipped_scenarios_match_reference_values(path, tmp_path):
-    """Headline numbers of a short run (3000 steps, 1 thread) against tests/reference/
-    scenarios.yaml.  Regenerate after an intended change of physics with
-    ``DEM_REGENERATE_REFERENCES=1 python -m pytest tests/test_scenario_validation.py -k reference``
-    and review the diff.  Tolerances (stated in the file): the run is deterministic on one
-    machine; across CPUs and compilers the last bits differ and 3000 steps of a packing
-    amplify them, so energies and forces compare to 1e-6 relative and contacts to +-2."""
-    got = _headline(path, tmp_path)
+def test_shipped_scenarios_match_reference_statistics(path, tmp_path):
+    """A short run (3000 steps, 1 thread) of each shipped scenario against the statistics
+    in tests/reference/scenarios.yaml (kinetic energy, vertical wall force and contacts
+    averaged over the second half of the records).  Most of these scenes are chaotic (a packing
+    amplifies the last bit of any change, so another CPU or numba build gives another
+    trajectory): the reference is an ensemble of ENSEMBLE runs, the scene as given and
+    copies with every free body moved by 1e-13 m, and a run must lie within SIGMAS
+    standard deviations of the ensemble mean (never less than FLOOR of the quantity's
+    scale, and 2 contacts).  The time is exact to round-off (a fixed number of steps of a
+    dt from the stiffnesses).  Regenerate after an intended change of physics with
+    ``DEM_REGENERATE_REFERENCES=1 python -m pytest tests/test_scenario_validation.py -k
+    reference`` and review the diff."""
+    got = _short_run_cli(path, tmp_path)
     ref_all = yaml.safe_load(REFERENCE.read_text()) if REFERENCE.exists() else {}
     if REGENERATE:
-        ref_all.setdefault("tolerance", {"relative": 1e-6, "contacts": 2})
-        ref_all.setdefault("values", {})[path.name] = got
+        members = [got] + [_short_run_perturbed(path, seed) for seed in range(1, ENSEMBLE)]
+        ref_all.setdefault("values", {})[path.name] = _statistics(members)
+        ref_all["method"] = (f"{ENSEMBLE} runs of {SHORT_STEPS} steps (the scene as given and "
+                             f"free bodies moved by {PERTURBATION} m); tolerance = max({SIGMAS} "
+                             f"std, {FLOOR} x scale; contacts 2)")
         REFERENCE.write_text(yaml.safe_dump(ref_all, sort_keys=True))
         pytest.skip("reference regenerated")
     ref = ref_all["values"][path.name]
-    tol = ref_all["tolerance"]
-    assert got["time"] == pytest.approx(ref["time"], rel=1e-12)
-    assert got["kinetic_energy"] == pytest.approx(ref["kinetic_energy"], rel=tol["relative"])
-    assert got["wall_force_z"] == pytest.approx(ref["wall_force_z"], rel=tol["relative"], abs=1e-12)
-    assert abs(got["contacts"] - ref["contacts"]) <= tol["contacts"]
+    assert got["time"] == pytest.approx(ref["time"]["mean"], rel=1e-12)
+    for q in ("kinetic_energy", "wall_force_z", "contacts"):
+        r = ref[q]
+        assert abs(got[q] - r["mean"]) <= r["tolerance"], (q, got[q], r)
 
 
 def _deposition_with_stages(stages):

@@ -1,44 +1,131 @@
-tolerance:
-  contacts: 2
-  relative: 1.0e-06
+method: 10 runs of 3000 steps (the scene as given and free bodies moved by 1e-13 m);
+  tolerance = max(8.0 std, 1e-09 x scale; contacts 2)
 values:
   clump_deposition.yaml:
-    contacts: 1
-    kinetic_energy: 0.03643470451524959
-    time: 0.019358763927223147
-    wall_force_z: -0.014450383258656758
+    contacts:
+      mean: 0.7333333333333333
+      std: 0.0
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 0.022382973732138857
+      std: 3.76650938196929e-14
+      tolerance: 3.643470451546446e-11
+    members: 10
+    time:
+      mean: 0.019358763927223147
+    wall_force_z:
+      mean: 0.09554721519995754
+      std: 2.288940213483738e-09
+      tolerance: 1.8311521707869902e-08
   gravity_deposition.yaml:
-    contacts: 277
-    kinetic_energy: 0.0294829351318103
-    time: 0.05836481472408645
-    wall_force_z: -8.483365210246674
+    contacts:
+      mean: 130.33333333333331
+      std: 2.995911226518785e-14
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 0.03835224358324425
+      std: 1.1955183788807914e-12
+      tolerance: 4.4269036001451856e-11
+    members: 10
+    time:
+      mean: 0.05836481472408645
+    wall_force_z:
+      mean: -11.408263907533202
+      std: 9.711861211522604e-08
+      tolerance: 7.769488969218083e-07
   membrane_consolidation.yaml:
-    contacts: 35796
-    kinetic_energy: 0.006060819467482656
-    time: 0.02946092220895754
-    wall_force_z: 27.13874215836981
+    contacts:
+      mean: 35680.6
+      std: 8.447426374089632
+      tolerance: 67.57941099271706
+    kinetic_energy:
+      mean: 0.01354082917073672
+      std: 0.0002890857188783119
+      tolerance: 0.002312685751026495
+    members: 10
+    time:
+      mean: 0.02946092220895754
+    wall_force_z:
+      mean: 17.710866581040015
+      std: 1.0478419000321806
+      tolerance: 8.382735200257445
   servo_compression.yaml:
-    contacts: 26
-    kinetic_energy: 0.003101314422620796
-    time: 0.029452466304685967
-    wall_force_z: 24.6209280647974
+    contacts:
+      mean: 5.4
+      std: 0.0
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 0.0016886559913940995
+      std: 5.784410947460816e-09
+      tolerance: 4.627528757968653e-08
+    members: 10
+    time:
+      mean: 0.029452466304685967
+    wall_force_z:
+      mean: 10.189931707183408
+      std: 7.320743309371209e-05
+      tolerance: 0.0005856594647496967
   sliding.yaml:
-    contacts: 1287
-    kinetic_energy: 1.7732180316583211e-32
-    time: 0.038605633615115424
-    wall_force_z: -0.022016749360770492
+    contacts:
+      mean: 1287.0
+      std: 0.0
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 9.350119092084913e-33
+      std: 8.850425301477693e-33
+      tolerance: 9.129070217332509e-26
+    members: 10
+    time:
+      mean: 0.038605633615115424
+    wall_force_z:
+      mean: -0.022016749360558457
+      std: 4.8820495234610584e-15
+      tolerance: 2.2024055136104686e-11
   suspension.yaml:
-    contacts: 2629
-    kinetic_energy: 2.4792009563785703e-05
-    time: 0.03857921853599221
-    wall_force_z: 0.0
+    contacts:
+      mean: 2629.0
+      std: 0.0
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 1.5666911093122254e-05
+      std: 6.650744752320927e-11
+      tolerance: 5.320595801856741e-10
+    members: 10
+    time:
+      mean: 0.03857921853599221
+    wall_force_z:
+      mean: 0.0
+      std: 0.0
+      tolerance: 0.0
   tensile.yaml:
-    contacts: 1643
-    kinetic_energy: 7.692874058349406e-17
-    time: 0.03857921853599221
-    wall_force_z: 0.0
+    contacts:
+      mean: 1643.0
+      std: 0.0
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 5.01442944286856e-10
+      std: 1.6795595214147293e-12
+      tolerance: 1.3436476171317835e-11
+    members: 10
+    time:
+      mean: 0.03857921853599221
+    wall_force_z:
+      mean: 0.0
+      std: 0.0
+      tolerance: 0.0
   two_sphere_impact.yaml:
-    contacts: 0
-    kinetic_energy: 0.0026179787765463363
-    time: 0.015855555553256406
-    wall_force_z: 0.0
+    contacts:
+      mean: 0.0
+      std: 0.0
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 0.002617978776546484
+      std: 1.0845448033315296e-15
+      tolerance: 2.617978776548053e-12
+    members: 10
+    time:
+      mean: 0.015855555553256406
+    wall_force_z:
+      mean: 0.0
+      std: 0.0
+      tolerance: 0.0
