@@ -1,79 +1,141 @@
-"""``demrun``: the command line.
+"""``demrun``: the command line (argument parsing and printing; the work is done by
+:mod:`dem_core.runner` and the modules each subcommand names).
 
-Grammar: ``demrun SCENARIO.yaml [options]`` runs a scene; named subcommands do the rest:
-``demrun shapes DIR --out OUT`` (shape indices of a folder of meshes), ``demrun clump
-MESH --distance D --ratio R --out OUT`` (clump templates), ``demrun synth --count N --out
-OUT`` (synthetic crushed-rock meshes), ``demrun derive PARAMS.yaml [--json]`` (the derived
-parameters of Eq. 24-26, Table 1), ``demrun calibrate CALIBRATION.yaml`` (fit model
-parameters to measured targets, :mod:`dem_core.calibration.driver`).
+Grammar: ``demrun SCENARIO.yaml [options]`` runs a scene; named subcommands do the rest
+(:data:`SUBCOMMANDS`).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-SUBCOMMANDS = ("shapes", "clump", "synth", "derive", "calibrate")
+from dem_core.argtypes import Formatter, workers
+from dem_core.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_BLEW_UP,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    InputError,
+)
+
+#: name -> (one line, "module:function" taking argv)
+SUBCOMMANDS = {
+    "shapes": ("shape indices EI, FI, Rd, Rg (Eq. 1-6) of a folder of meshes",
+               "dem_core.shapes.cli:shapes_main"),
+    "clump": ("clump templates from meshes (bubble packing; N_p and R_f, Eq. 7)",
+              "dem_core.shapes.cli:clump_main"),
+    "synth": ("synthetic crushed-rock meshes with shape indices in given ranges",
+              "dem_core.shapes.cli:synth_main"),
+    "derive": ("the derived parameters of Eq. 24-26 (Table 1) from a PARAMS file",
+               "dem_core.calibration.derived:main"),
+    "calibrate": ("fit model parameters to measured targets (CALIBRATION.yaml)",
+                  "dem_core.calibration.driver:main"),
+    "examples": ("copy the shipped scenarios and templates into a folder",
+                 "dem_core.examples:main"),
+}
+
+EXIT_CODES = f"""exit status:
+  {EXIT_OK}    completed
+  {EXIT_FAILED}    a run or a batch did not complete (its results file says why), or a bug
+  {EXIT_BAD_INPUT}    bad input, refused before anything ran (the message names the file,
+       line and key, and what is allowed)
+  {EXIT_BLEW_UP}    stopped by the numerical monitor (state, series and last checkpoint kept)
+  {EXIT_INTERRUPTED}  interrupted by Ctrl-C or SIGTERM (continue with --restart)"""
+
+
+def _epilog() -> str:
+    cmds = "\n".join(f"  demrun {name:10s} {line}" for name, (line, _) in SUBCOMMANDS.items())
+    return (f"subcommands (demrun NAME --help for each):\n{cmds}\n\n{EXIT_CODES}\n\n"
+            "DEM_DEBUG=1 prints the traceback of an unexpected error.")
+
+
+def _parser() -> argparse.ArgumentParser:
+    from dem_core import __version__
+
+    p = argparse.ArgumentParser(
+        prog="demrun", formatter_class=Formatter, epilog=_epilog(),
+        usage="demrun SCENARIO.yaml [options]\n       demrun SUBCOMMAND [options]",
+        description="Run a DEM scenario (YAML, SI units): validate it, run its stages, write "
+                    "OUT/results.h5, snapshots and checkpoints.")
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO.yaml", help="scenario file (YAML)")
+    p.add_argument("--version", action="version", version=f"dem-geomech {__version__}")
+    p.add_argument("--check", action="store_true",
+                   help="validate only (the scenario, its particle files and templates); run nothing")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key before validation, e.g. --set stages.0.steps=100 "
+                        "(repeatable)")
+    p.add_argument("--sweep", metavar="KEY=V1,V2,...",
+                   help="run one independent scene per value (each in OUT/NN_KEY=V), through "
+                        "the executor (a local process pool)")
+    p.add_argument("--workers", type=workers, default=None,
+                   help="processes for a sweep (default: one per core)")
+    p.add_argument("--restart", metavar="CHECKPOINT",
+                   help="continue a stopped run from its checkpoint (same numbers as an "
+                        "uninterrupted run)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: runs/NAME)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of an earlier run in the output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
+    p.add_argument("--list-plugins", action="store_true",
+                   help="list installed plugins (name, distribution, version); imports nothing")
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``demrun``; returns the exit status (see ``demrun --help``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in ("shapes", "clump", "synth"):
-        from dem_core.shapes import cli as shapes_cli
+    try:
+        if argv and argv[0] in SUBCOMMANDS:
+            import importlib
 
-        return getattr(shapes_cli, f"{argv[0]}_main")(argv[1:])
-    if argv and argv[0] == "derive":
-        from dem_core.calibration.derived import main as derive_main
+            module, fn = SUBCOMMANDS[argv[0]][1].split(":")
+            return getattr(importlib.import_module(module), fn)(argv[1:])
+        return _main(argv)
+    except InputError as exc:
+        print(f"demrun: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("demrun: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except SystemExit as exc:  # argparse: --help, --version (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else (EXIT_BAD_INPUT if exc.code else EXIT_OK)
+    except Exception as exc:  # a bug: one line, the traceback on request
+        if os.environ.get("DEM_DEBUG") == "1":
+            raise
+        print(f"demrun: unexpected error (a bug; please report it with DEM_DEBUG=1's "
+              f"traceback): {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_FAILED
 
-        return derive_main(argv[1:])
-    if argv and argv[0] == "calibrate":
-        from dem_core.calibration.driver import main as calibrate_main
 
-        return calibrate_main(argv[1:])
-    parser = argparse.ArgumentParser(prog="demrun", description="Run DEM scenarios.")
-    parser.add_argument("scenario", nargs="?", help="scenario file (YAML)")
-    parser.add_argument("--check", action="store_true", help="validate only (fast), run nothing")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a key before validation, e.g. --set stages.0.steps=100")
-    parser.add_argument("--sweep", metavar="KEY=V1,V2,...",
-                        help="run one independent scene per value (each in OUT/KEY=V), through "
-                             "the executor (a local process pool)")
-    parser.add_argument("--workers", type=int, default=None, help="processes for a sweep (default: one per core)")
-    parser.add_argument("--restart", metavar="CHECKPOINT",
-                        help="continue a stopped run from its checkpoint (same numbers as an "
-                             "uninterrupted run)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace the results of an earlier run in the output directory")
-    parser.add_argument("--list-plugins", action="store_true",
-                        help="list installed plugins (name, distribution, version); imports nothing")
+def _main(argv: list[str]) -> int:
+    parser = _parser()
     args = parser.parse_args(argv)
     if args.list_plugins:
         from dem_core.registry import list_plugins
 
         for p in list_plugins():
             print(f"{p.category:14s} {p.name:20s} {p.distribution} {p.version}  ({p.target})")
-        return 0
+        return EXIT_OK
     if args.restart:
         if args.scenario or args.overrides or args.sweep:
-            print("demrun: --restart continues the stored scenario; give no scenario, --set "
-                  "or --sweep with it", file=sys.stderr)
-            return 2
+            raise InputError("--restart continues the stored scenario; give no scenario, --set "
+                             "or --sweep with it")
         return _run(args)
     if not args.scenario:
         parser.print_help()
-        return 0
-    from dem_core.scenario import ScenarioError, check_file
+        return EXIT_OK
+    from dem_core.scenario import check_file
 
     try:
         sc, _ = check_file(args.scenario, args.overrides)
-    except ScenarioError as exc:
-        print(f"demrun: the scenario cannot be used:\n{exc}", file=sys.stderr)
-        return 2
+    except InputError as exc:
+        raise InputError(f"the scenario cannot be used:\n{exc}") from None
     if args.check:
         print(f"{args.scenario}: valid scenario {sc.name!r} ({len(sc.stages)} stage(s))")
-        return 0
+        return EXIT_OK
     if args.sweep or sc.sweep is not None:
         return _sweep(args, sc)
     return _run(args)
@@ -88,140 +150,48 @@ def _sweep(args, sc) -> int:
 
     if args.sweep:
         if sc.sweep is not None:
-            print("demrun: the scenario has its own 'sweep' block; give no --sweep with it "
-                  "(or --set sweep=null to drop the block)", file=sys.stderr)
-            return 2
+            raise InputError("the scenario has its own 'sweep' block; give no --sweep with it "
+                             "(or --set sweep=null to drop the block)")
         if "=" not in args.sweep:
-            print("demrun: --sweep takes KEY=V1,V2,... e.g. "
-                  "contacts.0.params.friction_coefficient=0.3,0.5", file=sys.stderr)
-            return 2
+            raise InputError("--sweep takes KEY=V1,V2,... e.g. "
+                             "contacts.0.params.friction_coefficient=0.3,0.5")
         key, text = args.sweep.split("=", 1)
-        values = [v for v in text.split(",") if v]
+        values = [v.strip() for v in text.split(",") if v.strip()]
+        if not key.strip() or not values:
+            raise InputError(f"--sweep {args.sweep!r}: give a key and at least one value, e.g. "
+                             "contacts.0.params.friction_coefficient=0.3,0.5")
     else:
         key, values = sc.sweep.key, list(sc.sweep.values)
     out = Path(args.out) if args.out else Path("runs") / sc.name
-    return run_sweep(args.scenario, key, values, args.overrides, out, workers=args.workers,
-                     overwrite=args.overwrite, progress=not args.no_progress)
-
-
-def _fmt(value) -> str:
-    """A result for the terminal: scalars to 6 digits, short arrays in full, long ones by
-    their shape (the file has them whole)."""
-    import numpy as np
-
-    a = np.asarray(value)
-    if a.ndim == 0:
-        return f"{a.item():.6g}" if a.dtype.kind in "fiu" else str(a.item())
-    if a.size <= 12:
-        return "[" + ", ".join(f"{x:.6g}" for x in a.ravel()) + "]"
-    return f"array of shape {a.shape} (in the file)"
+    return run_sweep(args.scenario, key.strip(), values, args.overrides, out,
+                     workers=args.workers, overwrite=args.overwrite,
+                     progress=not args.no_progress)
 
 
 def _run(args) -> int:
-    import signal
-    from pathlib import Path
+    from dem_core.io.results import format_value
+    from dem_core.runner import run_scenario
 
-    import yaml
+    from dem_core.scenario import ScenarioError
 
-    from dem_core import NumericalBlowUp
-    from dem_core.io.results import OutputExists, ResultsWriter
-    from dem_core.scenario import ScenarioError, check_file
-    from dem_core.scenario.run import STOP, StopRequested, build, run_stages
-
-    from dem_core.io import checkpoint as ckpt
-
-    resume = None
     try:
-        if args.restart:
-            from dem_core.scenario import load_text, validate
-            from dem_core.scenario.run import apply_changes_until
-
-            text, k_stage, done, _ = ckpt.read_scenario(args.restart)
-            data, lines = load_text(text, args.restart)
-            sc, params = validate(data, lines, args.restart)
-            out_dir = Path(args.out) if args.out else Path(args.restart).parent
-            run = build(sc, params, ckpt.read_source(args.restart))
-            apply_changes_until(run, k_stage)
-            ckpt.restore(args.restart, run)
-            writer = ResultsWriter.resume(out_dir, flush_seconds=sc.outputs.flush_seconds,
-                                          upto_step=run.sim.step_count)
-            resume = (k_stage, done)
-            source = ckpt.read_source(args.restart)
-        else:
-            sc, params = check_file(args.scenario, args.overrides)
-            out_dir = Path(args.out) if args.out else Path("runs") / sc.name
-            if (out_dir / "results.h5").exists() and not args.overwrite:
-                raise OutputExists(f"{out_dir / 'results.h5'} exists: choose another --out "
-                                   "directory, or pass --overwrite to replace it")
-            run = build(sc, params, args.scenario)  # every check before any file is written
-            text = yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False)
-            writer = ResultsWriter(out_dir, text, overwrite=args.overwrite,
-                                   flush_seconds=sc.outputs.flush_seconds)
-            source = str(Path(args.scenario).resolve())
+        r = run_scenario(args.scenario, out=args.out, overrides=args.overrides,
+                         restart=args.restart, overwrite=args.overwrite,
+                         progress=not args.no_progress)
     except ScenarioError as exc:
-        print(f"demrun: the scenario cannot be used:\n{exc}", file=sys.stderr)
-        return 2
-    except (OutputExists, OSError, ValueError) as exc:
-        print(f"demrun: {exc}", file=sys.stderr)
-        return 2
-    ckpt_path = out_dir / "checkpoint.h5"
-
-    def save_checkpoint(stage_index, stage_done):
-        ckpt.save(ckpt_path, run, stage_index, stage_done, text, source)
-
-    sim = run.sim
-    print(f"{sc.name}: {sim.state.n_particles} particles, {sim.n_walls} walls, dt = {sim.dt:.4g} s "
-          f"(critical {sim.dt_critical:.4g} s), {sim.threads} thread(s); results in {writer.path}")
-
-    def on_signal(signum, frame):
-        if signum == signal.SIGINT and STOP["requested"]:
-            raise KeyboardInterrupt  # a second Ctrl-C: stop now
-        STOP["requested"] = "terminated (SIGTERM)" if signum == signal.SIGTERM else "interrupted (Ctrl-C)"
-
-    STOP["requested"] = None
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        results = run_stages(run, progress=not args.no_progress, writer=writer, resume=resume,
-                             checkpoint=save_checkpoint)
-    except NumericalBlowUp as exc:
-        writer.snapshot(sim)
-        writer.close("blew_up", str(exc))
-        hint = (f" The last good checkpoint is {ckpt_path} (continue from it with a smaller "
-                f"time step by editing the scenario)." if ckpt_path.exists() else "")
-        print(f"demrun: stopped: {exc}\nThe state at detection and the time series so far are "
-              f"in {writer.dir}.{hint}", file=sys.stderr)
-        return 3
-    except (KeyboardInterrupt, StopRequested) as exc:
-        what = exc.what if isinstance(exc, StopRequested) else "interrupted (second Ctrl-C, mid-step)"
-        writer.record(sim)
-        writer.snapshot(sim)
-        cont = ""
-        if isinstance(exc, StopRequested):  # on a step boundary: safe to continue from
-            save_checkpoint(exc.stage_index, exc.stage_done)
-            cont = f"; continue with: demrun --restart {ckpt_path}"
-        writer.close("interrupted", f"{what} at step {sim.step_count}, t = {sim.time:.6g} s")
-        print(f"demrun: {what} at step {sim.step_count} (t = {sim.time:.6g} s); what was computed "
-              f"is in {writer.dir}{cont}", file=sys.stderr)
-        return 130
-    finally:
-        for sig, h in previous.items():
-            signal.signal(sig, h)
-    last = results[-1]
-    for name, (value, units) in run.results().items():
-        writer.set_result(name, value, units)
-    writer.set_result("final_time", last["time"], "s")
-    writer.set_result("final_unbalanced_force_ratio", last["unbalanced_force_ratio"], "1")
-    writer.set_result("final_contacts", last["contacts"], "1")
-    writer.close("completed")
-    for r in results:
-        print(f"  stage {r['stage']}: {r['steps']} steps to t = {r['time']:.6g} s, stopped by "
-              f"{r['stopped_by']}, unbalanced-force ratio {r['unbalanced_force_ratio']:.3g}, "
-              f"{r['contacts']} contacts, {r['wall_s']:.2f} s wall")
+        raise InputError(f"the scenario cannot be used:\n{exc}") from None
+    if r.status != "completed":
+        return r.exit_code
+    for s in r.stages:
+        print(f"  stage {s['stage']}: {s['steps']} steps to t = {s['time']:.6g} s, stopped by "
+              f"{s['stopped_by']}, unbalanced-force ratio {s['unbalanced_force_ratio']:.3g}, "
+              f"{s['contacts']} contacts, {s['wall_s']:.2f} s wall")
     print("results:")
-    for name, (value, units) in writer.results.items():
-        print(f"  {name} = {_fmt(value)} [{units}]")
-    print(f"written: {writer.path}")
-    return 0
+    for name, (value, units) in r.results.items():
+        print(f"  {name} = {format_value(value)} [{units}]")
+    print(f"written: {r.path}")
+    return EXIT_OK
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -81,6 +81,12 @@ def pjit(*args, **kwargs):
     return jit(*args, **kwargs)
 
 
+def max_threads() -> int:
+    """The most threads a kernel can use here (``NUMBA_NUM_THREADS``, by default the
+    number of cores)."""
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
 def set_threads(n: int | None) -> int:
     """Set the number of numba threads for the kernels and return it.
 

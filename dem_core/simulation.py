@@ -81,7 +81,9 @@ class Simulation:
     6. walls move by their velocity; resultants and statistics are reduced;
     7. monitor: a non-finite state, an overlap above ``max_overlap_ratio`` of the smaller
        radius, or a step longer than ``max_step_ratio`` radii stops the run with
-       :class:`NumericalBlowUp` naming the step, the body and the quantity;
+       :class:`NumericalBlowUp` naming the step, the body and the quantity; every
+       ``ENERGY_CHECK_EVERY`` steps, so does energy that grows in a scene nothing works on
+       (a time step above the critical one, :meth:`_check_energy`);
     8. ``post_integrate`` hooks (servo control, protocol bookkeeping).
 
     Python work per step is O(number of plugins); every loop over particles, contacts
@@ -98,6 +100,9 @@ class Simulation:
         neighbour lists nearly every step once things move).
     threads: numba threads (results are reproducible for a fixed count).
     force_time_step: accept an explicit dt above the critical estimate.
+    max_energy_gain: the monitor stops a *passive* run (no moving walls, no boundary
+        forces, no prescribed motion) whose kinetic plus gravitational energy grows by
+        more than this fraction of its energy scale (see :meth:`_check_energy`) [-].
     record_body_forces: keep each body's net force and moment of the last step in
         ``state.body_force`` / ``state.body_torque`` [N, N m] (costs memory traffic every
         step, so off unless asked for; can be switched at any time).
@@ -107,23 +112,31 @@ class Simulation:
                  local_damping: float = 0.0, skin: float | None = None,
                  threads: int | None = None, safety_factor: float = 0.25,
                  force_time_step: bool = False, max_overlap_ratio: float = 0.5,
-                 max_step_ratio: float = 0.25, record_body_forces: bool = False):
+                 max_step_ratio: float = 0.25, record_body_forces: bool = False,
+                 max_energy_gain: float = 0.2):
         if not 0.0 <= local_damping < 1.0:
             raise ValueError(f"local_damping must be in [0, 1), got {local_damping}")
+        if not np.all(np.isfinite(np.asarray(gravity, dtype=np.float64))):
+            raise ValueError(f"gravity must be finite [m/s^2], got {gravity}")
+        if dt is not None and not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite time > 0 [s], got {dt}")
+        state.check_finite()
         if not 0.0 < safety_factor <= 1.0:
             raise ValueError(f"safety_factor must be in (0, 1], got {safety_factor}")
         self.state = state
         self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3).copy()
         self.local_damping = float(local_damping)
         self.skin = float(skin) if skin is not None else 0.2 * float(np.median(state.radius))
-        if not self.skin > 0.0:
-            raise ValueError("skin must be > 0 [m]")
+        if not (self.skin > 0.0 and math.isfinite(self.skin)):
+            raise ValueError("skin must be a finite length > 0 [m]")
         self.threads = set_threads(threads)
         self.safety_factor = float(safety_factor)
         self.force_time_step = bool(force_time_step)
         self.max_overlap_ratio = float(max_overlap_ratio)
         self.max_step_ratio = float(max_step_ratio)
         self.record_body_forces = bool(record_body_forces)
+        self.max_energy_gain = float(max_energy_gain)
+        self._energy_ref: tuple | None = None  # see _check_energy
         self._requested_dt = dt
         self.dt = float("nan")
         self.time = 0.0
@@ -151,7 +164,15 @@ class Simulation:
         """
         if kind not in KIND_NAMES:
             raise ValueError(f"wall kind must be one of {sorted(KIND_NAMES)}, got {kind!r}")
-        axis = np.asarray(axis, dtype=np.float64)
+        axis = np.asarray(axis, dtype=np.float64).reshape(3)
+        point = np.asarray(point, dtype=np.float64).reshape(3)
+        velocity = np.asarray(velocity, dtype=np.float64).reshape(3)
+        for name, v in (("point", point), ("axis", axis), ("velocity", velocity),
+                        ("radius", radius), ("radius_rate", radius_rate)):
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"wall {name} must be finite, got {v}")
+        if math.isnan(extent) or not extent > 0:
+            raise ValueError(f"wall extent must be > 0 [m] (infinite for an unbounded wall), got {extent}")
         na = np.linalg.norm(axis)
         if not na > 0:
             raise ValueError("wall axis must be a non-zero vector")
@@ -163,9 +184,9 @@ class Simulation:
             radius = -float(radius)
         if kind == "disk" and not (extent > 0 and math.isfinite(extent)):
             raise ValueError("a disk wall needs a finite extent (its radius) > 0 [m]")
-        vals = dict(kind=KIND_NAMES[kind], point=np.asarray(point, float), axis=axis / na,
+        vals = dict(kind=KIND_NAMES[kind], point=point, axis=axis / na,
                     radius=float(radius), extent=float(extent),
-                    velocity=np.asarray(velocity, float), radius_rate=float(radius_rate),
+                    velocity=velocity, radius_rate=float(radius_rate),
                     group=int(group))
         if self._prepared:
             self._append_wall_arrays(vals)
@@ -253,7 +274,7 @@ class Simulation:
             self._bind_bond_tables()
             self._build_bond_exclusion()
             self._needs_rebuild = True
-            self._recheck_time_step()
+            self.recheck_time_step()
         return len(self._bonds) - 1
 
     def _bind_bond_tables(self) -> None:
@@ -307,12 +328,13 @@ class Simulation:
             if rs.shape[0] == n_old + 1:
                 tab["row_start"] = np.r_[rs, np.full(n - n_old, rs[-1], dtype=np.int64)]
         self._needs_rebuild = True
-        self._recheck_time_step()
+        self.recheck_time_step()
         self._make_views()
 
-    def _recheck_time_step(self) -> None:
-        """After the scene changed: a new critical step; an automatic time step follows
-        it down, an explicit one above it is refused."""
+    def recheck_time_step(self) -> None:
+        """After the scene changed (particles, bonds or stiffer contacts added): a new
+        critical step; an automatic time step follows it down, an explicit one above it
+        is refused (:class:`TimeStepTooLarge`)."""
         crit = self.critical_time_step()
         self.dt_critical = crit
         if self._requested_dt is None:
@@ -378,6 +400,7 @@ class Simulation:
         self.dt = self._choose_time_step()
         self._needs_rebuild = True
         self._rebuild()
+        self._check_energy()  # the energy monitor's first reference
 
     def _setup_broad_phase(self) -> None:
         """Radius levels; for scenes with clumps the bodies' bounding spheres too."""
@@ -425,6 +448,11 @@ class Simulation:
         self._build_tables()
         self._needs_rebuild = True
         self._make_views()
+
+    def rebuild_coefficient_tables(self) -> None:
+        """Repack every contact model's coefficient table from its assignments (after
+        they were edited)."""
+        self._build_tables()
 
     def _build_tables(self) -> None:
         G = int(max(self.state.group.max(initial=0),
@@ -756,8 +784,11 @@ class Simulation:
             d = math.sqrt(summary[ki.S_MAX_DISP2])
             if d > half_skin or d + summary[ki.S_WALL_DISP] > self.skin:
                 self._needs_rebuild = True
+            if self.step_count % self.ENERGY_CHECK_EVERY == 0:
+                self._check_energy()
             for h in hooks_int:
                 h(self)
+        self._check_energy()
 
     def run(self, steps: int, until: Callable[[Simulation], bool] | None = None,
             check_every: int = 100) -> int:
@@ -800,6 +831,114 @@ class Simulation:
             f"numerical blow-up at {where}: body {b} moved {speed[p]:.3g} x its radius in one "
             f"step (speed {np.linalg.norm(st.velocity[p]):.4g} m/s; limit max_step_ratio = "
             f"{self.max_step_ratio}); {hint}", self.step_count, b, "speed", float(speed[p]))
+
+    #: steps between two checks of the energy monitor
+    ENERGY_CHECK_EVERY = 100
+
+    def _passive(self) -> bool:
+        """True when nothing does work on the scene: no pre/post-force hooks (membrane
+        pressure, applied loads), no moving wall, no body moved by a prescribed velocity.
+        Gravity is conservative, contacts and bonds are passive (they store or dissipate)."""
+        if self.hooks["pre_force"] or self.hooks["post_force"]:
+            return False
+        if np.any(self.wall_velocity[self.wall_kind >= 0]) or np.any(self.wall_radius_rate):
+            return False
+        st = self.state
+        held = st.fixed_dof != 0
+        if np.any(held) and (np.any(st.prescribed_velocity[held])
+                             or np.any(st.prescribed_angular_velocity[held])):
+            return False
+        return True
+
+    def _energy(self) -> tuple[float, float]:
+        """(kinetic + gravitational energy [J], gravitational scale [J]): the potential of
+        the free bodies, -sum m g.x, and the work gravity does lifting them one median
+        radius, sum m |g| r."""
+        st = self.state
+        free = (st.fixed_dof & 0b000111) == 0
+        m = st.body_mass[free]
+        pe = -float(np.sum(m * (st.body_position[free] @ self.gravity)))
+        scale = float(np.sum(m)) * float(np.linalg.norm(self.gravity)) * float(np.median(st.radius))
+        return st.kinetic_energy() + pe, scale
+
+    def _elastic_bound(self) -> float:
+        """An upper bound of the elastic energy stored now [J]: in the contacts, the
+        stiffest normal stiffness of the scene times the sum of the squared overlaps (half
+        of it for the normal springs, as much again for the tangential ones, whose energy
+        friction keeps below the normal one's); in the bonds, each bond model's own
+        ``elastic_energy`` (infinite for a model without it: the monitor then cannot tell
+        released elastic energy from a numerical gain, and holds back)."""
+        st = self.state
+        i, j, _ = self.particle_pairs()
+        ov2 = 0.0
+        if len(i):
+            d = np.linalg.norm(st.position[j] - st.position[i], axis=1)
+            ov = np.maximum(st.radius[i] + st.radius[j] - d, 0.0)
+            ov2 += float(ov @ ov)
+        ww, wp, _ = self.wall_pairs()
+        if len(wp):
+            gaps = pair_gaps(ww, wp, len(wp), self.wall_kind, self.wall_point, self.wall_axis,
+                             self.wall_radius, self.wall_extent, st.position, st.radius)
+            ov = np.maximum(-gaps, 0.0)
+            ov2 += float(ov @ ov)
+        energy = 0.0
+        if ov2 > 0.0:
+            r = float(st.radius.max())
+            k = max([b.model.stiffness(row, r, r)[0] for b in self._bindings
+                     for _, row, _ in b.pairs] + [0.0])
+            energy += k * ov2
+        for bs in self._bonds:
+            fn = getattr(bs.model, "elastic_energy", None)
+            if fn is None:
+                return math.inf
+            energy += float(fn(bs.pairs, bs.hist, bs.row, st.radius))
+        return energy
+
+    def _check_energy(self) -> None:
+        """The energy monitor.  In a passive scene (:meth:`_passive`) the kinetic plus
+        gravitational energy E can only grow by releasing elastic energy that was stored
+        when the reference was taken, E - E_0 <= U_0.  A growth beyond U_0 plus
+        ``max_energy_gain`` x S, S the scale of the scene's energy (the largest kinetic
+        energy since the reference, U_0, and the gravitational scale of :meth:`_energy`),
+        is numerical: an explicit step integrated above its critical time step gains
+        energy at every contact.  The leapfrog's kinetic energy is that of the half-step
+        velocities, which may exceed the conserved (shadow) energy by as much as the
+        elastic energy stored at the moment, so that is allowed too (it is 0 in free flight,
+        where a gain is plain).  The reference is taken again whenever the scene stops
+        being passive, gravity changes, or contact parameters change."""
+        if not self._passive():
+            self._energy_ref = None
+            return
+        e, g_scale = self._energy()
+        ke = self.state.kinetic_energy()
+        ref = self._energy_ref
+        key = (tuple(self.gravity), len(self._bindings),
+               sum(len(b.pairs) for b in self._bindings), len(self._bonds))
+        if ref is None or ref[0] != key:
+            self._energy_ref = (key, e, self._elastic_bound(), ke, self.step_count)
+            return
+        _, e0, u0, ke_max, step0 = ref
+        ke_max = max(ke_max, ke)
+        self._energy_ref = (key, e0, u0, ke_max, step0)
+        scale = ke_max + u0 + g_scale
+        if not math.isfinite(u0) or not e - e0 > u0 + self.max_energy_gain * scale:
+            return
+        # the leapfrog's kinetic energy (half-step velocities) exceeds its conserved
+        # energy by up to the elastic energy stored now: only a gain beyond that counts
+        u_now = self._elastic_bound()
+        if e - e0 > u0 + u_now + self.max_energy_gain * (scale + u_now):
+            st = self.state
+            speed = np.linalg.norm(st.body_velocity, axis=1)
+            b = int(np.argmax(st.body_mass * speed**2))
+            hint = (f"time step {self.dt:.4g} s, critical estimate {self.dt_critical:.4g} s "
+                    f"(ratio {self.dt / self.dt_critical:.3g})")
+            raise NumericalBlowUp(
+                f"numerical instability at step {self.step_count} (t = {self.time:.6g} s): the "
+                f"kinetic and gravitational energy grew by {e - e0:.4g} J since step {step0} "
+                f"(more than the {u0:.3g} J stored in the contacts then plus "
+                f"{100 * self.max_energy_gain:g} % of the scene's energy scale {scale:.4g} J) "
+                f"although nothing does work on the scene; most energetic: body {b} at "
+                f"{speed[b]:.4g} m/s; {hint}", self.step_count, b, "energy", e - e0)
 
     def _worst_overlap(self):
         st = self.state

@@ -17,6 +17,7 @@ or, if ``attached_wall >= 0``, from that wall's velocity (membrane end rows, cla
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,6 +26,13 @@ import numpy as np
 DOF_TRANSLATION = 0b000111
 DOF_ROTATION = 0b111000
 DOF_ALL = 0b111111
+
+
+def _finite(name: str, a: np.ndarray) -> None:
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(np.atleast_1d(a)))[0]
+        raise ValueError(f"{name} must be finite; entry {tuple(int(x) for x in bad)} is "
+                         f"{np.atleast_1d(a)[tuple(bad)]}")
 
 
 def _f64(a, shape) -> np.ndarray:
@@ -60,6 +68,7 @@ class SceneBuilder:
         n = position.shape[0]
         if position.shape != (n, 3):
             raise ValueError(f"position must have shape (n, 3), got {position.shape}")
+        _finite("position", position)
         radius = _f64(radius, (n,))
         if np.any(~np.isfinite(radius)) or np.any(radius <= 0.0):
             raise ValueError("radius must be finite and > 0 [m]")
@@ -68,8 +77,8 @@ class SceneBuilder:
                 raise ValueError("give density > 0 [kg/m^3] or mass > 0 [kg]")
             mass = density * 4.0 / 3.0 * np.pi * radius**3
         mass = _f64(mass, (n,))
-        if np.any(mass <= 0.0):
-            raise ValueError("mass must be > 0 [kg]")
+        if np.any(~np.isfinite(mass)) or np.any(mass <= 0.0):
+            raise ValueError("mass must be finite and > 0 [kg]")
         inertia = np.repeat((0.4 * mass * radius**2)[:, None], 3, axis=1)
         chunk = dict(
             body_position=position.copy(),
@@ -113,8 +122,22 @@ class SceneBuilder:
         npb = rad.shape[0]
         if off.shape != (npb, 3):
             raise ValueError("template_offset must be (n_pebbles, 3) matching template_radius")
+        _finite("position", position)
+        _finite("template_offset", off)
+        if np.any(~np.isfinite(rad)) or np.any(rad <= 0.0):
+            raise ValueError("template_radius must be finite and > 0 [m]")
+        if not (math.isfinite(mass) and mass > 0.0):
+            raise ValueError(f"mass must be finite and > 0 [kg], got {mass}")
+        pi = np.asarray(principal_inertia, dtype=np.float64)
+        if pi.shape != (3,) or np.any(~np.isfinite(pi)) or np.any(pi <= 0.0):
+            raise ValueError(f"principal_inertia must be 3 finite values > 0 [kg m^2], got {pi}")
         q = _f64(orientation, (nb, 4))
-        q /= np.linalg.norm(q, axis=1)[:, None]
+        _finite("orientation", q)
+        qn = np.linalg.norm(q, axis=1)
+        if np.any(qn < 1e-12):
+            raise ValueError(f"orientation {q[int(np.argmin(qn))].tolist()} is not a rotation: a "
+                             "quaternion (w, x, y, z) must be non-zero, e.g. [1, 0, 0, 0]")
+        q /= qn[:, None]
         chunk = dict(
             body_position=position.copy(),
             body_mass=np.full(nb, float(mass)),
@@ -295,6 +318,18 @@ class State:
         if angular_velocity is not None:
             self.prescribed_angular_velocity[bodies] = angular_velocity
         self.refresh_particles()
+
+    def check_finite(self) -> None:
+        """ValueError naming the first array and body with a non-finite value (positions,
+        velocities, orientations, masses, inertias, radii): no kernel sees one."""
+        for name in ("body_position", "body_velocity", "body_angular_momentum",
+                     "body_orientation", "body_mass", "body_inertia", "radius", "offset",
+                     "prescribed_velocity", "prescribed_angular_velocity"):
+            a = getattr(self, name)
+            if not np.all(np.isfinite(a)):
+                k = int(np.argwhere(~np.isfinite(a.reshape(a.shape[0], -1)))[0][0])
+                raise ValueError(f"{name} of {'particle' if name in ('radius', 'offset') else 'body'} "
+                                 f"{k} is not finite ({a[k]})")
 
     def kinetic_energy(self) -> float:
         """Translational + rotational kinetic energy of all bodies [J] (half-step velocities)."""

@@ -396,8 +396,8 @@ def test_save_load_round_trip_exact(tmp_path, stone_templates):
         assert f.attrs["volume_units"] == "m^3" and f.attrs["distance_units"] == "deg"
     empty = ClumpTemplate(np.zeros((0, 3)), np.zeros(0), 1.0, np.ones(3), np.eye(3),
                           np.zeros(3), 1.0, 0.0, 0.0, 100.0, 0.2)
-    back = load_template(save_template(empty, tmp_path / "empty.clump.h5"))
-    assert back.n_pebbles == 0 and back.source == ""
+    with pytest.raises(ValueError, match="no pebbles"):  # saved, but refused as a template
+        load_template(save_template(empty, tmp_path / "empty.clump.h5"))
 
 
 def test_load_template_rejects_other_files(tmp_path):

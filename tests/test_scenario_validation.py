@@ -387,7 +387,7 @@ def test_random_fills_are_non_overlapping_inside_and_seeded(kind):
 
 def test_random_fill_that_cannot_fit_says_why(tmp_path, capsys):
     d = copy.deepcopy(BASE)
-    d["particles"] = [{"kind": "random_box", "group": "spheres", "density": 2700.0, "count": 5000,
+    d["particles"] = [{"kind": "random_box", "group": "spheres", "density": 2700.0, "count": 120,
                        "radius_min": 0.01, "radius_max": 0.01, "box_min": [0, 0, 0],
                        "box_max": [0.1, 0.1, 0.1], "attempts": 200}]
     f = tmp_path / "s.yaml"

@@ -71,8 +71,9 @@ def _resting(ks, mu, lateral_speed, dt_factor):
 def test_critical_time_step_estimate_and_monitor(mode):
     """The estimate is the exact single-contact limit: the normal mode sqrt(kn/m) when
     kr > 3.5, the sticking tangential-rotational mode sqrt(3.5 ks/m) of a sphere otherwise.
-    1.5x the estimate blows up and the monitor names step, body and quantity; 0.9x stays
-    bounded over 1e5 steps."""
+    1.5x the estimate blows up and the monitor names step, body and quantity (the energy
+    monitor sees it first: the resting sphere gains energy with nothing working on it);
+    0.9x stays bounded over 1e5 steps."""
     m = sphere_mass(R, RHO)
     if mode == "normal":
         ks, mu, vlat = KN / 5.0, 0.5, 0.0
@@ -85,7 +86,7 @@ def test_critical_time_step_estimate_and_monitor(mode):
     with pytest.raises(NumericalBlowUp) as err:
         unstable.step(2000)
     e = err.value
-    assert e.body == 0 and e.quantity in ("overlap", "speed", "position", "velocity")
+    assert e.body == 0 and e.quantity in ("overlap", "speed", "position", "velocity", "energy")
     assert f"step {e.step}" in str(e) and "body 0" in str(e) and "critical" in str(e)
     assert e.step < 2000
     stable, _ = _resting(ks, mu, vlat, 0.9)
@@ -104,7 +105,11 @@ def test_explicit_time_step_above_critical_is_refused():
         sim.prepare()
 
 
-def test_non_finite_state_is_reported():
-    sim = make_sim([[0, 0, 0], [0.1, 0, 0]], R, RHO, [[np.nan, 0, 0], [0, 0, 0]], linear(KN), dt=1e-5)
+def test_non_finite_state_is_refused_at_start_and_reported_in_a_run():
+    with pytest.raises(ValueError, match="body_velocity of body 0 is not finite"):
+        make_sim([[0, 0, 0], [0.1, 0, 0]], R, RHO, [[np.nan, 0, 0], [0, 0, 0]], linear(KN), dt=1e-5)
+    sim = make_sim([[0, 0, 0], [0.1, 0, 0]], R, RHO, None, linear(KN), dt=1e-5)
+    sim.step(1)
+    sim.state.body_velocity[0, 0] = np.nan  # as a blow-up inside a kernel leaves it
     with pytest.raises(NumericalBlowUp, match="body 0 has a non-finite"):
         sim.step(1)

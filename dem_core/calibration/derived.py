@@ -91,6 +91,8 @@ from typing import NamedTuple
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
+from dem_core.errors import InputError
+
 # ------------------------------------------------------------------ plausible ranges (SI)
 MODULUS_RANGE = (1.0e4, 2.0e12)  # [Pa]: softer than a gel / stiffer than diamond are unit slips
 BOND_STIFFNESS_RANGE = (1.0e4, 1.0e18)  # [Pa/m]
@@ -99,7 +101,7 @@ FRICTION_MAX = 10.0  # [-]: a larger value is most likely an angle in degrees
 PARTICLE_WALL_FACTOR = 0.5  # Eq. 26 (particle-particle convention) -> Eq. 10 wall convention
 
 
-class ParameterError(ValueError):
+class ParameterError(InputError):
     """A PARAMS file cannot be used; the message names the file, line, field and fix."""
 
 
@@ -369,28 +371,17 @@ def _sci(x: float) -> str:
 
 
 def _mapping_lines(text: str, source: str) -> tuple[dict, dict[str, int]]:
-    """Safe-load a flat YAML mapping; returns (mapping, {key: 1-based line})."""
+    """Load a flat YAML mapping (the scenario loader's checks: safe subset, aliases and
+    nesting capped, duplicate keys refused); returns (mapping, {key: 1-based line})."""
+    from dem_core.scenario.loader import ScenarioError, load_text
+
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        if node is None:
-            raise ParameterError(f"{source}: the file is empty; it needs the keys: "
-                                 + ", ".join(MaterialParameters.model_fields))
-        if not isinstance(node, yaml.MappingNode):
-            raise ParameterError(f"{source}:{node.start_mark.line + 1}: a PARAMS file is a YAML "
-                                 "mapping of 'name: value' lines")
-        lines: dict[str, int] = {}
-        for knode, _ in node.value:
-            key = knode.value
-            if key in lines:
-                raise ParameterError(f"{source}:{knode.start_mark.line + 1}: {key}: appears twice "
-                                     f"(first on line {lines[key]})")
-            lines[key] = knode.start_mark.line + 1
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{source}:{mark.line + 1}" if mark else source
-        raise ParameterError(f"{where}: not valid YAML ({getattr(exc, 'problem', None) or exc})") from None
-    return data, lines
+        data, lines = load_text(text, source, what="PARAMS file")
+    except ScenarioError as exc:
+        extra = ("; it needs the keys: " + ", ".join(MaterialParameters.model_fields)
+                 if "is empty" in str(exc) else "")
+        raise ParameterError(str(exc) + extra) from None
+    return data, {k[0]: v for k, v in lines.items() if len(k) == 1}
 
 
 def _format_errors(err: ValidationError, lines: dict[str, int], source: str) -> str:
@@ -416,10 +407,19 @@ def _format_errors(err: ValidationError, lines: dict[str, int], source: str) -> 
 def load_parameters(path: str | Path) -> MaterialParameters:
     """Read and validate a PARAMS YAML file; raises :class:`ParameterError` naming the file,
     line, field and fix."""
+    from dem_core.scenario.loader import ScenarioError, read_text_file
+    from dem_core.scenario.models import number_problems
+
     p = Path(path)
-    if not p.is_file():
-        raise ParameterError(f"{p}: no such PARAMS file")
-    data, lines = _mapping_lines(p.read_text(encoding="utf-8"), str(p))
+    try:
+        text = read_text_file(p, "PARAMS")
+    except ScenarioError as exc:
+        raise ParameterError(str(exc)) from None
+    data, lines = _mapping_lines(text, str(p))
+    bad = number_problems(MaterialParameters, data)
+    if bad:
+        raise ParameterError("\n".join(f"{p}:{lines.get(path[0], '?')}: {'.'.join(map(str, path))}: "
+                                       f"{msg}" for path, msg in bad))
     try:
         return MaterialParameters.model_validate(data)
     except ValidationError as err:

@@ -219,18 +219,13 @@ class Driver:
                         argv += ["--set", o]
                     jobs.append(argv)
                 where.append((k, t.name, d))
-        bar = None
-        if self.progress:
-            from tqdm import tqdm
+        from dem_core.progress import progress_bar
 
-            bar = tqdm(total=len(jobs), desc=tag, unit="run", file=sys.stderr, dynamic_ncols=True,
-                       leave=False)
+        bar = progress_bar(len(jobs), tag, "run", self.progress, leave=False)
         try:
-            codes = self.executor.map(_run_variant, jobs,
-                                      progress=bar.update if bar is not None else None)
+            codes = self.executor.map(_run_variant, jobs, progress=bar.update)
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
         self.n_runs += len(jobs)
         for argv, c in zip(jobs, codes):
             if c != 0:
@@ -353,7 +348,7 @@ class Driver:
     def _write(self, values: dict, status: str, message: str, t0: float) -> None:
         import h5py
 
-        from dem_core.io.results import _atomic_h5, versions
+        from dem_core.io.results import atomic_h5, versions
 
         self.status, self.message, self.values = status, message, values
         self.out.mkdir(parents=True, exist_ok=True)
@@ -389,7 +384,7 @@ class Driver:
                         d = rg.create_dataset(f"{t.name}/{tg.result}", data=last[t.name][tg.result])
                         d.attrs["target"] = tg.value
 
-        _atomic_h5(self.out / "calibration.h5", fill)
+        atomic_h5(self.out / "calibration.h5", fill)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import h5py
 import numpy as np
 
-from dem_core.io.results import _atomic_h5
+from dem_core.io.results import atomic_h5
 
 FORMAT = 1
 SIM_ARRAYS = ("wall_kind", "wall_point", "wall_axis", "wall_radius", "wall_extent",
@@ -41,8 +42,6 @@ def write_simulation(f, sim) -> None:
     g = f.create_group("simulation")
     for name in SIM_ARRAYS:
         g.create_dataset(name, data=getattr(sim, name))
-    if hasattr(sim, "_cut_rows"):
-        g.create_dataset("_cut_rows", data=sim._cut_rows)
     tab = sim._tab[sim._cur]
     n = sim.n_pairs
     g = f.create_group("pairs")
@@ -74,7 +73,7 @@ def save(path: str | Path, run, stage_index: int, stage_done: int, scenario_text
         write_simulation(f, sim)
         f.attrs["handles"] = json.dumps(run.handle_states())
 
-    _atomic_h5(path, fill)
+    atomic_h5(path, fill)
     return path
 
 
@@ -113,6 +112,60 @@ class MemorySnapshot:
         self.file.close()
 
 
+class CheckpointInfo(NamedTuple):
+    scenario: str  # the resolved scenario (YAML)
+    stage_index: int
+    stage_done: int  # steps done in that stage
+    threads: int
+    source: str  # the scenario file it came from (particle files are relative to it)
+    step: int  # the simulation's step count
+
+
+def inspect(path: str | Path) -> CheckpointInfo:
+    """Check a checkpoint file whole (every dataset read back) before anything uses it;
+    :class:`~dem_core.errors.InputError` names the file, what is wrong and what to do."""
+    from dem_core.errors import InputError
+
+    p = Path(path)
+    redo = ("run the scenario again (with --overwrite to replace the folder's results), or "
+            "restart from an intact copy of the checkpoint")
+    if p.is_dir():
+        raise InputError(f"{p}: is a folder; give its checkpoint file, e.g. {p / 'checkpoint.h5'}")
+    if not p.is_file():
+        raise InputError(f"{p}: no such checkpoint file (a run writes OUT/checkpoint.h5)")
+    if p.stat().st_size == 0:
+        raise InputError(f"{p}: the checkpoint file is empty: {redo}")
+    try:
+        with h5py.File(p, "r") as f:
+            fmt = f.attrs.get("format")
+            if fmt != FORMAT:
+                kind = ("a results file, not a checkpoint" if "time_series" in f else
+                        "a snapshot, not a checkpoint" if "position" in f and "state" not in f
+                        else f"not a dem-geomech checkpoint (format {fmt!r})")
+                raise InputError(f"{p}: {kind}; a run keeps its checkpoint in OUT/checkpoint.h5")
+            missing = [k for k in ("scenario", "stage_index", "stage_done", "threads", "source",
+                                   *SIM_SCALARS) if k not in f.attrs]
+            missing += [g for g in ("state", "simulation", "pairs", "wall_pairs", "bonds")
+                        if g not in f]
+            if missing:
+                raise InputError(f"{p}: the checkpoint lacks {', '.join(missing)}: {redo}")
+
+            def read(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    obj[()]
+
+            f.visititems(read)
+            return CheckpointInfo(str(f.attrs["scenario"]), int(f.attrs["stage_index"]),
+                                  int(f.attrs["stage_done"]), int(f.attrs["threads"]),
+                                  str(f.attrs["source"]), int(f.attrs["step_count"]))
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        reason = str(exc).split("(")[0].strip() or type(exc).__name__
+        raise InputError(f"{p}: the checkpoint cannot be read (damaged or cut short: {reason}); "
+                         f"{redo}") from None
+
+
 def read_scenario(path: str | Path) -> tuple[str, int, int, int]:
     """(scenario YAML, stage index, steps done in that stage, threads) of a checkpoint."""
     with h5py.File(path, "r") as f:
@@ -149,8 +202,6 @@ def read_simulation(f, sim, path: str = "") -> None:
             cur[...] = data
         else:
             setattr(sim, name, data)
-    if "_cut_rows" in g:
-        sim._cut_rows = g["_cut_rows"][()]
     n = sim.n_pairs
     tab = sim._tab[sim._cur]
     if tab["pair_i"].shape[0] < n:
@@ -173,6 +224,15 @@ def read_simulation(f, sim, path: str = "") -> None:
 def restore(path: str | Path, run) -> None:
     """Copy a checkpoint into a freshly built scene of the same scenario (in place, so
     arrays that share memory keep sharing it)."""
-    with h5py.File(path, "r") as f:
-        read_simulation(f, run.sim, str(path))
-        run.restore_handle_states(json.loads(f.attrs.get("handles", "{}")))
+    from dem_core.errors import InputError
+
+    try:
+        with h5py.File(path, "r") as f:
+            read_simulation(f, run.sim, str(path))
+            run.restore_handle_states(json.loads(f.attrs.get("handles", "{}")))
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, IndexError) as exc:
+        raise InputError(f"{path}: the checkpoint does not fit the scene its scenario builds "
+                         f"({type(exc).__name__}: {exc}); was the scenario's particle file or "
+                         "template changed since? Run the scenario again") from None

@@ -55,22 +55,50 @@ def versions() -> dict:
             "pydantic": pydantic.__version__, "python": platform.python_version()}
 
 
-def _atomic_h5(path: Path, fill) -> None:
+def atomic_h5(path: Path, fill) -> None:
+    """Write an HDF5 file whole: ``fill(f)`` into ``NAME.tmp``, then moved over ``NAME``
+    (atomic on POSIX); on any failure the temporary file is removed and the previous
+    file is left as it was."""
     tmp = path.with_name(path.name + ".tmp")
-    with h5py.File(tmp, "w") as f:
-        fill(f)
-    os.replace(tmp, path)
+    try:
+        with h5py.File(tmp, "w") as f:
+            fill(f)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        raise
+
+
+def format_value(value) -> str:
+    """A result for the terminal: scalars to 6 digits, short arrays in full, long ones by
+    their shape (the file has them whole)."""
+    a = np.asarray(value)
+    if a.ndim == 0:
+        return f"{a.item():.6g}" if a.dtype.kind in "fiu" else str(a.item())
+    if a.size <= 12 and a.dtype.kind in "fiu":
+        return "[" + ", ".join(f"{x:.6g}" for x in a.ravel()) + "]"
+    if a.size <= 12:
+        return "[" + ", ".join(str(x) for x in a.ravel()) + "]"
+    return f"array of shape {a.shape} (in the file)"
 
 
 class OutputExists(FileExistsError):
     pass
 
 
+class ResultsWriteError(OSError):
+    """``results.h5`` could not be written; the file on disk is the last complete version,
+    marked ``failed`` with the reason where that could still be written."""
+
+
 class ResultsWriter:
     """Collects a run's records in memory and writes them atomically (see module doc)."""
 
     def __init__(self, out_dir: str | Path, scenario_text: str, overwrite: bool = False,
-                 flush_seconds: float = 10.0, _initial=None):
+                 flush_seconds: float = 10.0, _initial=None, keep_files: bool = False):
         self.dir = Path(out_dir)
         self.path = self.dir / "results.h5"
         if self.path.exists() and not overwrite:
@@ -78,7 +106,7 @@ class ResultsWriter:
                 f"{self.path} exists: choose another --out directory, or pass --overwrite to "
                 "replace it")
         self.dir.mkdir(parents=True, exist_ok=True)
-        if overwrite and _initial is None:  # a new run replaces the old one whole
+        if overwrite and _initial is None and not keep_files:  # a new run replaces the old one
             import shutil
 
             shutil.rmtree(self.dir / "snapshots", ignore_errors=True)
@@ -166,7 +194,7 @@ class ResultsWriter:
                                    ("bond_pairs", "1"), ("bond_force", "N")):
                     f.create_dataset(name, data=c[name]).attrs["units"] = unit
 
-        _atomic_h5(path, fill)
+        atomic_h5(path, fill)
         return path
 
     def add_stage(self, summary: dict) -> None:
@@ -206,5 +234,22 @@ class ResultsWriter:
                 d = rg.create_dataset(name, data=value)
                 d.attrs["units"] = units
 
-        _atomic_h5(self.path, fill)
+        try:
+            atomic_h5(self.path, fill)
+        except Exception as exc:  # noqa: BLE001 - a full disk, a ragged plugin column, ...
+            reason = (f"{self.path} could not be written ({type(exc).__name__}: {exc}); the file "
+                      "holds the last complete version")
+            self._mark_failed(reason)
+            raise ResultsWriteError(reason) from exc
         self._last_flush = time.monotonic()
+
+    def _mark_failed(self, reason: str) -> None:
+        """Set status 'failed' and the reason on the file on disk (in place: two small
+        attributes), so that what a reader finds says why the series stops there."""
+        self.status, self.message = "failed", reason
+        try:
+            with h5py.File(self.path, "r+") as f:
+                f.attrs["status"] = "failed"
+                f.attrs["message"] = reason
+        except Exception:  # noqa: BLE001 - nothing more can be done on this disk
+            pass

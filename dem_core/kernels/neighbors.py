@@ -57,6 +57,20 @@ DENSE_CELLS_PER_PARTICLE = 4
 DENSE_SLACK = 64
 
 
+#: cell coordinates are kept within +-2^50 (a finite, representable int64 whatever the
+#: position: NaN, infinity or 1e300 m land in cell 0, where the distance tests reject them)
+_CELL_LIMIT = float(2**50)
+
+
+@jit(inline="always")
+def _cell(x, c):
+    """Cell coordinate of position component ``x`` [m] on cells of size ``c`` [m]."""
+    v = np.floor(x / c)  # a float (math.floor would convert NaN to an integer first)
+    if not (-_CELL_LIMIT < v < _CELL_LIMIT):
+        return np.int64(0)
+    return np.int64(v)
+
+
 @jit(inline="always")
 def _cell_key(ix, iy, iz, lv, grid, table_offset):
     """Bucket of cell (ix, iy, iz) of level ``lv``, or -1 for a cell outside a dense grid.
@@ -106,7 +120,7 @@ def build_hash(position, level, level_cell, n_levels, chunks):
             c = level_cell[lv]
             tm[lv] += 1
             for d in range(3):
-                v = np.int64(math.floor(position[p, d] / c))
+                v = _cell(position[p, d], c)
                 if v < tlo[lv, d]:
                     tlo[lv, d] = v
                 if v > thi[lv, d]:
@@ -148,9 +162,8 @@ def build_hash(position, level, level_cell, n_levels, chunks):
         for p in range(chunks[t], chunks[t + 1]):
             lv = level[p]
             c = level_cell[lv]
-            key[p] = _cell_key(np.int64(math.floor(position[p, 0] / c)),
-                               np.int64(math.floor(position[p, 1] / c)),
-                               np.int64(math.floor(position[p, 2] / c)), lv, grid, table_offset)
+            key[p] = _cell_key(_cell(position[p, 0], c), _cell(position[p, 1], c),
+                               _cell(position[p, 2], c), lv, grid, table_offset)
     nb = table_offset[n_levels]
     count = np.zeros(nb + 1, dtype=np.int64)
     for p in range(n):
@@ -202,9 +215,9 @@ def fill_rows(position, radius, level, body, level_cell, table_offset, grid,
             touch = 0
             for lv in range(li, n_levels):
                 c = level_cell[lv]
-                cx = np.int64(math.floor(xi / c))
-                cy = np.int64(math.floor(yi / c))
-                cz = np.int64(math.floor(zi / c))
+                cx = _cell(xi, c)
+                cy = _cell(yi, c)
+                cz = _cell(zi, c)
                 for dz in range(-1, 2):
                     for dy in range(-1, 2):
                         for dx in range(-1, 2):
@@ -315,17 +328,22 @@ def fill_wall_list(position, radius, wall_kind, wall_point, wall_axis, wall_radi
                    wall_extent, skin, chunks, offsets, out_wall, out_particle, hist, old_wall,
                    old_particle, old_count, old_hist):
     """Write the candidates sorted by (particle, wall) from ``offsets[t]`` on, carrying
-    history over from the old list (also sorted by (particle, wall))."""
+    history over from the old list (also sorted by (particle, wall)).
+
+    The test is :func:`count_wall_candidates`'s own (``gap < skin``, false for a NaN gap),
+    and a chunk never writes past ``offsets[t + 1]``: whatever the positions, nothing is
+    written outside the rows counted for it."""
     width = hist.shape[1]
     for t in numba.prange(chunks.shape[0] - 1):
         k = offsets[t]
+        k_end = offsets[t + 1]
         o = np.searchsorted(old_particle[:old_count], chunks[t])
         for p in range(chunks[t], chunks[t + 1]):
             for w in range(wall_kind.shape[0]):
                 gap = wall_gap(wall_kind[w], wall_point[w], wall_axis[w], wall_radius[w],
                                wall_extent[w], position[p, 0], position[p, 1], position[p, 2],
                                radius[p])[0]
-                if gap >= skin:
+                if not gap < skin or k >= k_end:
                     continue
                 out_wall[k] = w
                 out_particle[k] = p

@@ -3,73 +3,168 @@
 Only YAML's safe subset is accepted (no tags that construct objects): nothing in a
 scenario can execute code.  :func:`load_text` returns the mapping and a table from key
 path (a tuple of keys and list indices) to the 1-based line it was written on.
+
+What a file may be, checked before it is parsed (each refusal names the file and, where
+there is one, the line): UTF-8 text (a UTF-8 byte-order mark is accepted; UTF-16/32,
+Latin-1 and binary files are refused with the fix), at most :data:`MAX_BYTES`; at most
+:data:`MAX_VALUES` values once YAML aliases (``*name``) are expanded, so an "alias bomb"
+is refused at once instead of expanding for ever; nested at most :data:`MAX_DEPTH`
+levels.
 """
 
 from __future__ import annotations
 
+import codecs
 from pathlib import Path
 
 import yaml
 
+from dem_core.errors import InputError
 
-class ScenarioError(ValueError):
+
+class ScenarioError(InputError):
     """A scenario cannot be used; the message names the file, line, key path and fix."""
 
+
+#: largest scenario, calibration or parameter file [bytes]
+MAX_BYTES = 16 * 1024 * 1024
+#: most values (mappings, lists and scalars) a file may expand to through aliases
+MAX_VALUES = 200_000
+#: deepest nesting of mappings and lists
+MAX_DEPTH = 64
 
 _PLAIN_TAGS = {"tag:yaml.org,2002:map", "tag:yaml.org,2002:seq"}
 
 
-def _construct(node, path, lines, loader):
-    lines[path] = node.start_mark.line + 1
+def decode_text(data: bytes, source: str, what: str = "scenario") -> str:
+    """The text of a file's bytes, or :class:`ScenarioError` saying what the file is and
+    how to save it instead (UTF-8)."""
+    for bom, name in ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
+                      (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16")):
+        if data.startswith(bom):
+            raise ScenarioError(f"{source}: the {what} file is saved as {name}; save it as "
+                                "UTF-8 text (in most editors: Save As, encoding UTF-8)")
+    if b"\x00" in data[:65536]:
+        raise ScenarioError(f"{source}: this is a binary file, not a {what} (YAML text); "
+                            "give the .yaml file")
+    if data.startswith(codecs.BOM_UTF8):
+        data = data[len(codecs.BOM_UTF8):]
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ScenarioError(
+            f"{source}:{line}: the {what} file is not UTF-8 text (byte 0x{data[exc.start]:02x} "
+            f"on line {line}; it may be Latin-1 or Windows-1252); save it as UTF-8") from None
+
+
+def read_text_file(path: str | Path, what: str = "scenario") -> str:
+    """Read a YAML text file with the checks of the module doc."""
+    p = Path(path)
+    if p.is_dir():
+        raise ScenarioError(f"{p}: is a folder; give the {what} file (YAML) itself")
+    if not p.is_file():
+        raise ScenarioError(f"{p}: no such {what} file")
+    try:
+        size = p.stat().st_size
+        if size > MAX_BYTES:
+            raise ScenarioError(f"{p}: the {what} file is {size / 1e6:.1f} MB; a {what} is a "
+                                f"short YAML text (at most {MAX_BYTES // 2**20} MiB): large "
+                                "particle data belong in a particle file (kind: file)")
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read the {what} file ({exc.strerror or exc})") from None
+    return decode_text(data, str(p), what)
+
+
+class _Budget:
+    """Counts the values built from one document (aliases included)."""
+
+    def __init__(self):
+        self.values = 0
+
+
+def _where(path) -> str:
+    return ".".join(map(str, path)) or "(top level)"
+
+
+def _construct(node, path, lines, loader, budget: _Budget):
+    budget.values += 1
+    if budget.values > MAX_VALUES:
+        raise ScenarioError(f"line {node.start_mark.line + 1}: the document expands to more than "
+                            f"{MAX_VALUES} values; YAML aliases (*name) that repeat large "
+                            "blocks are refused: write the values out")
+    if len(path) > MAX_DEPTH:
+        raise ScenarioError(f"line {node.start_mark.line + 1}: {_where(path[:4])}...: nested "
+                            f"deeper than {MAX_DEPTH} levels")
+    lines.setdefault(path, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode | yaml.SequenceNode) and node.tag not in _PLAIN_TAGS:
-        raise ScenarioError(f"line {node.start_mark.line + 1}: tag {node.tag!r} is not allowed: "
-                            "scenarios are plain YAML (mappings, lists, numbers, text)")
+        raise ScenarioError(f"line {node.start_mark.line + 1}: not valid YAML here: tag "
+                            f"{node.tag!r} is not allowed (plain YAML only: mappings, lists, "
+                            "numbers, text)")
     if isinstance(node, yaml.MappingNode):
         out = {}
         for knode, vnode in node.value:
+            if not isinstance(knode, yaml.ScalarNode):
+                raise ScenarioError(f"line {knode.start_mark.line + 1}: {_where(path)}: a key "
+                                    "must be a word or an index, not a mapping or a list")
             key = loader.construct_object(knode, deep=True)
             if not isinstance(key, str | int) or isinstance(key, bool):
                 raise ScenarioError(f"line {knode.start_mark.line + 1}: keys must be text (or an "
                                     f"index, as in contact_params), got {key!r}")
             if key in out:
-                raise ScenarioError(f"line {knode.start_mark.line + 1}: key {'.'.join(map(str, path + (key,)))!r} "
+                raise ScenarioError(f"line {knode.start_mark.line + 1}: key {_where(path + (key,))!r} "
                                     "appears twice")
-            out[key] = _construct(vnode, path + (key,), lines, loader)
+            out[key] = _construct(vnode, path + (key,), lines, loader, budget)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, path + (k,), lines, loader) for k, v in enumerate(node.value)]
+        return [_construct(v, path + (k,), lines, loader, budget) for k, v in enumerate(node.value)]
     return loader.construct_object(node, deep=True)
 
 
-def load_text(text: str, source: str = "<string>") -> tuple[dict, dict]:
-    """Parse scenario text; returns (mapping, {key path: line})."""
+def _parse(text: str, source: str):
+    """(value, lines) of one YAML document; ``None`` for an empty one."""
     loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:
-            raise ScenarioError(f"{source}: the file is empty; a scenario is a YAML mapping "
-                                "with at least 'particles', 'contacts' and 'stages'")
+            return None, {}
         lines: dict = {}
-        data = _construct(node, (), lines, loader)
+        return _construct(node, (), lines, loader, _Budget()), lines
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{source}:{mark.line + 1}" if mark else source
-        raise ScenarioError(f"{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(f"{where}: not valid YAML ({problem})") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: nested too deeply to be a scenario (at most "
+                            f"{MAX_DEPTH} levels)") from None
     except ScenarioError as exc:
-        raise ScenarioError(f"{source}: {exc}") from None
+        msg = str(exc)
+        if msg.startswith("line "):  # "line N: ..." from _construct
+            n, rest = msg[5:].split(":", 1)
+            raise ScenarioError(f"{source}:{n}:{rest}") from None
+        raise ScenarioError(f"{source}: {msg}") from None
     finally:
         loader.dispose()
+
+
+def load_text(text: str, source: str = "<string>", what: str = "scenario") -> tuple[dict, dict]:
+    """Parse scenario text; returns (mapping, {key path: line})."""
+    data, lines = _parse(text, source)
+    if data is None:
+        raise ScenarioError(f"{source}: the file is empty; a {what} is a YAML mapping of keys"
+                            + (" with at least 'particles', 'contacts' and 'stages'"
+                               if what == "scenario" else ""))
     if not isinstance(data, dict):
-        raise ScenarioError(f"{source}: a scenario must be a YAML mapping of keys, got "
-                            f"{type(data).__name__}")
+        raise ScenarioError(f"{source}: a {what} must be a YAML mapping of keys (key: value "
+                            f"lines), got {type(data).__name__}")
     return data, lines
 
 
-def load_file(path: str | Path) -> tuple[dict, dict]:
+def load_file(path: str | Path, what: str = "scenario") -> tuple[dict, dict]:
     p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"{p}: no such scenario file")
-    return load_text(p.read_text(encoding="utf-8"), str(p))
+    return load_text(read_text_file(p, what), str(p), what)
 
 
 def parse_override(item: str) -> tuple[list, object]:
@@ -79,11 +174,14 @@ def parse_override(item: str) -> tuple[list, object]:
     key, value = item.split("=", 1)
     parts: list = [int(k) if k.isdigit() else k for k in key.strip().split(".")]
     if any(p == "" for p in parts):
-        raise ScenarioError(f"--set {item!r}: empty key in the path")
+        raise ScenarioError(f"--set {item!r}: empty key in the path; write KEY.PATH=VALUE, "
+                            "e.g. stages.0.steps=1000")
     try:
-        parsed = yaml.safe_load(value)
-    except yaml.YAMLError:
-        parsed = value
+        parsed, _ = _parse(value, f"--set {item!r}")
+    except ScenarioError as exc:
+        if "not valid YAML" not in str(exc):
+            raise
+        parsed = value  # plain text that YAML cannot read (kept as text)
     return parts, parsed
 
 
@@ -98,16 +196,19 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             if isinstance(node, list):
                 if not isinstance(k, int) or k >= len(node):
                     raise ScenarioError(f"--set {item!r}: {where!r} is not an index of a list "
-                                        f"of {len(node)}")
+                                        f"of {len(node)} (indices 0..{len(node) - 1})")
                 node = node[k]
             elif isinstance(node, dict):
-                node = node.setdefault(k, {})
+                if node.get(k) is None:
+                    node[k] = {}
+                node = node[k]
             else:
                 raise ScenarioError(f"--set {item!r}: {where!r} is a value, not a mapping or list")
         last = parts[-1]
         if isinstance(node, list):
             if not isinstance(last, int) or last >= len(node):
-                raise ScenarioError(f"--set {item!r}: index {last} is out of range")
+                raise ScenarioError(f"--set {item!r}: index {last} is out of range (the list "
+                                    f"has {len(node)} entries)")
             node[last] = value
         elif isinstance(node, dict):
             node[last] = value

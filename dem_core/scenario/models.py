@@ -8,6 +8,7 @@ reported as ``FILE:LINE: key.path: what is wrong; what is allowed``.
 from __future__ import annotations
 
 import math
+import types
 import typing
 from pathlib import Path
 from typing import Annotated, Literal
@@ -21,7 +22,124 @@ Vector = tuple[float, float, float]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+# ---------------------------------------------------------------- numbers
+_TEXT_NON_FINITE = {"nan", ".nan", "inf", ".inf", "+inf", "-inf", "+.inf", "-.inf",
+                    "infinity", "-infinity", "+infinity"}
+
+
+def _unwrap(tp):
+    """(plain type, allows infinity) of an annotation: Annotated metadata read, Optional
+    and unions kept as unions."""
+    allow = False
+    while typing.get_origin(tp) is Annotated:
+        args = typing.get_args(tp)
+        allow = allow or any(getattr(m, "allow_inf_nan", None) is True for m in args[1:])
+        tp = args[0]
+    return tp, allow
+
+
+def _union_args(tp):
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        return [a for a in typing.get_args(tp) if a is not type(None)]
+    return [tp]
+
+
+def _is_model(tp) -> bool:
+    return isinstance(tp, type) and issubclass(tp, BaseModel)
+
+
+def _tag_of(model) -> tuple[str, set] | None:
+    """(field name, values) of a model's Literal discriminator ('kind', 'shape', 'type')."""
+    for name in ("kind", "shape", "type"):
+        f = model.model_fields.get(name)
+        if f is not None and typing.get_origin(f.annotation) is Literal:
+            return name, set(typing.get_args(f.annotation))
+    return None
+
+
+def _walk(tp, value, path, allow_inf, out) -> None:
+    tp, allow = _unwrap(tp)
+    allow_inf = allow_inf or allow
+    members = _union_args(tp)
+    if value is None:
+        return
+    numeric = any(m in (float, int) for m in members)
+    if numeric and bool not in members:
+        if isinstance(value, bool):
+            out.append((path, f"must be a number, not the yes/no value {str(value).lower()} "
+                              "(YAML reads yes/no, on/off and true/false as booleans)"))
+            return
+        if isinstance(value, float) and not math.isfinite(value) and not allow_inf:
+            out.append((path, f"{value} is not allowed: give a finite number"))
+            return
+        if (float in members and isinstance(value, str)
+                and value.strip().lower() in _TEXT_NON_FINITE and not allow_inf):
+            out.append((path, f"{value!r} is not allowed: give a finite number"))
+            return
+    if isinstance(value, dict):
+        models = [m for m in members if _is_model(m)]
+        if len(models) > 1:  # a tagged union: the member the data names
+            picked = []
+            for m in models:
+                tag = _tag_of(m)
+                if tag and value.get(tag[0]) in tag[1]:
+                    picked.append(m)
+            models = picked
+        if len(models) == 1:
+            out.extend(number_problems(models[0], value, path))
+            return
+        for m in members:
+            if typing.get_origin(m) is dict:
+                vt = typing.get_args(m)[1] if len(typing.get_args(m)) == 2 else None
+                if vt is not None:
+                    for k, v in value.items():
+                        _walk(vt, v, path + (k,), allow_inf, out)
+                return
+        return
+    if isinstance(value, list | tuple):
+        for m in members:
+            origin = typing.get_origin(m)
+            if origin in (list, tuple):
+                args = typing.get_args(m)
+                if origin is tuple and args and args[-1] is not Ellipsis:
+                    if len(args) != len(value):
+                        return  # the length is pydantic's to report
+                    for k, (a, v) in enumerate(zip(args, value)):
+                        _walk(a, v, path + (k,), allow_inf, out)
+                else:
+                    a = args[0] if args else typing.Any
+                    for k, v in enumerate(value):
+                        _walk(a, v, path + (k,), allow_inf, out)
+                return
+
+
+def number_problems(model: type[BaseModel], data, path: tuple = ()) -> list[tuple[tuple, str]]:
+    """Booleans where a number is meant, and NaN or infinity anywhere a number goes
+    (unless the field says ``allow_inf_nan=True``), in raw ``data`` for ``model``: a list
+    of (key path, message).  Pydantic alone would read ``steps: yes`` as 1 step and, in a
+    plugin's parameters, accept ``.nan``; this walk refuses both for every model, the
+    core's and every plugin's alike."""
+    out: list = []
+    if not isinstance(data, dict):
+        return out
+    for key, value in data.items():
+        f = model.model_fields.get(key) if isinstance(key, str) else None
+        if f is None:
+            continue  # unknown keys are pydantic's to report
+        allow = any(getattr(m, "allow_inf_nan", None) is True for m in f.metadata)
+        _walk(f.annotation, value, path + (key,), allow, out)
+    return out
+
+
+def _number_errors(model, data, lines, source, prefix=()) -> list[str]:
+    msgs = []
+    for path, msg in number_problems(model, data, tuple(prefix)):
+        line = next((lines[path[:k]] for k in range(len(path), -1, -1) if path[:k] in lines), "?")
+        msgs.append(f"{source}:{line}: {'.'.join(map(str, path))}: {msg}")
+    return msgs
 
 
 def _radius_scale(v: float, key: str) -> float:
@@ -31,6 +149,46 @@ def _radius_scale(v: float, key: str) -> float:
         raise ValueError(f"{key} = {v} m is larger than 5 m: scenarios are in SI units (metres); "
                          f"if you meant millimetres write {v / 1000:g}")
     return v
+
+
+#: coordinates farther than this from the origin are refused [m] (a lab specimen is under
+#: a metre; a file written in millimetres is the usual reason)
+COORDINATE_LIMIT = 100.0
+#: memory of one particle with its share of contact tables and broad phase [bytes]
+#: (measured: ~0.9 kB per sphere of a dense packing, benchmarks/p1_gravity_packing.py)
+BYTES_PER_PARTICLE = 1200
+
+
+def _coordinates(v, key: str):
+    """Refuse coordinates beyond :data:`COORDINATE_LIMIT` (millimetres written as metres)."""
+    import numpy as np
+
+    a = np.abs(np.asarray(v, dtype=float))
+    if a.size and a.max() > COORDINATE_LIMIT:
+        raise ValueError(f"{key}: {a.max():g} m is more than {COORDINATE_LIMIT:g} m from the "
+                         "origin: scenarios are in SI units (metres); if you meant "
+                         f"millimetres divide by 1000")
+    return v
+
+
+def physical_memory() -> int:
+    """Bytes of memory of this machine (0 when unknown)."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 0
+
+
+def check_particle_count(n: float, what: str) -> None:
+    """Refuse a scene whose particles alone would not fit in this machine's memory."""
+    need = float(n) * BYTES_PER_PARTICLE
+    have = physical_memory()
+    if have and need > 0.8 * have:
+        raise ValueError(f"{what}: {n:.3g} particles need about {need / 2**30:.3g} GiB, more than "
+                         f"this machine's {have / 2**30:.3g} GiB: is a length in millimetres, "
+                         "or a count too large?")
 
 
 def _density_scale(v: float) -> float:
@@ -61,6 +219,7 @@ class ExplicitParticles(_ParticleBase):
     velocities: list[Vector] | None = Field(None, description="one per sphere [m/s]")
 
     _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
+    _x = field_validator("positions")(lambda cls, v: _coordinates(v, "positions"))
 
     @model_validator(mode="after")
     def _check(self):
@@ -83,10 +242,16 @@ class LatticeParticles(_ParticleBase):
 
     _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
 
+    _x = field_validator("origin")(lambda cls, v: _coordinates(v, "origin"))
+
     @model_validator(mode="after")
     def _check(self):
         if any(c < 1 for c in self.counts):
             raise ValueError("counts must be >= 1 along every axis")
+        n = math.prod(self.counts)
+        check_particle_count(n, f"counts {list(self.counts)}")
+        far = max(abs(o) + (c - 1) * self.spacing for o, c in zip(self.origin, self.counts))
+        _coordinates([far], "the lattice's far corner")
         if self.spacing - 2 * self.jitter < 2 * self.radius * (1 - 1e-9):
             raise ValueError(f"spacing {self.spacing} m minus twice the jitter is less than the "
                              f"diameter {2 * self.radius} m: neighbouring spheres would overlap")
@@ -99,6 +264,8 @@ class FileParticles(_ParticleBase):
     kind: Literal["file"]
     path: str = Field(..., description="relative to the scenario file")
     radius: float | None = Field(None, description="[m], if the file has no radius column")
+
+    _r = field_validator("radius")(lambda cls, v: v if v is None else _radius_scale(v, "radius"))
 
 
 class _RandomFill(_ParticleBase):
@@ -115,6 +282,20 @@ class _RandomFill(_ParticleBase):
     def _order(self):
         if self.radius_max < self.radius_min:
             raise ValueError("radius_max must be >= radius_min")
+        check_particle_count(self.count, f"count {self.count}")
+        return self
+
+    def region_volume(self) -> float:  # pragma: no cover - defined by the subclasses
+        raise NotImplementedError
+
+    def _room(self):
+        """Refuse a count whose spheres cannot fit: a random fill reaches ~35 %."""
+        v_min = self.count * 4.0 / 3.0 * math.pi * self.radius_min**3
+        if v_min > 0.64 * self.region_volume():
+            raise ValueError(f"{self.count} spheres of radius >= {self.radius_min:g} m are "
+                             f"{v_min:.3g} m^3 of solid, more than the densest random packing "
+                             f"(64 %) of the region's {self.region_volume():.3g} m^3: lower "
+                             "'count' or enlarge the region")
         return self
 
 
@@ -125,11 +306,17 @@ class RandomBoxParticles(_RandomFill):
     box_min: Vector = Field(..., description="[m]")
     box_max: Vector = Field(..., description="[m]")
 
+    _x1 = field_validator("box_min")(lambda cls, v: _coordinates(v, "box_min"))
+    _x2 = field_validator("box_max")(lambda cls, v: _coordinates(v, "box_max"))
+
     @model_validator(mode="after")
     def _box(self):
         if any(b - a < 2 * self.radius_max for a, b in zip(self.box_min, self.box_max)):
             raise ValueError("the box is thinner than the largest diameter along some axis")
-        return self
+        return self._room()
+
+    def region_volume(self) -> float:
+        return math.prod(b - a for a, b in zip(self.box_min, self.box_max))
 
 
 class RandomCylinderParticles(_RandomFill):
@@ -141,11 +328,19 @@ class RandomCylinderParticles(_RandomFill):
     z_min: float = Field(..., description="[m]")
     z_max: float = Field(..., description="[m]")
 
+    _x1 = field_validator("center")(lambda cls, v: _coordinates(v, "center"))
+    _x2 = field_validator("z_min")(lambda cls, v: _coordinates(v, "z_min"))
+    _x3 = field_validator("z_max")(lambda cls, v: _coordinates(v, "z_max"))
+    _x4 = field_validator("cylinder_radius")(lambda cls, v: _coordinates(v, "cylinder_radius"))
+
     @model_validator(mode="after")
     def _cyl(self):
         if self.cylinder_radius < self.radius_max or self.z_max - self.z_min < 2 * self.radius_max:
             raise ValueError("the cylinder is smaller than the largest sphere")
-        return self
+        return self._room()
+
+    def region_volume(self) -> float:
+        return math.pi * self.cylinder_radius**2 * (self.z_max - self.z_min)
 
 
 class BoxContainer(_Strict):
@@ -153,11 +348,17 @@ class BoxContainer(_Strict):
     box_min: Vector = Field(..., description="[m]")
     box_max: Vector = Field(..., description="[m]")
 
+    _x1 = field_validator("box_min")(lambda cls, v: _coordinates(v, "box_min"))
+    _x2 = field_validator("box_max")(lambda cls, v: _coordinates(v, "box_max"))
+
     @model_validator(mode="after")
     def _box(self):
         if any(b <= a for a, b in zip(self.box_min, self.box_max)):
             raise ValueError("box_max must exceed box_min along every axis")
         return self
+
+    def volume(self) -> float:
+        return math.prod(b - a for a, b in zip(self.box_min, self.box_max))
 
 
 class CylinderContainer(_Strict):
@@ -168,12 +369,18 @@ class CylinderContainer(_Strict):
     z_max: float = Field(..., description="[m]")
 
     _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
+    _x1 = field_validator("center")(lambda cls, v: _coordinates(v, "center"))
+    _x2 = field_validator("z_min")(lambda cls, v: _coordinates(v, "z_min"))
+    _x3 = field_validator("z_max")(lambda cls, v: _coordinates(v, "z_max"))
 
     @model_validator(mode="after")
     def _z(self):
         if self.z_max <= self.z_min:
             raise ValueError("z_max must exceed z_min")
         return self
+
+    def volume(self) -> float:
+        return math.pi * self.radius**2 * (self.z_max - self.z_min)
 
 
 class GradationSpec(_Strict):
@@ -222,6 +429,12 @@ class ClumpParticles(_ParticleBase):
                              "instead of count")
         if self.gradation is not None and self.size is not None:
             raise ValueError("give either a gradation or one 'size', not both")
+        if self.solid_volume is not None and self.solid_volume > 0.74 * self.container.volume():
+            raise ValueError(f"solid_volume {self.solid_volume:.4g} m^3 is more than the densest "
+                             f"packing (74 %) of the container's {self.container.volume():.4g} "
+                             "m^3: lower solid_volume (in m^3) or enlarge the container")
+        if self.count is not None:
+            check_particle_count(self.count, f"count {self.count} (clumps, one pebble each at least)")
         return self
 
 
@@ -242,6 +455,15 @@ class SingleClump(_ParticleBase):
     orientation: tuple[float, float, float, float] = Field((1.0, 0.0, 0.0, 0.0),
                                                            description="with face: none")
     _s = field_validator("size")(lambda cls, v: v if v is None else _radius_scale(v, "size"))
+    _x = field_validator("position")(lambda cls, v: _coordinates(v, "position"))
+
+    @field_validator("orientation")
+    @classmethod
+    def _q(cls, v):
+        if math.sqrt(sum(x * x for x in v)) < 1e-12:
+            raise ValueError(f"{list(v)} is not a rotation: a quaternion (w, x, y, z) must be "
+                             "non-zero; [1, 0, 0, 0] keeps the template's frame")
+        return v
 
 
 ParticleSpec = Annotated[ExplicitParticles | LatticeParticles | FileParticles | RandomBoxParticles
@@ -341,6 +563,10 @@ class Scenario(_Strict):
     protocol: PluginSpec | None = None
     outputs: OutputSpec = Field(default_factory=OutputSpec)
     sweep: SweepSpec | None = Field(None, description="run the scene once per value of a key")
+    allow_no_contact: list[tuple[str, str]] = Field(
+        default_factory=list,
+        description="group pairs that may meet without a contact model (they pass through "
+                    "each other); any other such pair is refused")
 
     @field_validator("time_step")
     @classmethod
@@ -377,6 +603,11 @@ class Scenario(_Strict):
                 raise ValueError(f"stages.{k}.until_protocol: the scenario names no 'protocol' "
                                  "whose criterion could end the stage; add a 'protocol' "
                                  "section or remove until_protocol")
+        for pair in self.allow_no_contact:
+            for g in pair:
+                if g not in known:
+                    raise ValueError(f"allow_no_contact names group {g!r}, which is not "
+                                     f"declared; groups: {', '.join(self.groups)}")
         for k, c in enumerate(self.contacts):
             if c.between != "all":
                 for pair in c.between:
@@ -470,6 +701,9 @@ def format_errors(err: ValidationError, data, lines, source, model, prefix=()) -
 def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scenario, dict]:
     """Two-stage validation.  Returns the core model and the validated plugin parameters
     ({key path: Params instance}); raises :class:`ScenarioError` with every problem."""
+    bad = _number_errors(Scenario, data, lines, source)
+    if bad:
+        raise ScenarioError("\n".join(bad))
     try:
         sc = Scenario.model_validate(data)
     except ValidationError as err:
@@ -506,11 +740,15 @@ def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scena
             params[gk] = sc.groups.index(params[gk])
         if bad:
             continue
+        prefix = base if base[0] == "stages" and base[2] == "contact_params" else base + ("params",)
+        numbers = _number_errors(plugin.Params, params, lines, source, prefix)
+        if numbers:
+            problems.extend(numbers)
+            continue
         try:
             plugin_params[base] = plugin.Params.model_validate(params)
         except ValidationError as err:
             # stage contact_params are merged into contacts.N: report them where they stand
-            prefix = base if base[0] == "stages" and base[2] == "contact_params" else base + ("params",)
             problems.append(format_errors(err, data, lines, source, plugin.Params, prefix=prefix))
     if problems:
         raise ScenarioError("\n".join(problems))
@@ -524,28 +762,44 @@ def check_file(path: str | Path, overrides: list[str] = ()) -> tuple[Scenario, d
     data, lines = load_file(path)
     apply_overrides(data, list(overrides))
     sc, params = validate(data, lines, str(path))
+    check_inputs(sc, path, lines)
+    return sc, params
+
+
+def check_inputs(sc: Scenario, path: str | Path, lines: dict | None = None) -> None:
+    """Read and check every file a scenario names (particle files row by row, clump
+    templates whole), as ``--check`` does: nothing that a run would refuse later is
+    left for it."""
+    from dem_core.errors import InputError
+    from dem_core.io.particles import read_particle_file
+    from dem_core.shapes.clump import load_template
+
+    lines = lines or {}
+    base = Path(path).parent
+    hint = ("paths are relative to the scenario file; make a template with: demrun clump MESH "
+            "--distance 100 --ratio 0.2 --out DIR")
+
+    def refuse(key, exc):
+        line = lines.get(key, lines.get(key[:2], "?"))
+        raise ScenarioError(f"{path}:{line}: {'.'.join(map(str, key))}: {exc}") from None
+
+    def template(key, name):
+        f = base / name
+        if not f.is_file():
+            refuse(key, f"template file {str(f)!r} does not exist ({hint})")
+        try:
+            return load_template(f)
+        except (InputError, OSError, ValueError) as exc:
+            refuse(key, exc)
+
     for k, p in enumerate(sc.particles):
         if isinstance(p, FileParticles):
-            f = Path(path).parent / p.path
-            if not f.is_file():
-                line = lines.get(("particles", k, "path"), "?")
-                raise ScenarioError(f"{path}:{line}: particles.{k}.path: file {str(f)!r} does not "
-                                    "exist (paths are relative to the scenario file)")
+            try:
+                read_particle_file(base / p.path, p.radius)
+            except InputError as exc:
+                refuse(("particles", k, "path"), exc)
         if isinstance(p, SingleClump):
-            f = Path(path).parent / p.template
-            if not f.is_file():
-                line = lines.get(("particles", k, "template"), "?")
-                raise ScenarioError(
-                    f"{path}:{line}: particles.{k}.template: template file {str(f)!r} does not "
-                    "exist (paths are relative to the scenario file; make one with: demrun "
-                    "clump MESH --distance 100 --ratio 0.2 --out DIR)")
+            template(("particles", k, "template"), p.template)
         if isinstance(p, ClumpParticles):
             for m, name in enumerate(p.templates):
-                f = Path(path).parent / name
-                if not f.is_file():
-                    line = lines.get(("particles", k, "templates", m), "?")
-                    raise ScenarioError(
-                        f"{path}:{line}: particles.{k}.templates.{m}: template file {str(f)!r} "
-                        "does not exist (paths are relative to the scenario file; make one "
-                        "with: demrun clump MESH --distance 100 --ratio 0.2 --out DIR)")
-    return sc, params
+                template(("particles", k, "templates", m), name)

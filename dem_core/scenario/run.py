@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from dem_core import registry
+from dem_core.errors import InputError
 from dem_core.scenario.loader import ScenarioError
 from dem_core.scenario.models import (
     ClumpParticles,
@@ -34,6 +35,7 @@ class Run:
     boundaries: list = field(default_factory=list)
     stages: list = field(default_factory=list)
     protocol: object = None  # the protocol's handle (see dem_core.registry.PROTOCOL_HANDLE)
+    warnings: list = field(default_factory=list)  # what a run should print before it starts
 
     def _sources(self):
         return [h for h in (*self.boundaries, self.protocol)
@@ -83,17 +85,9 @@ def _particle_arrays(spec, base_dir: Path):
         rad = np.full(len(pos), spec.radius)
         vel = np.tile(spec.velocity, (len(pos), 1))
     elif isinstance(spec, FileParticles):
-        table = np.atleast_2d(np.loadtxt(base_dir / spec.path, comments="#"))
-        if table.shape[1] == 3:
-            if spec.radius is None:
-                raise ScenarioError(f"{spec.path}: the file has x y z only; give 'radius' [m]")
-            rad = np.full(len(table), spec.radius)
-        elif table.shape[1] == 4:
-            rad = table[:, 3]
-        else:
-            raise ScenarioError(f"{spec.path}: expected 3 (x y z) or 4 (x y z r) columns, "
-                                f"found {table.shape[1]}")
-        pos = table[:, :3]
+        from dem_core.io.particles import read_particle_file
+
+        pos, rad = read_particle_file(base_dir / spec.path, spec.radius)
         vel = np.tile(spec.velocity, (len(pos), 1))
     elif isinstance(spec, RandomBoxParticles | RandomCylinderParticles):
         from dem_core.kernels.packing import random_fill
@@ -197,25 +191,40 @@ def _add_single_clump(b, spec: SingleClump, k: int, group: int, base_dir: Path, 
     return t.n_pebbles
 
 
+#: an initial overlap larger than this fraction of the smaller radius is refused
+MAX_INITIAL_OVERLAP = 0.01
+
+
 def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
-    """Create the simulation a scenario describes (checks that need the geometry, such
-    as overlapping explicit particles and the time step, are made here, before any run)."""
+    """Create the simulation a scenario describes.  The checks that need the geometry are
+    made here, before any run: particles that overlap each other or a wall, group pairs
+    that can meet without a contact model, the time step (also after each stage's contact
+    changes); warnings a run should print go to ``Run.warnings``."""
     from dem_core import SceneBuilder, Simulation, TimeStepTooLarge
+    from dem_core.config import max_threads
 
     base_dir = Path(source).parent
+    if sc.threads > max_threads():
+        raise ScenarioError(f"{source}: threads: {sc.threads} threads asked for, this machine "
+                            f"runs at most {max_threads()} (NUMBA_NUM_THREADS)")
     b = SceneBuilder()
     ranges = []
     for k, spec in enumerate(sc.particles):
         first = sum(len(r) for r in ranges)
-        if isinstance(spec, ClumpParticles | SingleClump):
-            add = _add_clumps if isinstance(spec, ClumpParticles) else _add_single_clump
-            n = add(b, spec, k, sc.groups.index(spec.group), base_dir, source)
-            ranges.append(range(first, first + n))
-            continue
-        pos, rad, vel = _particle_arrays(spec, base_dir)
-        ranges.append(range(first, first + len(pos)))
-        b.add_spheres(pos, rad, density=spec.density, group=sc.groups.index(spec.group),
-                      velocity=vel)
+        try:
+            if isinstance(spec, ClumpParticles | SingleClump):
+                add = _add_clumps if isinstance(spec, ClumpParticles) else _add_single_clump
+                n = add(b, spec, k, sc.groups.index(spec.group), base_dir, source)
+                ranges.append(range(first, first + n))
+                continue
+            pos, rad, vel = _particle_arrays(spec, base_dir)
+            ranges.append(range(first, first + len(pos)))
+            b.add_spheres(pos, rad, density=spec.density, group=sc.groups.index(spec.group),
+                          velocity=vel)
+        except ScenarioError:
+            raise
+        except (InputError, ValueError) as exc:
+            raise ScenarioError(f"{source}: particles.{k} ({spec.kind}): {exc}") from None
     # boundaries made of particles (the membrane) add them before the scene is built
     boundary_particles = {}
     for k, spec in enumerate(sc.boundaries):
@@ -223,22 +232,25 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
         if hasattr(plugin, "particles"):
             try:
                 blk = plugin.particles(plugin_params[("boundaries", k)])
+                first = sum(len(r) for r in ranges)
+                n = len(blk["position"])
+                b.add_spheres(blk["position"], blk["radius"], density=blk["density"],
+                              group=blk["group"])
             except ValueError as exc:
                 raise ScenarioError(f"{source}: boundaries.{k} ({spec.type}): {exc}") from None
-            first = sum(len(r) for r in ranges)
-            n = len(blk["position"])
-            b.add_spheres(blk["position"], blk["radius"], density=blk["density"],
-                          group=blk["group"])
             boundary_particles[k] = range(first, first + n)
             ranges.append(boundary_particles[k])
     if not ranges:
         raise ScenarioError(f"{source}: particles: the scene has no particles; give a "
                             "'particles' entry or a boundary made of particles (membrane, "
                             "membrane_strip)")
-    sim = Simulation(b.build(), dt=None if sc.time_step == "auto" else float(sc.time_step),
-                     gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
-                     skin=sc.skin, safety_factor=sc.safety_factor,
-                     force_time_step=sc.force_time_step)
+    try:
+        sim = Simulation(b.build(), dt=None if sc.time_step == "auto" else float(sc.time_step),
+                         gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
+                         skin=sc.skin, safety_factor=sc.safety_factor,
+                         force_time_step=sc.force_time_step)
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
     run = Run(sc, sim, plugin_params)
     for k, spec in enumerate(sc.boundaries):
         plugin = registry.load("boundary", spec.type)
@@ -265,28 +277,141 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
         sim.prepare()
     except TimeStepTooLarge as exc:
         raise ScenarioError(f"{source}: time_step: {exc}") from None
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
     if sc.protocol is not None:  # after prepare: a protocol may need the time step
         plugin = registry.load("protocol", sc.protocol.type)
         try:
             run.protocol = plugin.attach(sim, plugin_params[("protocol",)], run.boundaries)
         except ValueError as exc:
             raise ScenarioError(f"{source}: protocol ({sc.protocol.type}): {exc}") from None
-    # overlapping particles as given (more than 1 % of the smaller radius)
+    _check_contact_coverage(run, source)
+    _check_initial_overlaps(run, ranges, source)
+    _check_stage_time_steps(run, source)
+    if sim.dt > sim.dt_critical:
+        run.warnings.append(
+            f"time_step {sim.dt:.4g} s is {sim.dt / sim.dt_critical:.3g} x the critical time "
+            f"step {sim.dt_critical:.4g} s (force_time_step: true): the run is expected to be "
+            "unstable; the monitor stops it when its energy grows without work done on it")
+    return run
+
+
+def _spec_of(ranges, particle: int) -> int:
+    return next(k for k, r in enumerate(ranges) if particle in r)
+
+
+def _check_contact_coverage(run: Run, source: str) -> None:
+    """Refuse group pairs that can meet without a contact model (they would pass through
+    each other without a word), unless the scenario lists them in ``allow_no_contact``."""
+    import numpy as np
+
+    sc, sim = run.scenario, run.sim
+    allowed = {frozenset((sc.groups.index(a), sc.groups.index(c))) for a, c in sc.allow_no_contact}
+    st = sim.state
+    present = sorted(set(np.unique(st.group).tolist()))
+    wall_groups = set(sim.wall_group[sim.wall_kind >= 0].tolist())
+    # walls that stages will add (their 'group' parameter)
+    for k, stage in enumerate(sc.stages):
+        for m, spec in enumerate(stage.add_boundaries):
+            g = getattr(run.plugin_params[("stages", k, "add_boundaries", m)], "group", None)
+            if isinstance(g, int):
+                wall_groups.add(g)
+    model_of = sim.model_of
+    moves = {g: bool(np.any(st.inv_mass[st.group == g] > 0.0)) for g in present}
+    missing = []
+    for a in present:
+        for c in present:
+            if c < a or not (moves[a] or moves[c]):
+                continue  # both held in place (a fixed sheet): they never come to meet
+            if a == c and len(np.unique(st.body[st.group == a])) < 2:
+                continue  # one body: its pebbles never meet each other
+            if model_of[a, c] < 0 and frozenset((a, c)) not in allowed:
+                missing.append((a, c, "particles"))
+        if not moves[a]:
+            continue
+        for w in sorted(wall_groups):
+            if model_of[a, w] < 0 and frozenset((a, w)) not in allowed:
+                missing.append((a, w, "a wall"))
+    if missing:
+        pairs = ", ".join(f"[{sc.groups[a]}, {sc.groups[c]}] ({what})" for a, c, what in missing)
+        raise ScenarioError(
+            f"{source}: contacts: no contact model acts between the groups {pairs}: their "
+            "particles would pass through each other (or through the wall) without a word; "
+            "add a 'contacts' entry for them, or list the pairs under allow_no_contact if they "
+            "are meant to pass through")
+
+
+def _check_initial_overlaps(run: Run, ranges, source: str) -> None:
+    """Refuse particles that overlap each other or a wall by more than
+    MAX_INITIAL_OVERLAP of their radius at the start (they would be launched)."""
+    import numpy as np
+
+    from dem_core.kernels.walls import pair_gaps
+
+    sim = run.sim
     st = sim.state
     i, j, _ = sim.particle_pairs()
     if len(i):
         d = np.linalg.norm(st.position[j] - st.position[i], axis=1)
         ov = st.radius[i] + st.radius[j] - d
-        bad = np.flatnonzero(ov > 0.01 * np.minimum(st.radius[i], st.radius[j]))
+        bad = np.flatnonzero(ov > MAX_INITIAL_OVERLAP * np.minimum(st.radius[i], st.radius[j]))
+        bad = bad[sim.model_of[st.group[i[bad]], st.group[j[bad]]] >= 0]
         if len(bad):
             p, q = int(i[bad[0]]), int(j[bad[0]])
-            spec_of = [next(k for k, r in enumerate(ranges) if x in r) for x in (p, q)]
+            spec_of = [_spec_of(ranges, x) for x in (p, q)]
             raise ScenarioError(
                 f"{source}: particles.{spec_of[0]} / particles.{spec_of[1]}: {len(bad)} pair(s) of "
                 f"spheres overlap at the start, e.g. spheres {p} and {q} by "
                 f"{ov[bad[0]]:.3g} m; move them apart (a generated packing needs a larger "
                 "spacing or a smaller radius)")
-    return run
+    ww, wp, _ = sim.wall_pairs()
+    if len(wp):
+        gaps = pair_gaps(ww, wp, len(wp), sim.wall_kind, sim.wall_point, sim.wall_axis,
+                         sim.wall_radius, sim.wall_extent, st.position, st.radius)
+        ratio = -gaps / st.radius[wp]
+        free = (st.inv_mass[wp] > 0.0) & (sim.model_of[st.group[wp], sim.wall_group[ww]] >= 0)
+        bad = np.flatnonzero((ratio > MAX_INITIAL_OVERLAP) & free)
+        if len(bad):
+            k = bad[int(np.argmax(ratio[bad]))]
+            p, w = int(wp[k]), int(ww[k])
+            which = next((n for n, h in enumerate(run.boundaries)
+                          if getattr(h, "index", None) == w), None)
+            wall = f"boundaries.{which}" if which is not None else f"wall {w}"
+            raise ScenarioError(
+                f"{source}: particles.{_spec_of(ranges, p)} / {wall}: {len(bad)} particle(s) "
+                f"overlap the wall at the start, e.g. particle {p} by {100 * ratio[k]:.3g} % of "
+                f"its radius (at most {100 * MAX_INITIAL_OVERLAP:g} %): it would be launched "
+                "off the wall; move the particles or the wall")
+
+
+def _check_stage_time_steps(run: Run, source: str) -> None:
+    """A stage's contact_params may raise a stiffness: with an explicit time step, refuse
+    a stage whose new critical time step is below it (an automatic one follows it down
+    when the stage starts)."""
+    sc, sim = run.scenario, run.sim
+    if sc.time_step == "auto" or sc.force_time_step:
+        return
+    for k, stage in enumerate(sc.stages):
+        if not stage.contact_params:
+            continue
+        saved = [(bnd, list(bnd.pairs)) for bnd in sim._bindings]
+        try:
+            for n in stage.contact_params:
+                c = sc.contacts[n]
+                between = None if c.between == "all" else [
+                    (sc.groups.index(a), sc.groups.index(b)) for a, b in c.between]
+                sim.add_contact_model(c.type, run.plugin_params[("stages", k, "contact_params", n)],
+                                      between=between)
+            crit = sim.critical_time_step()
+        finally:
+            for bnd, pairs in saved:
+                bnd.pairs[:] = pairs
+            sim.rebuild_coefficient_tables()
+        if sim.dt > crit:
+            raise ScenarioError(
+                f"{source}: stages.{k}.contact_params: the stage's contact parameters lower the "
+                f"critical time step to {crit:.4g} s, below time_step {sim.dt:.4g} s; give "
+                f"time_step <= {sc.safety_factor * crit:.4g} s (or 'auto')")
 
 
 def _apply_stage_changes(run: Run, k: int, stage) -> None:
@@ -301,6 +426,8 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
             (sc.groups.index(a), sc.groups.index(b)) for a, b in c.between]
         sim.add_contact_model(c.type, run.plugin_params[("stages", k, "contact_params", n)],
                               between=between)
+    if stage.contact_params:
+        sim.recheck_time_step()  # a stiffer contact: an automatic dt follows it down
     for n in stage.remove_boundaries:
         handle = run.boundaries[n]
         for hooks in sim.hooks.values():
@@ -346,7 +473,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
     :class:`~dem_core.io.results.ResultsWriter`, the time series is recorded every
     ``outputs.record_every`` steps and a snapshot written every ``outputs.snapshot_every``
     steps and at the end of each stage."""
-    from tqdm import tqdm
+    from dem_core.progress import progress_bar
 
     sim = run.sim
     o = run.scenario.outputs
@@ -371,8 +498,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
         done = first_done if (resume and k_stage == first) else 0
         reason = "steps" if stage.steps is not None else "time"
         t0 = time.perf_counter()
-        bar = tqdm(total=total, initial=done, desc=stage.name, unit="step", disable=not progress,
-                   file=out, dynamic_ncols=True)
+        bar = progress_bar(total, stage.name, "step", progress, out, done)
         while done < total:
             k = min(chunk, total - done)
             if check:  # the criterion runs every check_every steps, whatever the outputs

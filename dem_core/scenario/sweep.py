@@ -82,17 +82,14 @@ def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: 
     out.mkdir(parents=True, exist_ok=True)
     print(f"sweep over {key}: {len(values)} independent runs in {out}")
     ex = default_executor(workers)
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    from dem_core.progress import progress_bar
 
-        bar = tqdm(total=len(jobs), desc="runs", unit="run", file=sys.stderr, dynamic_ncols=True)
+    bar = progress_bar(len(jobs), "runs", "run", progress)
     try:
-        codes = ex.map(_run_variant, jobs, progress=(bar.update if bar is not None else None))
+        codes = ex.map(_run_variant, jobs, progress=bar.update)
     finally:
         ex.close()
-        if bar is not None:
-            bar.close()
+        bar.close()
     text = Path(scenario).read_text(encoding="utf-8")
     sc, _ = check_file(scenario, list(overrides) + ["sweep=null"])
     summarise = None
@@ -109,11 +106,11 @@ def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: 
         d = out / variant_dir(i, key, v)
         how = "ok" if c == 0 else f"failed (exit {c}), see {d / 'demrun.log'}"
         print(f"  {key}={v}: {how} -> {d}")
-    from dem_core.cli import _fmt
+    from dem_core.io.results import format_value
 
     print("results over the runs:")
     for name, (value, units) in summary.items():
-        print(f"  {name} = {_fmt(value)} [{units}]")
+        print(f"  {name} = {format_value(value)} [{units}]")
     print(f"written: {out / 'results.h5'}")
     return 0 if all(c == 0 for c in codes) else 1
 
@@ -125,7 +122,7 @@ def write_summary(out: Path, key: str, values: list, scenario_text: str,
     mean and spread (a protocol's ``summary`` attribute; default every real scalar)."""
     import h5py
 
-    from dem_core.io.results import _atomic_h5, versions
+    from dem_core.io.results import atomic_h5, versions
 
     per_run, status, messages = [], [], []
     for i, v in enumerate(values):
@@ -192,5 +189,5 @@ def write_summary(out: Path, key: str, values: list, scenario_text: str,
         for i, v in enumerate(values):
             runs[f"{i:02d}"] = h5py.ExternalLink(f"{variant_dir(i, key, v)}/results.h5", "/")
 
-    _atomic_h5(out / "results.h5", fill)
+    atomic_h5(out / "results.h5", fill)
     return summary

@@ -101,13 +101,11 @@ def shapes_main(argv: list[str]) -> int:
         print(f"demrun shapes: no mesh files ({', '.join(MESH_SUFFIXES)}) in {args.folder}",
               file=sys.stderr)
         return 2
-    from tqdm import tqdm
-
     from dem_core.executor import default_executor
+    from dem_core.progress import progress_bar
 
     args.out.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(total=len(files), desc="shapes", unit="mesh", disable=args.no_progress,
-               file=sys.stderr)
+    bar = progress_bar(len(files), "shapes", "mesh", not args.no_progress)
     ex = default_executor(args.workers)
     try:
         rows = ex.map(_indices_of, [(str(f), args.units) for f in files], progress=lambda: bar.update(1))
@@ -161,8 +159,7 @@ def clump_main(argv: list[str]) -> int:
     files = []
     for m in args.meshes:
         files += _mesh_files(m) if m.is_dir() else [m]
-    from tqdm import tqdm
-
+    from dem_core.progress import track
     from dem_core.shapes.clump import bubble_pack, filling_rate, save_template
     from dem_core.shapes.mesh import MeshError, load_mesh
 
@@ -190,8 +187,7 @@ def clump_main(argv: list[str]) -> int:
         return 0
     d, r = combos[0]
     temps = []
-    for cm in tqdm(meshes, desc="clump", unit="template", disable=args.no_progress,
-                   file=sys.stderr):
+    for cm in track(meshes, "clump", "template", not args.no_progress):
         t = bubble_pack(cm.mesh, distance=d, ratio=r, source=Path(cm.path).name)
         path = save_template(t, args.out / f"{Path(cm.path).stem}.clump.h5")
         temps.append(t)
@@ -218,8 +214,7 @@ def synth_main(argv: list[str]) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    from tqdm import tqdm
-
+    from dem_core.progress import track
     from dem_core.shapes.synthetic import PAPER_RANGES, synthetic_set, targets_met
 
     ranges = {k: tuple(getattr(args, k) or PAPER_RANGES[k]) for k in PAPER_RANGES}
@@ -232,9 +227,8 @@ def synth_main(argv: list[str]) -> int:
                     "EI_measured", "FI_measured", "Rd_measured", "Rg_measured", "met", "texture"])
         missed = []
         try:
-            for k, (t, seed, mesh) in enumerate(tqdm(clasts, total=args.count, desc="synth",
-                                                     unit="mesh", disable=args.no_progress,
-                                                     file=sys.stderr)):
+            for k, (t, seed, mesh) in enumerate(track(clasts, "synth", "mesh", not args.no_progress,
+                                                      total=args.count)):
                 name = f"synthetic_{k:04d}.stl"
                 mesh.export(args.out / name)
                 got = mesh.metadata["shape_indices"]

@@ -868,36 +868,67 @@ def load_template(path) -> ClumpTemplate:
     import h5py
 
     path = Path(path)
+    made = "make one with: demrun clump MESH --distance 100 --ratio 0.2 --out DIR"
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder; give a clump template file (*.clump.h5; {made})")
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
-        raise ValueError(f"{path}: not a clump template file (not readable as HDF5: "
-                         f"{exc})") from None
-    with f:
-        fmt = f.attrs.get("format")
-        if isinstance(fmt, bytes):
-            fmt = fmt.decode()
-        if fmt != _FORMAT:
-            raise ValueError(f"{path}: not a clump template file (format attribute is "
-                             f"{fmt!r}, expected {_FORMAT!r})")
-        version = int(f.attrs.get("format_version", -1))
-        if version != _FORMAT_VERSION:
-            raise ValueError(f"{path}: clump template format_version {version} is not "
-                             f"supported (expected {_FORMAT_VERSION})")
-        missing = [k for k in _ARRAY_UNITS if k not in f] + \
-                  [k for k in _SCALAR_UNITS if k not in f.attrs]
-        if missing:
-            raise ValueError(f"{path}: clump template file lacks {', '.join(missing)}")
-        arrays = {k: np.asarray(f[k][()], dtype=np.float64) for k in _ARRAY_UNITS}
-        scalars: dict[str, Any] = {k: float(f.attrs[k]) for k in _SCALAR_UNITS}
-        source = f.attrs.get("source", "")
-        if isinstance(source, bytes):
-            source = source.decode()
+        what = ("a mesh, not a clump template" if path.suffix.lower() in (".stl", ".ply", ".obj")
+                else "not an HDF5 file, or cut short")
+        raise ValueError(f"{path}: not a clump template file ({what}; h5py: "
+                         f"{str(exc).split('(')[0].strip()}); {made}") from None
+    try:
+        return _read_template(f, path)
+    except (KeyError, OSError, TypeError) as exc:  # a damaged or foreign HDF5 file
+        raise ValueError(f"{path}: damaged clump template file ({type(exc).__name__}: {exc}); "
+                         f"{made}") from None
+    finally:
+        f.close()
+
+
+def _read_template(f, path: Path) -> ClumpTemplate:
+    """The template in open HDF5 file ``f`` (checked: every array finite, radii and
+    volumes positive)."""
+    fmt = f.attrs.get("format")
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode()
+    if fmt != _FORMAT:
+        raise ValueError(f"{path}: not a clump template file (format attribute is "
+                         f"{fmt!r}, expected {_FORMAT!r})")
+    version = int(f.attrs.get("format_version", -1))
+    if version != _FORMAT_VERSION:
+        raise ValueError(f"{path}: clump template format_version {version} is not "
+                         f"supported (expected {_FORMAT_VERSION})")
+    missing = [k for k in _ARRAY_UNITS if k not in f] + \
+              [k for k in _SCALAR_UNITS if k not in f.attrs]
+    if missing:
+        raise ValueError(f"{path}: clump template file lacks {', '.join(missing)}")
+    arrays = {k: np.asarray(f[k][()], dtype=np.float64) for k in _ARRAY_UNITS}
+    scalars: dict[str, Any] = {k: float(f.attrs[k]) for k in _SCALAR_UNITS}
+    source = f.attrs.get("source", "")
+    if isinstance(source, bytes):
+        source = source.decode()
     position = arrays["position"].reshape(-1, 3)
     radius = arrays["radius"].reshape(-1)
     if position.shape[0] != radius.shape[0]:
         raise ValueError(f"{path}: position has {position.shape[0]} rows but radius has "
                          f"{radius.shape[0]} entries")
+    if radius.shape[0] == 0:
+        raise ValueError(f"{path}: the template has no pebbles")
+    for name, a in (*arrays.items(), *((k, np.array(v)) for k, v in scalars.items())):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{path}: {name} holds non-finite values: the file is damaged")
+    if np.any(radius <= 0.0):
+        raise ValueError(f"{path}: pebble radii must be > 0 [m]: the file is damaged")
+    if arrays["principal_inertia_per_density"].shape != (3,) or \
+            np.any(arrays["principal_inertia_per_density"] <= 0.0):
+        raise ValueError(f"{path}: principal_inertia_per_density must be 3 values > 0 [m^5]")
+    if arrays["rotation"].size != 9 or arrays["centroid"].size != 3:
+        raise ValueError(f"{path}: rotation must be 3 x 3 and centroid 3 values")
+    for name in ("volume", "equivalent_diameter"):
+        if not scalars[name] > 0.0:
+            raise ValueError(f"{path}: {name} must be > 0: the file is damaged")
     return ClumpTemplate(position=position, radius=radius,
                          principal_inertia_per_density=arrays["principal_inertia_per_density"],
                          rotation=arrays["rotation"].reshape(3, 3),

@@ -405,6 +405,33 @@ def pair_forces(contacts, particles, table, model_of, model_id, out):
         out[k, 2] = -fz
 
 
+def elastic_energy(pairs: np.ndarray, hist: np.ndarray, row: np.ndarray,
+                   radius: np.ndarray) -> float:
+    """Elastic energy stored in a bond set [J], from each bond's force and moment (the
+    energy of the module doc): ``F_n^2/(2 A kn) + |F_s|^2/(2 A kt) + M_t^2/(2 J kt) +
+    |M_b|^2/(2 I kn)``; broken bonds and bonds never updated hold none.  Used by the
+    core's energy monitor (called rarely, NumPy)."""
+    if len(pairs) == 0:
+        return 0.0
+    live = (hist[:, H_BROKEN] == 0.0) & np.any(hist[:, H_N:H_N + 3] != 0.0, axis=1)
+    if not np.any(live):
+        return 0.0
+    h = hist[live]
+    ri, rj = radius[pairs[live, 0]], radius[pairs[live, 1]]
+    rb = row[C_RADIUS] if row[C_RADIUS] > 0.0 else row[C_MULT] * np.minimum(ri, rj)
+    area = math.pi * rb * rb
+    i2 = 0.25 * area * rb * rb
+    n = h[:, H_N:H_N + 3]
+    f, m = h[:, H_F:H_F + 3], h[:, H_M:H_M + 3]
+    fn = np.einsum("ij,ij->i", f, n)
+    mt = np.einsum("ij,ij->i", m, n)
+    fs2 = np.maximum(np.einsum("ij,ij->i", f, f) - fn * fn, 0.0)
+    mb2 = np.maximum(np.einsum("ij,ij->i", m, m) - mt * mt, 0.0)
+    kn, kt = row[C_KN], row[C_KS]
+    return float(np.sum(fn * fn / (2 * area * kn) + fs2 / (2 * area * kt)
+                        + mt * mt / (4 * i2 * kt) + mb2 / (2 * i2 * kn)))
+
+
 class ParallelBond:
     """Plugin object registered under ``parallel_bond`` (entry point group
     ``dem_core.contact_models``); used through ``Simulation.add_bonds``."""
@@ -418,3 +445,4 @@ class ParallelBond:
     pair_kernel = pair_kernel
     wall_kernel = None
     pair_forces = pair_forces
+    elastic_energy = staticmethod(elastic_energy)

@@ -1,0 +1,57 @@
+"""Argument types for the command lines: each refuses a bad value with a message that
+names what is allowed (argparse prints it with the option and exits 2)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def _number(text: str, kind=float):
+    try:
+        v = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+    if kind is float and not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a finite number")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (processes, counts)."""
+    v = _number(text, int)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v}: must be an integer >= 1")
+    return v
+
+
+def workers(text: str) -> int:
+    """Worker processes: 1 .. 1024."""
+    v = positive_int(text)
+    if v > 1024:
+        raise argparse.ArgumentTypeError(f"{v}: at most 1024 worker processes")
+    return v
+
+
+def finite_float(text: str) -> float:
+    return _number(text)
+
+
+def positive_float(text: str) -> float:
+    v = _number(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"{v:g}: must be > 0")
+    return v
+
+
+def unit_interval(text: str) -> float:
+    """A shape index in [0, 1]."""
+    v = _number(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"{v:g}: a shape index is between 0 and 1")
+    return v
+
+
+class Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Descriptions kept as written, defaults shown after each option's help."""

@@ -1,0 +1,323 @@
+"""Run one scenario to its end: the run API that ``demrun`` and every batch use.
+
+:func:`run_scenario` validates the scenario (every check that needs no simulation, then
+those that need the built scene), takes the output folder, runs the stages and writes
+``OUT/results.h5``, snapshots and checkpoints; it returns a :class:`RunResult`.  Bad
+input raises :class:`dem_core.errors.InputError` before any file is written.
+
+Order of a run (the step order itself is :class:`dem_core.Simulation`'s docstring):
+
+1. the scenario is loaded and validated, its particle files and templates read, the scene
+   built (overlaps, contact coverage and time step checked); for a restart, the
+   checkpoint is checked whole first, then the scene is built and restored;
+2. the output folder is locked (``OUT/.demrun.lock`` holds the process id; a second run
+   into the same folder, ``--overwrite`` included, is refused while the first lives);
+   an existing ``results.h5`` is never replaced without ``overwrite``;
+3. each stage applies its changes (gravity, contact parameters, boundaries; a stiffer
+   contact re-checks the time step), then runs in chunks of steps; after each chunk:
+   a stop request (Ctrl-C, SIGTERM) ends the run on that step boundary, a time-series
+   record is made every ``outputs.record_every`` steps, a snapshot every
+   ``outputs.snapshot_every``, a checkpoint every ``outputs.checkpoint_every``, then
+   the stage's stop criteria are checked (``unbalanced_force_ratio``, the protocol's
+   criterion every ``check_every`` steps);
+4. a checkpoint is written only after every record up to its step is in ``results.h5``
+   (the results file is flushed first), so a run killed at any moment continues from
+   the checkpoint with a complete time series;
+5. the end: ``completed`` (exit 0) with the protocol's results; ``interrupted`` (130:
+   record, snapshot, checkpoint, and how to continue); ``blew_up`` (3: the monitor's
+   reason, the state at detection, the last checkpoint kept); ``failed`` (1: a file
+   could not be written, or a stage could not be applied; the reason in the file).
+
+Signal handlers are installed only in the main thread (a run in a worker thread is
+stopped by its executor instead).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dem_core.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_BLEW_UP,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    InputError,
+)
+
+
+@dataclass
+class RunResult:
+    """What a run left: its status, exit code, folder and headline results."""
+
+    status: str  # completed, interrupted, blew_up, failed
+    exit_code: int
+    out_dir: Path
+    results: dict = field(default_factory=dict)  # {name: (value, units)}
+    stages: list = field(default_factory=list)  # one summary dict per finished stage
+    message: str = ""
+
+    @property
+    def path(self) -> Path:
+        """``OUT/results.h5``."""
+        return self.out_dir / "results.h5"
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "completed"
+
+
+# ---------------------------------------------------------------------- the folder lock
+class OutputLock:
+    """``OUT/.demrun.lock``: an exclusive advisory lock (``fcntl.flock``, released by the
+    kernel when the process dies, even by SIGKILL) and the holder's process id, host and
+    command in the file for the message a second run gets."""
+
+    NAME = ".demrun.lock"
+
+    def __init__(self, out_dir: Path):
+        self.out_dir = Path(out_dir)
+        self.path = self.out_dir / self.NAME
+        self._fd: int | None = None
+
+    def acquire(self) -> OutputLock:
+        import fcntl
+
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 4096).decode("utf-8", "replace").strip() or "unknown"
+            os.close(fd)
+            raise InputError(
+                f"{self.out_dir}: another demrun is writing to this folder ({holder}); wait "
+                "for it to end (or stop it), or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"process {os.getpid()} on {socket.gethostname()}: "
+                     f"{' '.join(sys.argv)[:300]}\n".encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            import fcntl
+
+            try:
+                self.path.unlink(missing_ok=True)
+            finally:
+                fcntl.flock(self._fd, fcntl.LOCK_UN)
+                os.close(self._fd)
+                self._fd = None
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+def _results_status(path: Path) -> str | None:
+    """Status attribute of an existing results file, ``'unreadable'``, or ``None``."""
+    import h5py
+
+    if not path.exists():
+        return None
+    try:
+        with h5py.File(path, "r") as f:
+            return str(f.attrs.get("status", "unknown"))
+    except OSError:
+        return "unreadable"
+
+
+# ---------------------------------------------------------------------- the run
+def run_scenario(scenario: str | Path | None = None, out: str | Path | None = None,
+                 overrides=(), restart: str | Path | None = None, overwrite: bool = False,
+                 progress: bool = True, echo=print, handle_signals: bool = True) -> RunResult:
+    """Run a scenario file (or continue a run from its ``restart`` checkpoint).
+
+    ``out``: the output folder (default ``runs/NAME``, or the checkpoint's folder);
+    ``overrides``: ``KEY.PATH=VALUE`` edits applied before validation; ``echo``: where
+    the run's lines go (``None``: nowhere); ``handle_signals``: stop cleanly on Ctrl-C
+    and SIGTERM (only honoured in the main thread).  Raises
+    :class:`~dem_core.errors.InputError` for input that cannot be used (nothing is
+    written then); every other outcome is a :class:`RunResult`.
+    """
+    import yaml
+
+    from dem_core import TimeStepTooLarge
+    from dem_core.io import checkpoint as ckpt
+    from dem_core.io.results import ResultsWriter
+    from dem_core.scenario import ScenarioError, check_file
+    from dem_core.scenario.run import apply_changes_until, build
+
+    say = echo or (lambda *a, **k: None)
+    resume = None
+    if restart is not None:
+        if scenario is not None or list(overrides):
+            raise InputError("a restart continues the stored scenario: give no scenario and no "
+                             "overrides with it")
+        info = ckpt.inspect(restart)
+        from dem_core.scenario import load_text, validate
+
+        data, lines = load_text(info.scenario, f"{restart} (stored scenario)")
+        sc, params = validate(data, lines, f"{restart} (stored scenario)")
+        out_dir = Path(out) if out else Path(restart).parent
+        status = _results_status(out_dir / "results.h5")
+        if status == "completed" and not overwrite:
+            raise InputError(f"{out_dir / 'results.h5'}: that run completed; there is nothing to "
+                             "continue (pass --overwrite to run again from the checkpoint and "
+                             "replace the results)")
+        if status in (None, "unreadable") and not overwrite:
+            what = "is missing" if status is None else "cannot be read"
+            raise InputError(f"{out_dir / 'results.h5'} {what}: the time series before the "
+                             f"checkpoint (step {info.step}) is gone; pass --overwrite to "
+                             "continue with a series that starts there")
+        try:
+            run = build(sc, params, info.source)
+            apply_changes_until(run, info.stage_index)
+            ckpt.restore(restart, run)
+        except TimeStepTooLarge as exc:
+            raise ScenarioError(f"{restart}: time_step: {exc}") from None
+        text, source = info.scenario, info.source
+        resume = (info.stage_index, info.stage_done)
+    else:
+        if scenario is None:
+            raise InputError("give a scenario file (or a checkpoint to restart from)")
+        sc, params = check_file(scenario, list(overrides))
+        out_dir = Path(out) if out else Path("runs") / sc.name
+        if (out_dir / "results.h5").exists() and not overwrite:
+            raise InputError(f"{out_dir / 'results.h5'} exists: choose another --out directory, "
+                             "or pass --overwrite to replace it")
+        run = build(sc, params, str(scenario))  # every check before any file is written
+        text = yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False)
+        source = str(Path(scenario).resolve())
+    lock = OutputLock(out_dir).acquire()
+    try:
+        if resume is None:
+            writer = ResultsWriter(out_dir, text, overwrite=overwrite,
+                                   flush_seconds=sc.outputs.flush_seconds)
+        elif status in (None, "unreadable"):
+            writer = ResultsWriter(out_dir, text, overwrite=True, keep_files=True,
+                                   flush_seconds=sc.outputs.flush_seconds)
+        else:
+            writer = ResultsWriter.resume(out_dir, flush_seconds=sc.outputs.flush_seconds,
+                                          upto_step=run.sim.step_count)
+        for w in run.warnings:
+            say(f"warning: {w}", file=sys.stderr)
+        return _execute(run, writer, out_dir, text, source, resume, progress, say,
+                        handle_signals)
+    finally:
+        lock.release()
+
+
+def _execute(run, writer, out_dir: Path, text: str, source: str, resume, progress: bool,
+             say, handle_signals: bool) -> RunResult:
+    from dem_core import NumericalBlowUp
+    from dem_core.io import checkpoint as ckpt
+    from dem_core.io.results import ResultsWriteError
+    from dem_core.scenario.run import STOP, StopRequested, run_stages
+
+    sc = run.scenario
+    sim = run.sim
+    ckpt_path = out_dir / "checkpoint.h5"
+
+    def save_checkpoint(stage_index, stage_done):
+        writer.flush()  # every record up to this step is in the file before the checkpoint
+        ckpt.save(ckpt_path, run, stage_index, stage_done, text, source)
+
+    say(f"{sc.name}: {sim.state.n_particles} particles, {sim.n_walls} walls, dt = {sim.dt:.4g} s "
+        f"(critical {sim.dt_critical:.4g} s), {sim.threads} thread(s); results in {writer.path}")
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = {}
+
+    def on_signal(signum, frame):
+        if signum == signal.SIGINT and STOP["requested"]:
+            raise KeyboardInterrupt  # a second Ctrl-C: stop now
+        STOP["requested"] = ("terminated (SIGTERM)" if signum == signal.SIGTERM
+                             else "interrupted (Ctrl-C)")
+
+    STOP["requested"] = None
+    if handle_signals and main_thread:
+        previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        try:
+            stages = run_stages(run, progress=progress, writer=writer, resume=resume,
+                                checkpoint=save_checkpoint)
+        finally:
+            for sig, h in previous.items():
+                signal.signal(sig, h)
+    except NumericalBlowUp as exc:
+        _keep(writer.snapshot, sim)
+        _close(writer, "blew_up", str(exc), say)
+        hint = (f" The last good checkpoint is {ckpt_path} (continue from it with a smaller "
+                f"time step by editing the scenario)." if ckpt_path.exists() else "")
+        say(f"demrun: stopped: {exc}\nThe state at detection and the time series so far are "
+            f"in {writer.dir}.{hint}", file=sys.stderr)
+        return RunResult("blew_up", EXIT_BLEW_UP, out_dir, message=str(exc))
+    except (KeyboardInterrupt, StopRequested) as exc:
+        what = exc.what if isinstance(exc, StopRequested) else "interrupted (second Ctrl-C, mid-step)"
+        cont = ""
+        try:
+            writer.record(sim, run.series())
+            writer.snapshot(sim)
+            if isinstance(exc, StopRequested):  # on a step boundary: safe to continue from
+                save_checkpoint(exc.stage_index, exc.stage_done)
+                cont = f"; continue with: demrun --restart {ckpt_path}"
+        except ResultsWriteError as wexc:
+            say(f"demrun: {wexc}", file=sys.stderr)
+        message = f"{what} at step {sim.step_count}, t = {sim.time:.6g} s"
+        _close(writer, "interrupted", message, say)
+        say(f"demrun: {what} at step {sim.step_count} (t = {sim.time:.6g} s); what was computed "
+            f"is in {writer.dir}{cont}", file=sys.stderr)
+        return RunResult("interrupted", EXIT_INTERRUPTED, out_dir, message=message)
+    except ResultsWriteError as exc:
+        say(f"demrun: stopped: {exc}", file=sys.stderr)
+        return RunResult("failed", EXIT_FAILED, out_dir, message=str(exc))
+    except (InputError, ValueError) as exc:  # a stage that could not be applied
+        message = f"stopped at step {sim.step_count}: {exc}"
+        _keep(writer.snapshot, sim)
+        _close(writer, "failed", message, say)
+        say(f"demrun: {message}", file=sys.stderr)
+        return RunResult("failed", EXIT_BAD_INPUT if isinstance(exc, InputError) else EXIT_FAILED,
+                         out_dir, message=message)
+    except BaseException as exc:  # a bug: the file says so, the caller sees the traceback
+        _close(writer, "failed", f"{type(exc).__name__}: {exc}", say)
+        raise
+    last = stages[-1]
+    for name, (value, units) in run.results().items():
+        writer.set_result(name, value, units)
+    writer.set_result("final_time", last["time"], "s")
+    writer.set_result("final_unbalanced_force_ratio", last["unbalanced_force_ratio"], "1")
+    writer.set_result("final_contacts", last["contacts"], "1")
+    try:
+        writer.close("completed")
+    except ResultsWriteError as exc:
+        say(f"demrun: {exc}", file=sys.stderr)
+        return RunResult("failed", EXIT_FAILED, out_dir, dict(writer.results), stages, str(exc))
+    return RunResult("completed", EXIT_OK, out_dir, dict(writer.results), stages)
+
+
+def _close(writer, status: str, message: str, say) -> None:
+    """Close the results file with ``status``; a write failure is reported, not raised
+    (the file then says 'failed' and why, see ResultsWriter.flush)."""
+    from dem_core.io.results import ResultsWriteError
+
+    try:
+        writer.close(status, message)
+    except ResultsWriteError as exc:
+        say(f"demrun: {exc}", file=sys.stderr)
+
+
+def _keep(fn, *args) -> None:
+    """Write what can be written while stopping; a second failure must not hide the first."""
+    try:
+        fn(*args)
+    except Exception:  # noqa: BLE001 - best effort on the way out
+        pass
