@@ -34,7 +34,7 @@ SUBCOMMANDS = {
     "calibrate": ("fit model parameters to measured targets (CALIBRATION.yaml)",
                   "dem_core.calibration.driver:main"),
     "examples": ("copy the shipped scenarios and templates into a folder",
-                 "dem_core.examples:main"),
+                 "dem_core.example_files:main"),
 }
 
 EXIT_CODES = f"""exit status:
