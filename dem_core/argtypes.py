@@ -53,5 +53,14 @@ def unit_interval(text: str) -> float:
     return v
 
 
-class Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """Descriptions kept as written, defaults shown after each option's help."""
+class Formatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions kept as written; each option's default shown after its help, unless
+    it has none worth showing (a flag, or no default)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if ("%(default)" not in text and default not in (None, False, argparse.SUPPRESS)
+                and default != [] and action.option_strings):
+            text += " (default: %(default)s)"
+        return text

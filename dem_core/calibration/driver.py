@@ -39,9 +39,11 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from dem_core.errors import InputError
+
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class ParameterSpec(_Strict):
@@ -111,39 +113,77 @@ class Calibration(_Strict):
         return self
 
 
-class CalibrationError(ValueError):
+class CalibrationError(InputError):
     pass
 
 
-def load(path: str | Path) -> Calibration:
-    """Read and check a calibration file, and every scenario it names (with a trial
-    override of each parameter), before anything runs."""
-    from dem_core.scenario import ScenarioError, check_file
-    from dem_core.scenario.loader import load_file
+#: results every run writes, whatever its protocol
+CORE_RESULTS = ("final_time", "final_unbalanced_force_ratio", "final_contacts")
 
+
+def result_names(sc) -> set[str] | None:
+    """The /results names a run of scenario ``sc`` writes (with a sweep block: those of
+    the sweep's summary), or ``None`` when its protocol does not declare them."""
+    from dem_core import registry
+
+    names = set(CORE_RESULTS)
+    summarise = None
+    if sc.protocol is not None:
+        plugin = registry.load("protocol", sc.protocol.type)
+        declared = getattr(plugin, "results_units", None)
+        if declared is None:
+            return None
+        names |= set(declared)
+        summarise = getattr(plugin, "summary", None)
+    if sc.sweep is not None:
+        scalars = set(summarise) if summarise is not None else names
+        names |= {f"{n}_{s}" for n in scalars for s in ("mean", "std")}
+    return names
+
+
+def load(path: str | Path) -> Calibration:
+    """Read and check a calibration file, every scenario it names (with a trial override
+    of each parameter) and every result name a target or an assignment reads, before
+    anything runs."""
+    import difflib
+
+    from dem_core.scenario import check_file
+    from dem_core.scenario.loader import load_file
+    from dem_core.scenario.models import _number_errors, format_errors
+
+    data, lines = load_file(path, what="calibration")
+    bad = _number_errors(Calibration, data, lines, str(path))
+    if bad:
+        raise CalibrationError("\n".join(bad))
     try:
-        data, _ = load_file(path)
         cal = Calibration.model_validate(data)
-    except ScenarioError as exc:
-        raise CalibrationError(str(exc)) from None
     except ValidationError as err:
-        lines = []
-        for e in err.errors():
-            where = ".".join(str(x) for x in e["loc"]) or "(top level)"
-            lines.append(f"{path}: {where}: {e['msg']}")
-        raise CalibrationError("\n".join(lines)) from None
+        raise CalibrationError(format_errors(err, data, lines, str(path), Calibration)) from None
     base = Path(path).parent
     start = {p.name: p.start for p in cal.parameters}
-    for t in cal.tests:
+    for k, t in enumerate(cal.tests):
         f = base / t.scenario
+        line = lines.get(("tests", k, "scenario"), "?")
         if not f.is_file():
-            raise CalibrationError(f"{path}: tests.{t.name}.scenario: no such file {str(f)!r} "
+            raise CalibrationError(f"{path}:{line}: tests.{k}.scenario: no such file {str(f)!r} "
                                    "(paths are relative to the calibration file)")
         try:
-            check_file(f, _overrides(t, start))
-        except ScenarioError as exc:
-            raise CalibrationError(f"{path}: tests.{t.name}: the scenario with the parameters "
-                                   f"set cannot be used:\n{exc}") from None
+            sc, _ = check_file(f, _overrides(t, start))
+        except InputError as exc:
+            raise CalibrationError(f"{path}:{line}: tests.{k} ({t.name}): the scenario with the "
+                                   f"parameters set cannot be used:\n{exc}") from None
+        known = result_names(sc)
+        if known is None:
+            continue  # a protocol that does not declare its results: read after the runs
+        wanted = [(("tests", k, "targets", m, "result"), g.result) for m, g in enumerate(t.targets)]
+        wanted += [(("tests", k, "assign", p), r) for p, r in t.assign.items()]
+        for key, name in wanted:
+            if name not in known:
+                close = difflib.get_close_matches(name, known, n=1)
+                raise CalibrationError(
+                    f"{path}:{lines.get(key, line)}: {'.'.join(map(str, key))}: the test's runs write "
+                    f"no result {name!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
+                    + f"; they write: {', '.join(sorted(known))}")
     return cal
 
 
@@ -388,13 +428,15 @@ class Driver:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from dem_core.argtypes import Formatter, workers
+
     parser = argparse.ArgumentParser(
-        prog="demrun calibrate",
+        prog="demrun calibrate", formatter_class=Formatter,
         description="Fit model parameters (bond stiffnesses, friction coefficients) to "
                     "measured targets (see dem_core/calibration/driver.py).")
     parser.add_argument("calibration", metavar="CALIBRATION.yaml")
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
-    parser.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    parser.add_argument("--workers", type=workers, default=None, help="processes (default: one per core)")
     parser.add_argument("--check", action="store_true", help="validate only, run nothing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     try:

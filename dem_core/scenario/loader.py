@@ -213,5 +213,6 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         elif isinstance(node, dict):
             node[last] = value
         else:
-            raise ScenarioError(f"--set {item!r}: cannot set a key inside a value")
+            raise ScenarioError(f"--set {item!r}: {'.'.join(map(str, parts[:-1]))!r} is a value, "
+                                "not a mapping or list: a key cannot be set inside it")
     return data

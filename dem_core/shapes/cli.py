@@ -9,6 +9,8 @@ import math
 import sys
 from pathlib import Path
 
+from dem_core.argtypes import Formatter, finite_float, positive_float, positive_int, unit_interval, workers
+
 MESH_SUFFIXES = (".stl", ".ply", ".obj")
 #: columns of shape_indices.csv/.h5 and their units
 COLUMNS = {"file": "", "units": "", "EI": "1", "FI": "1", "Rd": "1", "Rg": "1",
@@ -82,16 +84,16 @@ def plot_histograms(rows: list[dict], path: Path) -> None:
 
 
 def shapes_main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="demrun shapes",
+    ap = argparse.ArgumentParser(prog="demrun shapes", formatter_class=Formatter,
                                  description="Shape indices (EI, FI, Rd, Rg; paper Eq. 1-6) of "
                                              "every mesh (STL, PLY, OBJ) in a folder.")
-    ap.add_argument("folder", type=Path)
+    ap.add_argument("folder", type=Path, help="folder of mesh files")
     ap.add_argument("--out", type=Path, required=True, help="output folder")
     ap.add_argument("--units", choices=("m", "mm", "auto"), default="auto",
                     help="units of the mesh files (auto: guessed per file from its size, "
                          "and reported)")
-    ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--workers", type=workers, default=1, help="processes")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     args = ap.parse_args(argv)
     if not args.folder.is_dir():
         print(f"demrun shapes: {args.folder} is not a folder", file=sys.stderr)
@@ -132,19 +134,20 @@ def shapes_main(argv: list[str]) -> int:
 
 def clump_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(
-        prog="demrun clump",
+        formatter_class=Formatter, prog="demrun clump",
         description="Clump template(s) from mesh(es) by bubble packing with the paper's "
                     "'distance' and 'ratio' (section 3.1); prints N_p and R_f (Eq. 7).  "
                     "Several values of --distance/--ratio run a sweep and write the Fig. 7 "
                     "table and plot.")
     ap.add_argument("meshes", nargs="+", type=Path, help="mesh files or folders of meshes")
-    ap.add_argument("--distance", type=float, nargs="+", default=[100.0],
-                    help="angular smoothness in degrees, 0 < D < 180 (default 100)")
-    ap.add_argument("--ratio", type=float, nargs="+", default=[0.2],
-                    help="smallest/largest pebble radius, 0 < R <= 1 (default 0.2)")
-    ap.add_argument("--units", choices=("m", "mm", "auto"), default="auto")
+    ap.add_argument("--distance", type=finite_float, nargs="+", default=[100.0],
+                    help="angular smoothness in degrees, 0 < D < 180")
+    ap.add_argument("--ratio", type=finite_float, nargs="+", default=[0.2],
+                    help="smallest/largest pebble radius, 0 < R <= 1")
+    ap.add_argument("--units", choices=("m", "mm", "auto"), default="auto",
+                    help="units of the mesh coordinates (auto: guessed per file, and said)")
     ap.add_argument("--out", type=Path, required=True, help="output folder")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     args = ap.parse_args(argv)
     for d in args.distance:
         if not 0 < d < 180:
@@ -203,17 +206,27 @@ def clump_main(argv: list[str]) -> int:
 
 def synth_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(
-        prog="demrun synth",
+        formatter_class=Formatter, prog="demrun synth",
         description="Synthetic crushed-rock meshes (STL) with shape indices drawn in set "
                     "ranges (default: the paper's EI, FI 0.5-1.0, Rd 0.2-0.4, Rg 0.05-0.14).")
-    ap.add_argument("--count", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--equivalent-diameter", type=float, default=0.04, help="[m]")
+    ap.add_argument("--count", type=positive_int, default=10, help="meshes to write")
+    ap.add_argument("--seed", type=int, default=0, help="random seed (the same seed, the same meshes)")
+    ap.add_argument("--equivalent-diameter", type=positive_float, default=0.04,
+                    help="diameter of the sphere of equal volume [m]")
     for key in ("EI", "FI", "Rd", "Rg"):
-        ap.add_argument(f"--{key}", type=float, nargs=2, metavar=("MIN", "MAX"), default=None)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--no-progress", action="store_true")
+        ap.add_argument(f"--{key}", type=unit_interval, nargs=2, metavar=("MIN", "MAX"), default=None,
+                        help=f"range of {key} to draw from (default: the paper's)")
+    ap.add_argument("--out", type=Path, required=True, help="output folder")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     args = ap.parse_args(argv)
+    for key in ("EI", "FI", "Rd", "Rg"):
+        lo_hi = getattr(args, key)
+        if lo_hi is not None and lo_hi[0] > lo_hi[1]:
+            ap.error(f"--{key} {lo_hi[0]:g} {lo_hi[1]:g}: MIN must not exceed MAX")
+    if args.count > 10000:
+        ap.error(f"--count {args.count}: at most 10000 meshes per call (each takes seconds)")
+    if args.equivalent_diameter > 5.0:
+        ap.error(f"--equivalent-diameter {args.equivalent_diameter:g} m: in metres (millimetres / 1000?)")
     from dem_core.progress import track
     from dem_core.shapes.synthetic import PAPER_RANGES, synthetic_set, targets_met
 

@@ -40,7 +40,7 @@ from dem_plugins.boundary import membrane_lattice as ml
 
 
 class Params(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     radius: float = Field(..., gt=0, description="specimen (inner face) radius R [m]")
     height: float = Field(..., gt=0, description="specimen height between the plates [m]")
@@ -72,6 +72,15 @@ class Params(BaseModel):
                 f"spacing_factor below {0.866 / (1 + self.expected_stretch):.3f}")
         if self.thickness > 0.2 * self.radius:
             raise ValueError("thickness above a fifth of the radius: the membrane is not thin")
+        for name in ("radius", "height", "thickness"):
+            if getattr(self, name) > 5.0:
+                raise ValueError(f"{name} = {getattr(self, name):g} m is more than 5 m: lengths "
+                                 "are in metres (millimetres divided by 1000?)")
+        from dem_core.scenario.models import check_particle_count
+
+        s = self.spacing_factor * self.thickness
+        n = (2.0 * math.pi * self.radius / s) * (self.height / (s * math.sqrt(3.0) / 2.0))
+        check_particle_count(n, "the membrane lattice")
         return self
 
 

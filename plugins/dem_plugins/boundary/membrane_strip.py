@@ -10,14 +10,16 @@ membrane in the sliding test).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dem_plugins.boundary import membrane_lattice as ml
 
 
 class Params(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     length: float = Field(0.075, gt=0, description="strip length along x [m]")
     width: float = Field(0.022, gt=0, description="strip width along y [m]")
@@ -32,6 +34,19 @@ class Params(BaseModel):
     clamp: str = Field("both", pattern="^(both|near|none)$",
                        description="'both' ends (tensile), the 'near' end only (suspension) "
                                    "or 'none' (a free piece, as in the sliding test)")
+
+    @model_validator(mode="after")
+    def _size(self):
+        for name in ("length", "width", "thickness"):
+            if getattr(self, name) > 5.0:
+                raise ValueError(f"{name} = {getattr(self, name):g} m is more than 5 m: lengths "
+                                 "are in metres (millimetres divided by 1000?)")
+        from dem_core.scenario.models import check_particle_count
+
+        s = self.spacing_factor * self.thickness
+        check_particle_count((self.length / (s * math.sqrt(3.0) / 2.0)) * (self.width / s),
+                             "the strip lattice")
+        return self
 
 
 class Strip:

@@ -30,7 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class Servo(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     target_stress: float = Field(..., gt=0, description="target normal stress [Pa] (compression)")
     relaxation: float = Field(0.5, gt=0, le=1, description="servo gain factor [-]")
@@ -42,7 +42,7 @@ class Servo(BaseModel):
 class Params(BaseModel):
     """One rigid wall."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     shape: Literal["plane", "disk", "cylinder"]
     point: tuple[float, float, float] = Field(..., description="a point on the wall / its centre [m]")
@@ -58,6 +58,13 @@ class Params(BaseModel):
 
     @model_validator(mode="after")
     def _shape_fields(self):
+        from dem_core.scenario.models import COORDINATE_LIMIT
+
+        far = max(abs(x) for x in self.point)
+        if far > COORDINATE_LIMIT or (self.radius or 0.0) > COORDINATE_LIMIT:
+            raise ValueError(f"the wall is {max(far, self.radius or 0.0):g} m from the origin or "
+                             f"across, more than {COORDINATE_LIMIT:g} m: lengths are in metres "
+                             "(millimetres divided by 1000?)")
         if self.shape in ("disk", "cylinder") and self.radius is None:
             raise ValueError(f"a {self.shape} wall needs 'radius' [m]")
         if self.shape == "plane" and self.servo is not None and self.servo.area is None:

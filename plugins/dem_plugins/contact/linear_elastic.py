@@ -51,7 +51,7 @@ H_KN, H_KS, H_CN = 3, 4, 5
 class Params(BaseModel):
     """Parameters of one group pair."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     effective_modulus: float | None = Field(
         None, gt=0, description="effective modulus E [Pa] (Eq. 10); or give normal_stiffness")

@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 
 class Params(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     check_every: int = Field(500, gt=0, description="steps between criterion checks")
     hold_checks: int = Field(2, gt=0, description="consecutive converged checks required")
@@ -110,3 +110,7 @@ class Consolidation:
     name = "consolidation"
     Params = Params
     attach = staticmethod(attach)
+    #: the results it writes to /results (name: units), checked by calibrations
+    results_units = {"applied_pressure": "Pa", "measured_confining_pressure": "Pa",
+                     "target_confining_pressure": "Pa", "axial_stress": "Pa", "specimen_volume": "m^3",
+                     "converged": "1", "steps_to_converge": "1", "unbalanced_force_ratio": "1"}

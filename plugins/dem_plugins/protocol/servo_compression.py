@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 
 class Params(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     check_every: int = Field(100, gt=0, description="steps between criterion checks")
     hold_checks: int = Field(3, gt=0, description="consecutive converged checks required")
@@ -102,4 +102,7 @@ class ServoCompression:
     name = "servo_compression"
     Params = Params
     attach = staticmethod(attach)
+    #: the results it writes to /results (name: units), checked by calibrations
+    results_units = {"stress": "Pa", "target_stress": "Pa", "converged": "1",
+                     "steps_to_converge": "1", "unbalanced_force_ratio": "1"}
     run = staticmethod(run)

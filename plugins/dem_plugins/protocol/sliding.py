@@ -42,7 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 
 class Params(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     slope_angle: float = Field(..., gt=0, lt=80, description="measured slip angle alpha [deg]")
     lower_group: int | str = Field(..., description="group of object A (fixed)")
@@ -280,3 +280,7 @@ class Sliding:
     summary = ("friction_coefficient",)
     Params = Params
     attach = staticmethod(attach)
+    #: the results it writes to /results (name: units), checked by calibrations
+    results_units = {"friction_coefficient": "1", "friction_held": "1", "slope_angle": "deg",
+                     "tan_slope_angle": "1", "trial_friction": "1", "friction_step": "1",
+                     "hold_time": "s", "levels": "1", "restores": "1", "slipped": "1", "message": ""}

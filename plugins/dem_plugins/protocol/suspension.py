@@ -7,7 +7,13 @@ width).
 
 Results: ``position`` [m] (distance of each point from the innermost clamped row, along
 the undeformed strip), ``displacement`` [m] (vertical, negative downwards),
-``free_length`` [m].
+``free_length`` [m], ``converged`` (1 when the ratio reached ``unbalanced_ratio``),
+``unbalanced_force_ratio`` [-] at the end, and ``message`` when it did not converge.
+
+Stall: when the unbalanced-force ratio has not fallen by 10 % over ``stall_steps`` steps
+the strip cannot relax further (round-off of stiff bonds, or too little damping); the
+criterion then ends the stage with ``converged`` 0 and a message saying so, instead of
+running the stage's remaining steps at the stalled ratio.
 """
 
 from __future__ import annotations
@@ -17,12 +23,15 @@ from pydantic import BaseModel, ConfigDict, Field
 
 
 class Params(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     points: int = Field(10, ge=1)
     unbalanced_ratio: float = Field(1e-10, gt=0)
     check_every: int = Field(200, gt=0)
     min_steps: int = Field(1000, ge=0, description="steps before the criterion is checked")
+    stall_steps: int = Field(200_000, gt=0, description="steps without the unbalanced-force "
+                                                       "ratio falling by 10 % that end the "
+                                                       "test as stalled")
 
 
 class Handle:
@@ -44,9 +53,24 @@ class Handle:
         self.rows = [int(np.argmin(np.abs(row_x - (self.x_clamp + p)))) for p in self.position]
         self.position = row_x[self.rows] - self.x_clamp  # the rows actually read
 
+        self.best = float("inf")  # lowest unbalanced-force ratio seen, and when
+        self.best_step = sim.step_count
+        self.stalled = False
+        self.ratio = float("inf")
+
     def criterion(self, sim) -> bool:
-        return (sim.step_count - self.start >= self.params.min_steps
-                and sim.unbalanced_force_ratio < self.params.unbalanced_ratio)
+        r = sim.unbalanced_force_ratio
+        self.ratio = r
+        if r < 0.9 * self.best:
+            self.best, self.best_step = r, sim.step_count
+        if sim.step_count - self.start < self.params.min_steps:
+            return False
+        if r < self.params.unbalanced_ratio:
+            return True
+        if sim.step_count - self.best_step >= self.params.stall_steps:
+            self.stalled = True
+            return True
+        return False
 
     def displacement(self, sim) -> np.ndarray:
         s = self.strip
@@ -55,14 +79,29 @@ class Handle:
         return np.array([(z - z0)[s.lattice.ring == k].mean() for k in self.rows])
 
     def results(self, sim) -> dict:
-        return {"position": (self.position, "m"), "displacement": (self.displacement(sim), "m"),
-                "free_length": (self.free_length, "m")}
+        r = sim.unbalanced_force_ratio
+        converged = bool(r < self.params.unbalanced_ratio)
+        out = {"position": (self.position, "m"), "displacement": (self.displacement(sim), "m"),
+               "free_length": (self.free_length, "m"), "converged": (int(converged), "1"),
+               "unbalanced_force_ratio": (r, "1")}
+        if not converged:
+            why = (f"stalled: the unbalanced-force ratio stayed near {self.best:.3g} for "
+                   f"{self.params.stall_steps} steps" if self.stalled else
+                   f"the stage ended at an unbalanced-force ratio of {r:.3g}")
+            out["message"] = (f"not converged ({why}, above unbalanced_ratio "
+                              f"{self.params.unbalanced_ratio:g}); the displacements are not "
+                              "those of the strip at rest: raise local_damping or the stage's "
+                              "steps, or accept a larger unbalanced_ratio", "")
+        return out
 
     def state(self) -> dict:
-        return {"start": self.start}
+        return {"start": self.start, "best": self.best, "best_step": self.best_step,
+                "stalled": self.stalled}
 
     def restore(self, d: dict) -> None:
         self.start = int(d["start"])
+        self.best, self.best_step = float(d.get("best", "inf")), int(d.get("best_step", self.start))
+        self.stalled = bool(d.get("stalled", False))
 
 
 def attach(sim, params: Params, boundaries=()) -> Handle:
@@ -75,3 +114,6 @@ class Suspension:
     name = "suspension"
     Params = Params
     attach = staticmethod(attach)
+    #: the results it writes to /results (name: units), checked by calibrations
+    results_units = {"position": "m", "displacement": "m", "free_length": "m", "converged": "1",
+                     "unbalanced_force_ratio": "1", "message": ""}

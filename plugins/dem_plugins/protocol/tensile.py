@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 
 class Params(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     strain_increment: float = Field(5e-4, gt=0, le=0.05, description="[-] per increment")
     increments: int = Field(4, ge=1)
@@ -94,3 +94,6 @@ class Tensile:
     name = "tensile"
     Params = Params
     attach = staticmethod(attach)
+    #: the results it writes to /results (name: units), checked by calibrations
+    results_units = {"youngs_modulus": "Pa", "strain": "1", "stress": "Pa", "gauge_length": "m",
+                     "converged": "1"}
