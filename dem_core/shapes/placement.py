@@ -39,6 +39,10 @@ class Placement:
         return int(self.position.shape[0])
 
 
+#: largest grid of the placement (8 bytes a cell)
+MAX_CELLS = 2e8
+
+
 def place_clumps(templates, sizes, container: dict, seed: int = 0, attempts: int = 2000,
                  template_choice=None) -> Placement:
     """Place clumps of equivalent diameters ``sizes`` [m] (placed in the order given: pass
@@ -73,6 +77,15 @@ def place_clumps(templates, sizes, container: dict, seed: int = 0, attempts: int
         hi = np.array([cx + rc, cy + rc, container["z_max"]], float)
     else:
         raise ValueError(f"container shape must be 'box' or 'cylinder', got {container['shape']!r}")
+    if len(sizes):
+        rmax = max(float(np.max(t.radius)) * float(np.max(scale[choice == k], initial=0.0))
+                   for k, t in enumerate(templates))
+        cells = float(np.prod(np.maximum(1.0, np.ceil((hi - lo) / (2.0 * rmax)))))
+        if cells > MAX_CELLS:
+            raise ValueError(f"the container is {cells:.3g} cells of the largest pebble's "
+                             f"diameter ({2 * rmax:.3g} m), more than {MAX_CELLS:.0e}: far too "
+                             "large for these clumps (a container in millimetres?), or the "
+                             "clumps far too small for it")
     pos, quat, n = _place(start, offset, radius, choice, scale, kind, lo, hi, float(cx),
                           float(cy), float(rc), int(seed), int(attempts))
     return Placement(choice[:n].copy(), scale[:n].copy(), pos[:n].copy(), quat[:n].copy(),
