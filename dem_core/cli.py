@@ -138,6 +138,9 @@ def _main(argv: list[str]) -> int:
         return EXIT_OK
     if args.sweep or sc.sweep is not None:
         return _sweep(args, sc)
+    if args.workers is not None:
+        print("demrun: note: --workers sets the processes of a sweep; one run uses the "
+              f"scenario's 'threads' ({sc.threads}; e.g. --set threads=2)", file=sys.stderr)
     return _run(args)
 
 
@@ -160,9 +163,21 @@ def _sweep(args, sc) -> int:
         if not key.strip() or not values:
             raise InputError(f"--sweep {args.sweep!r}: give a key and at least one value, e.g. "
                              "contacts.0.params.friction_coefficient=0.3,0.5")
+        from pydantic import ValidationError
+
+        from dem_core.scenario.models import SweepSpec
+
+        try:
+            SweepSpec(key=key.strip(), values=values)
+        except ValidationError as err:
+            raise InputError(f"--sweep {args.sweep!r}: "
+                             + "; ".join(e["msg"].removeprefix("Value error, ") for e in err.errors())
+                             ) from None
     else:
         key, values = sc.sweep.key, list(sc.sweep.values)
-    out = Path(args.out) if args.out else Path("runs") / sc.name
+    from dem_core.runner import check_output_folder
+
+    out = check_output_folder(Path(args.out) if args.out is not None else Path("runs") / sc.name)
     return run_sweep(args.scenario, key.strip(), values, args.overrides, out,
                      workers=args.workers, overwrite=args.overwrite,
                      progress=not args.no_progress)

@@ -123,6 +123,26 @@ class OutputLock:
         self.release()
 
 
+def check_output_folder(out_dir: Path, what: str = "--out") -> Path:
+    """:class:`InputError` unless ``out_dir`` is (or can be made) a folder to write in."""
+    out_dir = Path(out_dir)
+    if str(out_dir).strip() == "":
+        raise InputError(f"{what}: empty folder name; give the folder to write the results to")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"{out_dir}: exists and is not a folder; give {what} a folder")
+    probe = out_dir
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"{out_dir}: cannot be written ({probe} is not a writable folder); "
+                         f"choose another {what}")
+    for name in ("results.h5", "checkpoint.h5", "snapshots"):
+        f = out_dir / name
+        if name != "snapshots" and f.exists() and not f.is_file():
+            raise InputError(f"{f}: exists and is not a file; remove it or choose another {what}")
+    return out_dir
+
+
 def _results_status(path: Path) -> str | None:
     """Status attribute of an existing results file, ``'unreadable'``, or ``None``."""
     import h5py
@@ -168,7 +188,11 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
 
         data, lines = load_text(info.scenario, f"{restart} (stored scenario)")
         sc, params = validate(data, lines, f"{restart} (stored scenario)")
-        out_dir = Path(out) if out else Path(restart).parent
+        if info.stage_index >= len(sc.stages):
+            raise InputError(f"{restart}: the checkpoint is at stage {info.stage_index}, but its "
+                             f"scenario has {len(sc.stages)} stage(s): it is damaged; run the "
+                             "scenario again")
+        out_dir = check_output_folder(Path(out) if out is not None else Path(restart).parent)
         status = _results_status(out_dir / "results.h5")
         if status == "completed" and not overwrite:
             raise InputError(f"{out_dir / 'results.h5'}: that run completed; there is nothing to "
@@ -191,14 +215,18 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
         if scenario is None:
             raise InputError("give a scenario file (or a checkpoint to restart from)")
         sc, params = check_file(scenario, list(overrides))
-        out_dir = Path(out) if out else Path("runs") / sc.name
+        out_dir = check_output_folder(Path(out) if out is not None else Path("runs") / sc.name)
         if (out_dir / "results.h5").exists() and not overwrite:
             raise InputError(f"{out_dir / 'results.h5'} exists: choose another --out directory, "
                              "or pass --overwrite to replace it")
         run = build(sc, params, str(scenario))  # every check before any file is written
         text = yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False)
         source = str(Path(scenario).resolve())
-    lock = OutputLock(out_dir).acquire()
+    try:
+        lock = OutputLock(out_dir).acquire()
+    except OSError as exc:
+        raise InputError(f"{out_dir}: cannot be written ({exc.strerror or exc}); choose another "
+                         "--out") from None
     try:
         if resume is None:
             writer = ResultsWriter(out_dir, text, overwrite=overwrite,

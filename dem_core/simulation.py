@@ -62,6 +62,13 @@ class _BondSet:
     view: PairView | None = None
 
 
+def _damping_factor(model, row) -> float:
+    """sqrt(1 + zeta^2) - zeta of a contact model's dashpot (1 without one)."""
+    fn = getattr(model, "damping_ratio", None)
+    zeta = float(fn(row)) if fn is not None else 0.0
+    return math.sqrt(1.0 + zeta * zeta) - zeta if zeta > 0.0 else 1.0
+
+
 class Simulation:
     """A DEM scene and its stepping loop.
 
@@ -505,8 +512,12 @@ class Simulation:
         stiffness.  The modes: normal ``k_n (1/m_i + 1/m_j)``; sticking tangential with
         rotation ``k_t (1/m_i + 1/m_j + l_i^2/I_i + l_j^2/I_j)`` (for a sphere on a wall
         this is 3.5 k_t/m, faster than the normal mode when kr < 3.5); bending/twisting
-        ``k_bend (1/I_i + 1/I_j)``.  A dense packing has several contacts per body:
-        choose ``safety_factor`` accordingly (0.25 by default)."""
+        ``k_bend (1/I_i + 1/I_j)``.  A viscous dashpot of critical-damping ratio zeta
+        (a model's optional ``damping_ratio(row)``) lowers the stability limit of the
+        explicit step to ``2/omega (sqrt(1 + zeta^2) - zeta)`` (the central-difference
+        bound with damping): 0.70 x at zeta = 0.36 (restitution 0.3), 0.47 x at
+        restitution 0.01.  A dense packing has several contacts per body: choose
+        ``safety_factor`` accordingly (0.25 by default)."""
         st = self.state
         inv_m = st.inv_mass
         body = st.body
@@ -532,6 +543,7 @@ class Simulation:
                         partners = []
                     if np.any((self.wall_group == g2) & (self.wall_kind >= 0)):
                         partners.append((None, 0.0, 0.0, 0.0))
+                    damp = _damping_factor(b.model, row) ** 2
                     for rj, imj, lj2, iIj in partners:
                         # vectorise over the particles of g1 (few distinct radii)
                         r_u, idx = np.unique(st.radius[sel], return_inverse=True)
@@ -541,16 +553,18 @@ class Simulation:
                             w_n = kn_ * (inv_m[s] + imj)
                             w_t = ks_ * (inv_m[s] + imj + arm[s] ** 2 * inv_I[s] + lj2)
                             w_r = max(kb_, kt_) * (inv_I[s] + iIj)
-                            omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r))))
+                            omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r)))
+                                         / damp)
         for bs in self._bonds:
             row = bs.row
             i, j = bs.pairs[:, 0], bs.pairs[:, 1]
+            damp = _damping_factor(bs.model, row) ** 2
             for ri in np.unique(st.radius[i]):
                 kn_, ks_, kb_, kt_ = bs.model.stiffness(row, float(ri), float(ri))
                 w = np.maximum(kn_ * (inv_m[i] + inv_m[j]),
                                ks_ * (inv_m[i] + inv_m[j] + arm[i] ** 2 * inv_I[i] + arm[j] ** 2 * inv_I[j]))
                 w = np.maximum(w, max(kb_, kt_) * (inv_I[i] + inv_I[j]))
-                omega2 = max(omega2, float(w.max()))
+                omega2 = max(omega2, float(w.max()) / damp)
         return 2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf
 
     def _choose_time_step(self) -> float:

@@ -255,9 +255,17 @@ def test_units_given_and_guessed(tmp_path):
     guessed = load_mesh(path)
     assert guessed.units == "mm" and guessed.units_guessed
     assert guessed.volume == pytest.approx(0.12 * 0.08 * 0.06, rel=1e-9)
-    given = load_mesh(path, units="m")
+    with pytest.raises(MeshError, match="120 m across in m.*--units"):
+        load_mesh(path, units="m")  # a 120 m 'clast': the units given are wrong
+    metre = tmp_path / "boulder.stl"
+    trimesh.creation.box((1.25, 0.75, 0.5)).export(metre)  # exact in the float32 of STL
+    given = load_mesh(metre, units="m")
     assert given.units == "m" and not given.units_guessed
-    assert given.volume == pytest.approx(120.0 * 80.0 * 60.0, rel=1e-9)
+    assert given.volume == pytest.approx(1.25 * 0.75 * 0.5, rel=1e-9)
+    tiny = tmp_path / "dust.stl"
+    trimesh.creation.box((1e-5, 1e-5, 1e-5)).export(tiny)
+    with pytest.raises(MeshError, match="outside 0.1 mm"):
+        load_mesh(tiny)
 
 
 def test_repairs_are_reported(tmp_path):

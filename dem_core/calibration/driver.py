@@ -175,6 +175,21 @@ def load(path: str | Path) -> Calibration:
         known = result_names(sc)
         if known is None:
             continue  # a protocol that does not declare its results: read after the runs
+        curves = None
+        if sc.protocol is not None:
+            from dem_core import registry
+
+            curves = getattr(registry.load("protocol", sc.protocol.type), "results_curves", None)
+        if curves is not None and sc.sweep is None:
+            for m, g in enumerate(t.targets):
+                is_curve = isinstance(g.value, list) and len(g.value) > 1
+                if g.result in known and is_curve != (g.result in curves):
+                    key = ("tests", k, "targets", m, "value")
+                    raise CalibrationError(
+                        f"{path}:{lines.get(key, line)}: {'.'.join(map(str, key))}: result "
+                        f"{g.result!r} is {'a curve' if g.result in curves else 'one number'}, "
+                        f"the target {'a list' if is_curve else 'one number'}: give "
+                        f"{'the measured values in a list' if g.result in curves else 'one value'}")
         wanted = [(("tests", k, "targets", m, "result"), g.result) for m, g in enumerate(t.targets)]
         wanted += [(("tests", k, "assign", p), r) for p, r in t.assign.items()]
         for key, name in wanted:

@@ -138,9 +138,12 @@ def inspect(path: str | Path) -> CheckpointInfo:
     try:
         with h5py.File(p, "r") as f:
             fmt = f.attrs.get("format")
+            if isinstance(fmt, bytes):
+                fmt = fmt.decode("utf-8", "replace")
             if fmt != FORMAT:
                 kind = ("a results file, not a checkpoint" if "time_series" in f else
-                        "a snapshot, not a checkpoint" if "position" in f and "state" not in f
+                        "a clump template, not a checkpoint" if fmt == "dem_core.clump_template"
+                        else "a snapshot, not a checkpoint" if "position" in f and "state" not in f
                         else f"not a dem-geomech checkpoint (format {fmt!r})")
                 raise InputError(f"{p}: {kind}; a run keeps its checkpoint in OUT/checkpoint.h5")
             missing = [k for k in ("scenario", "stage_index", "stage_done", "threads", "source",
@@ -150,14 +153,28 @@ def inspect(path: str | Path) -> CheckpointInfo:
             if missing:
                 raise InputError(f"{p}: the checkpoint lacks {', '.join(missing)}: {redo}")
 
+            bad = []
+
             def read(name, obj):
                 if isinstance(obj, h5py.Dataset):
-                    obj[()]
+                    data = obj[()]
+                    if (name.startswith("state/") and isinstance(data, np.ndarray)
+                            and data.dtype.kind == "f" and not np.all(np.isfinite(data))):
+                        bad.append(name)
 
             f.visititems(read)
-            return CheckpointInfo(str(f.attrs["scenario"]), int(f.attrs["stage_index"]),
+            if bad:
+                raise InputError(f"{p}: the checkpoint holds non-finite values ({', '.join(bad)}): "
+                                 f"it is damaged (a run never checkpoints a blown-up state); {redo}")
+            info = CheckpointInfo(str(f.attrs["scenario"]), int(f.attrs["stage_index"]),
                                   int(f.attrs["stage_done"]), int(f.attrs["threads"]),
                                   str(f.attrs["source"]), int(f.attrs["step_count"]))
+            if min(info.stage_index, info.stage_done, info.step) < 0 or info.threads < 1:
+                raise InputError(f"{p}: the checkpoint's position in the run (stage "
+                                 f"{info.stage_index}, {info.stage_done} steps into it, step "
+                                 f"{info.step}, {info.threads} threads) is impossible: it is "
+                                 f"damaged; {redo}")
+            return info
     except InputError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:

@@ -9,29 +9,38 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from dem_core.errors import InputError
 
 
+class ParticleTable(NamedTuple):
+    position: np.ndarray  # (n, 3) [m]
+    radius: np.ndarray  # (n,) [m]
+    line: np.ndarray  # (n,) the file's line of each sphere (1-based)
+
+
 def read_particle_file(path: str | Path, radius: float | None = None,
-                       where: str = "") -> tuple[np.ndarray, np.ndarray]:
-    """(positions (n, 3) [m], radii (n,) [m]) of a particle file.
+                       where: str = "") -> ParticleTable:
+    """The spheres of a particle file (positions [m], radii [m], line numbers).
 
     ``radius``: the radius of every sphere when the file has 3 columns; ``where``: the
     scenario key that names the file (for the messages)."""
     from dem_core.scenario.loader import decode_text
     from dem_core.scenario.models import COORDINATE_LIMIT, check_particle_count
 
+    from dem_core.scenario.loader import ScenarioError, check_regular_file
+
     p = Path(path)
     key = f" ({where})" if where else ""
-    if p.is_dir():
-        raise InputError(f"{p}{key}: is a folder; give a particle file (lines of x y z [r] in m)")
-    if not p.is_file():
-        raise InputError(f"{p}{key}: no such particle file (paths are relative to the scenario file)")
     try:
-        text = decode_text(p.read_bytes(), str(p), "particle file")
+        check_regular_file(p, "particle", "lines of x y z [r] in m")
+    except ScenarioError as exc:
+        raise InputError(f"{exc}{key} (paths are relative to the scenario file)") from None
+    try:
+        text = decode_text(p.read_bytes(), str(p), "particle", "lines of x y z [r] in m")
     except OSError as exc:
         raise InputError(f"{p}{key}: cannot read the particle file ({exc.strerror or exc})") from None
     rows: list[list[float]] = []
@@ -83,4 +92,4 @@ def read_particle_file(path: str | Path, radius: float | None = None,
         raise InputError(f"{p}:{lines[far[0]]}: {np.abs(table[far[0], :3]).max():g} m is more than "
                          f"{COORDINATE_LIMIT:g} m from the origin: particle files are in metres; "
                          "millimetres divided by 1000?")
-    return np.ascontiguousarray(table[:, :3]), rad
+    return ParticleTable(np.ascontiguousarray(table[:, :3]), rad, np.asarray(lines, dtype=np.int64))

@@ -36,7 +36,7 @@ MAX_DEPTH = 64
 _PLAIN_TAGS = {"tag:yaml.org,2002:map", "tag:yaml.org,2002:seq"}
 
 
-def decode_text(data: bytes, source: str, what: str = "scenario") -> str:
+def decode_text(data: bytes, source: str, what: str = "scenario", content: str = "YAML text") -> str:
     """The text of a file's bytes, or :class:`ScenarioError` saying what the file is and
     how to save it instead (UTF-8)."""
     for bom, name in ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
@@ -45,8 +45,7 @@ def decode_text(data: bytes, source: str, what: str = "scenario") -> str:
             raise ScenarioError(f"{source}: the {what} file is saved as {name}; save it as "
                                 "UTF-8 text (in most editors: Save As, encoding UTF-8)")
     if b"\x00" in data[:65536]:
-        raise ScenarioError(f"{source}: this is a binary file, not a {what} (YAML text); "
-                            "give the .yaml file")
+        raise ScenarioError(f"{source}: this is a binary file, not a {what} file ({content})")
     if data.startswith(codecs.BOM_UTF8):
         data = data[len(codecs.BOM_UTF8):]
     try:
@@ -58,13 +57,31 @@ def decode_text(data: bytes, source: str, what: str = "scenario") -> str:
             f"on line {line}; it may be Latin-1 or Windows-1252); save it as UTF-8") from None
 
 
+def check_regular_file(p: Path, what: str, kind: str = "") -> None:
+    """:class:`ScenarioError` unless ``p`` is a regular file (a folder, a device, a broken
+    or looping link, or nothing, each said as it is)."""
+    import os
+
+    if p.is_dir():
+        raise ScenarioError(f"{p}: is a folder; give the {what} file{f' ({kind})' if kind else ''} itself")
+    try:
+        exists = p.exists()
+    except OSError:
+        exists = False
+    if not exists:
+        if os.path.lexists(p):
+            raise ScenarioError(f"{p}: a link that leads nowhere (broken, or a loop of links); "
+                                f"give the {what} file itself")
+        raise ScenarioError(f"{p}: no such {what} file")
+    if not p.is_file():
+        raise ScenarioError(f"{p}: not a regular file (a device or a pipe); give the {what} "
+                            "file itself")
+
+
 def read_text_file(path: str | Path, what: str = "scenario") -> str:
     """Read a YAML text file with the checks of the module doc."""
     p = Path(path)
-    if p.is_dir():
-        raise ScenarioError(f"{p}: is a folder; give the {what} file (YAML) itself")
-    if not p.is_file():
-        raise ScenarioError(f"{p}: no such {what} file")
+    check_regular_file(p, what, "YAML")
     try:
         size = p.stat().st_size
         if size > MAX_BYTES:
@@ -88,8 +105,14 @@ def _where(path) -> str:
     return ".".join(map(str, path)) or "(top level)"
 
 
-def _construct(node, path, lines, loader, budget: _Budget):
+def _construct(node, path, lines, loader, budget: _Budget, above=()):
     budget.values += 1
+    if isinstance(node, yaml.MappingNode | yaml.SequenceNode):
+        if id(node) in above:
+            raise ScenarioError(f"line {node.start_mark.line + 1}: {_where(path[:4])}: an alias "
+                                "refers to a block that contains it (a recursive alias): write "
+                                "the values out")
+        above = above + (id(node),)
     if budget.values > MAX_VALUES:
         raise ScenarioError(f"line {node.start_mark.line + 1}: the document expands to more than "
                             f"{MAX_VALUES} values; YAML aliases (*name) that repeat large "
@@ -115,10 +138,11 @@ def _construct(node, path, lines, loader, budget: _Budget):
             if key in out:
                 raise ScenarioError(f"line {knode.start_mark.line + 1}: key {_where(path + (key,))!r} "
                                     "appears twice")
-            out[key] = _construct(vnode, path + (key,), lines, loader, budget)
+            out[key] = _construct(vnode, path + (key,), lines, loader, budget, above)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, path + (k,), lines, loader, budget) for k, v in enumerate(node.value)]
+        return [_construct(v, path + (k,), lines, loader, budget, above)
+                for k, v in enumerate(node.value)]
     return loader.construct_object(node, deep=True)
 
 

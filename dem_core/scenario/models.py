@@ -142,13 +142,42 @@ def _number_errors(model, data, lines, source, prefix=()) -> list[str]:
     return msgs
 
 
+#: largest particle radius (or clump size) accepted [m]: a rock block, not a millimetre
+#: value written as metres
+RADIUS_LIMIT = 2.0
+#: largest gravity accepted [m/s^2] (a centrifuge at 1000 g)
+GRAVITY_LIMIT = 1.0e4
+#: largest initial speed accepted [m/s]
+SPEED_LIMIT = 1.0e3
+
+
 def _radius_scale(v: float, key: str) -> float:
     if not (v > 0 and math.isfinite(v)):
         raise ValueError(f"{key} must be a finite length > 0 [m]")
-    if v > 5.0:
-        raise ValueError(f"{key} = {v} m is larger than 5 m: scenarios are in SI units (metres); "
-                         f"if you meant millimetres write {v / 1000:g}")
+    if v > RADIUS_LIMIT:
+        raise ValueError(f"{key} = {v} m is larger than {RADIUS_LIMIT:g} m: scenarios are in SI "
+                         f"units (metres); if you meant millimetres write {v / 1000:g}")
     return v
+
+
+def _gravity(v):
+    if v is not None and math.sqrt(sum(x * x for x in v)) > GRAVITY_LIMIT:
+        raise ValueError(f"|gravity| = {math.sqrt(sum(x * x for x in v)):.3g} m/s^2 is more than "
+                         f"{GRAVITY_LIMIT:g} m/s^2 (1000 g): gravity is in m/s^2, e.g. [0, 0, -9.81]")
+    return v
+
+
+def _speeds(v, key: str):
+    rows = v if v and isinstance(v[0], list | tuple) else [v]
+    for row in rows:
+        if math.sqrt(sum(x * x for x in row)) > SPEED_LIMIT:
+            raise ValueError(f"{key}: an initial speed of {math.sqrt(sum(x * x for x in row)):.3g} "
+                             f"m/s, more than {SPEED_LIMIT:g} m/s: velocities are in m/s")
+    return v
+
+
+#: scenario names become folder names (runs/NAME): one path component, printable
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.+=-]{0,99}$"
 
 
 #: coordinates farther than this from the origin are refused [m] (a lab specimen is under
@@ -207,6 +236,8 @@ class _ParticleBase(_Strict):
     density: float = Field(..., description="[kg/m^3]")
     velocity: Vector = Field((0.0, 0.0, 0.0), description="initial velocity [m/s]")
 
+    _v = field_validator("velocity")(lambda cls, v: _speeds(v, "velocity"))
+
     _density = field_validator("density")(lambda cls, v: _density_scale(v))
 
 
@@ -217,6 +248,8 @@ class ExplicitParticles(_ParticleBase):
     positions: list[Vector] = Field(..., min_length=1, description="centres [m]")
     radius: float = Field(..., description="[m]")
     velocities: list[Vector] | None = Field(None, description="one per sphere [m/s]")
+
+    _vs = field_validator("velocities")(lambda cls, v: v if v is None else _speeds(v, "velocities"))
 
     _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
     _x = field_validator("positions")(lambda cls, v: _coordinates(v, "positions"))
@@ -460,7 +493,8 @@ class SingleClump(_ParticleBase):
     @field_validator("orientation")
     @classmethod
     def _q(cls, v):
-        if math.sqrt(sum(x * x for x in v)) < 1e-12:
+        big = max(abs(x) for x in v)
+        if big == 0.0 or math.sqrt(sum((x / big) ** 2 for x in v)) * big < 1e-12:
             raise ValueError(f"{list(v)} is not a rotation: a quaternion (w, x, y, z) must be "
                              "non-zero; [1, 0, 0, 0] keeps the template's frame")
         return v
@@ -480,6 +514,14 @@ class ContactSpec(PluginSpec):
     between: list[tuple[str, str]] | Literal["all"] = Field(
         "all", description="group pairs this model acts between")
 
+    @field_validator("between")
+    @classmethod
+    def _pairs(cls, v):
+        if isinstance(v, list) and not v:
+            raise ValueError("no group pair given: list the pairs this model acts between, "
+                             "e.g. [[spheres, spheres], [spheres, walls]], or write 'all'")
+        return v
+
 
 class StageSpec(_Strict):
     name: str
@@ -491,6 +533,7 @@ class StageSpec(_Strict):
         False, description="also stop when the scenario's protocol says its own criterion "
                            "holds (e.g. servo_compression: stresses at target and equilibrium)")
     gravity: Vector | None = Field(None, description="gravity from this stage on [m/s^2]")
+    _g = field_validator("gravity")(lambda cls, v: _gravity(v))
     contact_params: dict[int, dict] = Field(
         default_factory=dict,
         description="from this stage on, contacts.N gets these parameters (merged into its "
@@ -545,13 +588,16 @@ class SweepSpec(_Strict):
 class Scenario(_Strict):
     """A scene and the stages it runs through."""
 
-    name: str
+    name: str = Field(..., pattern=NAME_PATTERN,
+                      description="the run's name (its default folder runs/NAME): letters, "
+                                  "digits and _ . + = -, at most 100 characters")
     description: str = ""
     groups: list[str] = Field(..., min_length=1, description="group names; ids in this order")
     time_step: float | Literal["auto"] = Field("auto", description="[s] or 'auto'")
     safety_factor: float = Field(0.25, gt=0, le=1)
     force_time_step: bool = False
     gravity: Vector = Field((0.0, 0.0, 0.0), description="[m/s^2]")
+    _g = field_validator("gravity")(lambda cls, v: _gravity(v))
     local_damping: float = Field(0.0, ge=0, lt=1, description="Cundall alpha [-]")
     threads: int = Field(1, ge=1)
     skin: float | None = Field(None, gt=0, description="Verlet skin [m]")
@@ -689,6 +735,8 @@ def format_errors(err: ValidationError, data, lines, source, model, prefix=()) -
         if e["type"] == "extra_forbidden":
             allowed = _allowed_keys(model, tuple(e["loc"]))
             msg = "unknown key" + (f"; allowed here: {', '.join(allowed)}" if allowed else "")
+        elif e["type"] == "missing" and loc and isinstance(loc[-1], int):
+            msg = "too few values here (a vector has 3 components, a quaternion 4)"
         elif e["type"] == "missing":
             msg = "required key is missing"
         elif e["type"] == "union_tag_invalid":

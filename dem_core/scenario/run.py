@@ -87,7 +87,8 @@ def _particle_arrays(spec, base_dir: Path):
     elif isinstance(spec, FileParticles):
         from dem_core.io.particles import read_particle_file
 
-        pos, rad = read_particle_file(base_dir / spec.path, spec.radius)
+        table = read_particle_file(base_dir / spec.path, spec.radius)
+        pos, rad = table.position, table.radius
         vel = np.tile(spec.velocity, (len(pos), 1))
     elif isinstance(spec, RandomBoxParticles | RandomCylinderParticles):
         from dem_core.kernels.packing import random_fill
@@ -193,6 +194,8 @@ def _add_single_clump(b, spec: SingleClump, k: int, group: int, base_dir: Path, 
 
 #: an initial overlap larger than this fraction of the smaller radius is refused
 MAX_INITIAL_OVERLAP = 0.01
+#: a time step longer than this is a sign of a stiffness in the wrong units [s]
+MAX_TIME_STEP = 1.0
 
 
 def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
@@ -288,6 +291,12 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     _check_contact_coverage(run, source)
     _check_initial_overlaps(run, ranges, source)
     _check_stage_time_steps(run, source)
+    if sim.dt > MAX_TIME_STEP:
+        raise ScenarioError(
+            f"{source}: contacts: the time step comes out at {sim.dt:.3g} s (critical "
+            f"{sim.dt_critical:.3g} s), more than {MAX_TIME_STEP:g} s: the contact stiffnesses are "
+            "far too soft for these masses (check the contacts' params and their units, N/m "
+            "or Pa)")
     if sim.dt > sim.dt_critical:
         run.warnings.append(
             f"time_step {sim.dt:.4g} s is {sim.dt / sim.dt_critical:.3g} x the critical time "
@@ -298,6 +307,20 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
 
 def _spec_of(ranges, particle: int) -> int:
     return next(k for k, r in enumerate(ranges) if particle in r)
+
+
+def _particle_name(run: Run, ranges, particle: int, source: str) -> str:
+    """``particles.K`` of a particle, with the file and line for a particle file."""
+    k = _spec_of(ranges, particle)
+    name = f"particles.{k}"
+    if k < len(run.scenario.particles) and isinstance(run.scenario.particles[k], FileParticles):
+        from dem_core.io.particles import read_particle_file
+
+        spec = run.scenario.particles[k]
+        f = Path(source).parent / spec.path
+        line = read_particle_file(f, spec.radius).line[particle - ranges[k].start]
+        name += f" ({f}:{line})"
+    return name
 
 
 def _check_contact_coverage(run: Run, source: str) -> None:
@@ -358,9 +381,9 @@ def _check_initial_overlaps(run: Run, ranges, source: str) -> None:
         bad = bad[sim.model_of[st.group[i[bad]], st.group[j[bad]]] >= 0]
         if len(bad):
             p, q = int(i[bad[0]]), int(j[bad[0]])
-            spec_of = [_spec_of(ranges, x) for x in (p, q)]
+            names = [_particle_name(run, ranges, x, source) for x in (p, q)]
             raise ScenarioError(
-                f"{source}: particles.{spec_of[0]} / particles.{spec_of[1]}: {len(bad)} pair(s) of "
+                f"{source}: {names[0]} / {names[1]}: {len(bad)} pair(s) of "
                 f"spheres overlap at the start, e.g. spheres {p} and {q} by "
                 f"{ov[bad[0]]:.3g} m; move them apart (a generated packing needs a larger "
                 "spacing or a smaller radius)")
@@ -378,7 +401,7 @@ def _check_initial_overlaps(run: Run, ranges, source: str) -> None:
                           if getattr(h, "index", None) == w), None)
             wall = f"boundaries.{which}" if which is not None else f"wall {w}"
             raise ScenarioError(
-                f"{source}: particles.{_spec_of(ranges, p)} / {wall}: {len(bad)} particle(s) "
+                f"{source}: {_particle_name(run, ranges, p, source)} / {wall}: {len(bad)} particle(s) "
                 f"overlap the wall at the start, e.g. particle {p} by {100 * ratio[k]:.3g} % of "
                 f"its radius (at most {100 * MAX_INITIAL_OVERLAP:g} %): it would be launched "
                 "off the wall; move the particles or the wall")

@@ -30,8 +30,12 @@ import numpy as np
 
 def variant_dir(index: int, key: str, value) -> str:
     """The folder of one run: indexed, so repeated values (two equal measured angles)
-    get folders of their own."""
-    return f"{index:02d}_{key}={value}"
+    get folders of their own; one path component whatever the value says (characters
+    other than letters, digits and ``_ . + = -`` become ``_``, at most 80 of them)."""
+    import re
+
+    text = re.sub(r"[^A-Za-z0-9_.+=-]", "_", f"{key}={value}")[:80]
+    return f"{index:02d}_{text}"
 
 
 def _run_variant(argv: list[str]) -> int:

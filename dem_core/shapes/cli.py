@@ -162,6 +162,10 @@ def clump_main(argv: list[str]) -> int:
     files = []
     for m in args.meshes:
         files += _mesh_files(m) if m.is_dir() else [m]
+    if not files:
+        print(f"demrun clump: no mesh files ({', '.join(MESH_SUFFIXES)}) in "
+              f"{', '.join(str(m) for m in args.meshes)}", file=sys.stderr)
+        return 2
     from dem_core.progress import track
     from dem_core.shapes.clump import bubble_pack, filling_rate, save_template
     from dem_core.shapes.mesh import MeshError, load_mesh

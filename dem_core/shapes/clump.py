@@ -668,6 +668,10 @@ def _principal_frame(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return values, vectors
 
 
+#: thinnest clast accepted, smallest over largest extent of its oriented box [-]
+MIN_ASPECT = 0.01
+
+
 def _check_mesh(mesh) -> None:
     import trimesh
 
@@ -677,6 +681,11 @@ def _check_mesh(mesh) -> None:
         raise ValueError("mesh must be a closed triangle mesh (it has fewer than 4 faces)")
     if not mesh.is_watertight:
         raise ValueError("mesh must be watertight (a closed surface); repair it first")
+    ext = np.sort(np.asarray(mesh.bounding_box_oriented.primitive.extents, dtype=float))
+    if not np.all(np.isfinite(ext)) or not ext[0] > MIN_ASPECT * ext[2]:
+        raise ValueError(f"the mesh is {ext[2]:.3g} long but only {ext[0]:.3g} thick (flatness "
+                         f"below {MIN_ASPECT}): a sheet, not a clast; a bubble packing of it "
+                         "would take hours")
 
 
 def _prepare(mesh, resolution: int) -> _Prepared:

@@ -95,13 +95,21 @@ def _body_count(mesh: trimesh.Trimesh) -> int:
 
 
 def _read(path: str) -> trimesh.Trimesh:
+    import warnings
+
     try:
-        loaded = trimesh.load(path, force="mesh", process=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a bad file's RuntimeWarnings say nothing more
+            loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as error:  # trimesh raises many kinds for a bad file
+        # trimesh's message for an unreadable text file is an import error of an optional
+        # text-encoding helper; the user's problem is the file, not a missing package
+        detail = ("not a mesh it can parse" if isinstance(error, ImportError)
+                  else f"{type(error).__name__}: {error}")
         raise MeshError(
-            f"{path}: cannot be read as a mesh ({type(error).__name__}: {error}); "
+            f"{path}: cannot be read as a mesh ({detail}); "
             "check that the file is a valid STL, PLY or OBJ triangle mesh and re-export it"
-        ) from error
+        ) from None
     if isinstance(loaded, trimesh.Scene):  # force='mesh' normally concatenates already
         geometries = [g for g in loaded.geometry.values() if isinstance(g, trimesh.Trimesh)]
         loaded = trimesh.util.concatenate(geometries) if geometries else None
@@ -237,6 +245,11 @@ def _repair(mesh: trimesh.Trimesh) -> list[str]:
     return repairs
 
 
+#: the sizes of a clast a mesh may have once in metres (largest extent) [m]
+MIN_CLAST_SIZE = 1e-4
+MAX_CLAST_SIZE = 10.0
+
+
 def load_mesh(path: str | os.PathLike, units: str = "auto", repair: bool = True) -> ClastMesh:
     """Read one clast surface and return it closed, outward-wound and in metres.
 
@@ -288,10 +301,12 @@ def load_mesh(path: str | os.PathLike, units: str = "auto", repair: bool = True)
             f"{path}: holds {n_bodies} disconnected bodies, but a clast is one body; "
             "save each clast in its own file (or remove stray fragments)"
         )
-    if not mesh.is_winding_consistent or not float(mesh.volume) > 0.0:
+    with np.errstate(all="ignore"):
+        volume = float(mesh.volume)
+    if not mesh.is_winding_consistent or not volume > 0.0:
         raise MeshError(
             f"{path}: the face winding is inconsistent or the volume is not positive "
-            f"({float(mesh.volume):.6g}); re-export the mesh with outward normals"
+            f"({volume:.6g}); re-export the mesh with outward normals"
         )
 
     if units == "auto":
@@ -303,6 +318,12 @@ def load_mesh(path: str | os.PathLike, units: str = "auto", repair: bool = True)
     scale = _UNIT_SCALE[applied]
     if scale != 1.0:
         mesh.apply_scale(scale)
+    size = float(np.max(mesh.extents))
+    if not MIN_CLAST_SIZE <= size <= MAX_CLAST_SIZE:
+        raise MeshError(
+            f"{path}: {size:.3g} m across in {applied}{' (guessed)' if guessed else ''}, outside "
+            f"{MIN_CLAST_SIZE * 1000:g} mm .. {MAX_CLAST_SIZE:g} m, the sizes of rock clasts: "
+            "give the file's units with --units m or --units mm (or rescale the mesh)")
     return ClastMesh(mesh=mesh, path=path, units=applied, units_guessed=guessed, repairs=repairs)
 
 

@@ -69,8 +69,10 @@ class Params(BaseModel):
             raise ValueError(f"a {self.shape} wall needs 'radius' [m]")
         if self.shape == "plane" and self.servo is not None and self.servo.area is None:
             raise ValueError("a servo-controlled plane needs 'servo.area' [m^2]")
-        if not any(self.normal):
-            raise ValueError("'normal' must be a non-zero vector")
+        big = max(abs(x) for x in self.normal)
+        if big == 0.0 or math.sqrt(sum((x / big) ** 2 for x in self.normal)) * big < 1e-9:
+            raise ValueError(f"'normal' {list(self.normal)} must be a non-zero vector (a "
+                             "direction; it is normalised)")
         if self.outside and self.shape != "cylinder":
             raise ValueError("'outside' is for cylinder walls (a solid core)")
         if self.outside and self.servo is not None:

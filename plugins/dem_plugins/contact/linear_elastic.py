@@ -386,6 +386,11 @@ def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
         out[k, 2] = -fn * nz + ks * hist[k, 2]
 
 
+def row_damping_ratio(row: np.ndarray) -> float:
+    """zeta of the normal dashpot of a packed row (for the core's critical time step)."""
+    return 0.5 * float(row[C_TWO_ZETA])
+
+
 class LinearElastic:
     """Plugin object registered under ``linear_elastic`` (entry point group
     ``dem_core.contact_models``)."""
@@ -396,6 +401,7 @@ class LinearElastic:
     n_coefficients = 5
     pack = staticmethod(pack)
     stiffness = staticmethod(stiffness)
+    damping_ratio = staticmethod(row_damping_ratio)
     pair_kernel = pair_kernel
     wall_kernel = wall_kernel
     pair_forces = pair_forces

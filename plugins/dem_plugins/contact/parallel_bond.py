@@ -405,6 +405,11 @@ def pair_forces(contacts, particles, table, model_of, model_id, out):
         out[k, 2] = -fz
 
 
+def row_damping_ratio(row: np.ndarray) -> float:
+    """zeta of the bond's viscous damping (for the core's critical time step)."""
+    return float(row[C_ZETA])
+
+
 def elastic_energy(pairs: np.ndarray, hist: np.ndarray, row: np.ndarray,
                    radius: np.ndarray) -> float:
     """Elastic energy stored in a bond set [J], from each bond's force and moment (the
@@ -446,3 +451,4 @@ class ParallelBond:
     wall_kernel = None
     pair_forces = pair_forces
     elastic_energy = staticmethod(elastic_energy)
+    damping_ratio = staticmethod(row_damping_ratio)

@@ -114,3 +114,5 @@ class Consolidation:
     results_units = {"applied_pressure": "Pa", "measured_confining_pressure": "Pa",
                      "target_confining_pressure": "Pa", "axial_stress": "Pa", "specimen_volume": "m^3",
                      "converged": "1", "steps_to_converge": "1", "unbalanced_force_ratio": "1"}
+    #: the results among them that are arrays (a curve, or one value per wall)
+    results_curves = frozenset(("axial_stress",))

@@ -105,4 +105,6 @@ class ServoCompression:
     #: the results it writes to /results (name: units), checked by calibrations
     results_units = {"stress": "Pa", "target_stress": "Pa", "converged": "1",
                      "steps_to_converge": "1", "unbalanced_force_ratio": "1"}
+    #: the results among them that are arrays (a curve, or one value per wall)
+    results_curves = frozenset(("stress", "target_stress"))
     run = staticmethod(run)

@@ -284,3 +284,5 @@ class Sliding:
     results_units = {"friction_coefficient": "1", "friction_held": "1", "slope_angle": "deg",
                      "tan_slope_angle": "1", "trial_friction": "1", "friction_step": "1",
                      "hold_time": "s", "levels": "1", "restores": "1", "slipped": "1", "message": ""}
+    #: the results among them that are arrays (a curve, or one value per wall)
+    results_curves = frozenset(())

@@ -117,3 +117,5 @@ class Suspension:
     #: the results it writes to /results (name: units), checked by calibrations
     results_units = {"position": "m", "displacement": "m", "free_length": "m", "converged": "1",
                      "unbalanced_force_ratio": "1", "message": ""}
+    #: the results among them that are arrays (a curve, or one value per wall)
+    results_curves = frozenset(("position", "displacement"))

@@ -97,3 +97,5 @@ class Tensile:
     #: the results it writes to /results (name: units), checked by calibrations
     results_units = {"youngs_modulus": "Pa", "strain": "1", "stress": "Pa", "gauge_length": "m",
                      "converged": "1"}
+    #: the results among them that are arrays (a curve, or one value per wall)
+    results_curves = frozenset(("strain", "stress"))
