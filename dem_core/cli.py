@@ -186,7 +186,6 @@ def _sweep(args, sc) -> int:
 def _run(args) -> int:
     from dem_core.io.results import format_value
     from dem_core.runner import run_scenario
-
     from dem_core.scenario import ScenarioError
 
     try:

@@ -178,3 +178,31 @@ def test_killed_run_restarts_from_its_last_checkpoint_bit_for_bit(tmp_path):
         assert np.array_equal(fa["time_series/kinetic_energy"][()][-5:],
                               fb["time_series/kinetic_energy"][()][-5:])
         assert ta[-1] == tb[-1] == steps
+
+
+def test_every_output_file_records_the_versions_that_shape_its_numbers(tmp_path):
+    """results.h5, snapshots, checkpoints, clump templates and shape_indices.h5 each
+    carry the versions of this package, Python and numpy, numba, llvmlite, scipy,
+    trimesh, h5py, pydantic and pyyaml."""
+    import json
+    import shutil
+
+    from dem_core.shapes.clump import load_template, save_template
+
+    out = tmp_path / "run"
+    assert main([str(DEPOSITION), "--no-progress", "--out", str(out), "--set", "stages.0.steps=40",
+                 "--set", "outputs.checkpoint_every=20"]) == 0
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    shutil.copy(ROOT / "tests" / "data" / "stones" / "low_res_AAA.ply", meshes)
+    assert main(["shapes", str(meshes), "--out", str(tmp_path / "shapes"), "--no-progress"]) == 0
+    t = save_template(load_template(ROOT / "scenarios" / "templates" / "low_res_AAA.clump.h5"),
+                      tmp_path / "t.clump.h5")
+    files = [out / "results.h5", out / "checkpoint.h5", *sorted((out / "snapshots").glob("*.h5")),
+             t, tmp_path / "shapes" / "shape_indices.h5"]
+    for path in files:
+        with h5py.File(path) as f:
+            v = json.loads(f.attrs["versions"])
+        for name in ("dem_geomech", "python", "numpy", "numba", "llvmlite", "scipy", "trimesh",
+                     "h5py", "pydantic", "pyyaml"):
+            assert v[name] and v[name] != "not installed", (path, name)

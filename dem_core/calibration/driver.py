@@ -30,7 +30,6 @@ independently; large means some combination is poorly determined by the targets.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -403,7 +402,7 @@ class Driver:
     def _write(self, values: dict, status: str, message: str, t0: float) -> None:
         import h5py
 
-        from dem_core.io.results import atomic_h5, versions
+        from dem_core.io.results import atomic_h5, stamp
 
         self.status, self.message, self.values = status, message, values
         self.out.mkdir(parents=True, exist_ok=True)
@@ -412,7 +411,7 @@ class Driver:
 
         def fill(f):
             f.attrs["calibration"] = text
-            f.attrs["versions"] = json.dumps(versions())
+            stamp(f)
             f.attrs["status"] = status
             f.attrs["message"] = message
             f.attrs["runs"] = self.n_runs

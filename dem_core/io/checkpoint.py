@@ -18,7 +18,7 @@ from typing import NamedTuple
 import h5py
 import numpy as np
 
-from dem_core.io.results import atomic_h5
+from dem_core.io.results import atomic_h5, stamp
 
 FORMAT = 1
 SIM_ARRAYS = ("wall_kind", "wall_point", "wall_axis", "wall_radius", "wall_extent",
@@ -64,6 +64,7 @@ def save(path: str | Path, run, stage_index: int, stage_done: int, scenario_text
     path = Path(path)
 
     def fill(f):
+        stamp(f)
         f.attrs["format"] = FORMAT
         f.attrs["scenario"] = scenario_text
         f.attrs["source"] = source  # the scenario file (particle files are relative to it)

@@ -44,15 +44,30 @@ SERIES_UNITS = {
 }
 
 
+#: the distributions whose versions can change a result (recorded in every output file)
+VERSIONED = ("numpy", "numba", "llvmlite", "scipy", "trimesh", "h5py", "pydantic", "pyyaml")
+
+
 def versions() -> dict:
-    import numba
-    import pydantic
+    """{name: version} of this package, Python and every dependency that shapes a result
+    (read from the installed metadata: nothing is imported)."""
+    from importlib import metadata
 
     import dem_core
 
-    return {"dem_geomech": dem_core.__version__, "numpy": np.__version__,
-            "numba": numba.__version__, "h5py": h5py.__version__,
-            "pydantic": pydantic.__version__, "python": platform.python_version()}
+    out = {"dem_geomech": dem_core.__version__, "python": platform.python_version(),
+           "machine": platform.machine()}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def stamp(f) -> None:
+    """Write the ``versions`` attribute (JSON of :func:`versions`) on an open h5py file."""
+    f.attrs["versions"] = json.dumps(versions())
 
 
 def atomic_h5(path: Path, fill) -> None:
@@ -178,6 +193,7 @@ class ResultsWriter:
         path.parent.mkdir(exist_ok=True)
 
         def fill(f):
+            stamp(f)
             f.attrs["time"] = sim.time
             f.attrs["step"] = sim.step_count
             for name, arr, unit in (("position", st.position, "m"), ("velocity", st.velocity, "m/s"),
@@ -211,7 +227,7 @@ class ResultsWriter:
     def flush(self) -> None:
         def fill(f):
             f.attrs["scenario"] = self.scenario_text
-            f.attrs["versions"] = json.dumps(versions())
+            stamp(f)
             f.attrs["status"] = self.status
             f.attrs["message"] = self.message
             g = f.create_group("time_series")

@@ -23,8 +23,6 @@ Pairs inside one body, and bonded pairs, are skipped when the rows are filled.
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 

@@ -335,7 +335,7 @@ def _check_contact_coverage(run: Run, source: str) -> None:
     wall_groups = set(sim.wall_group[sim.wall_kind >= 0].tolist())
     # walls that stages will add (their 'group' parameter)
     for k, stage in enumerate(sc.stages):
-        for m, spec in enumerate(stage.add_boundaries):
+        for m in range(len(stage.add_boundaries)):
             g = getattr(run.plugin_params[("stages", k, "add_boundaries", m)], "group", None)
             if isinstance(g, int):
                 wall_groups.add(g)

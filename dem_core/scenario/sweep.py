@@ -21,7 +21,6 @@ angles of a sliding test or four confining pressures share the cores.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -126,7 +125,7 @@ def write_summary(out: Path, key: str, values: list, scenario_text: str,
     mean and spread (a protocol's ``summary`` attribute; default every real scalar)."""
     import h5py
 
-    from dem_core.io.results import atomic_h5, versions
+    from dem_core.io.results import atomic_h5, stamp
 
     per_run, status, messages = [], [], []
     for i, v in enumerate(values):
@@ -178,7 +177,7 @@ def write_summary(out: Path, key: str, values: list, scenario_text: str,
 
     def fill(f):
         f.attrs["scenario"] = scenario_text
-        f.attrs["versions"] = json.dumps(versions())
+        stamp(f)
         f.attrs["status"] = "completed" if all(s == "completed" for s in status) else "partial"
         f.attrs["message"] = "; ".join(messages)
         g = f.create_group("sweep")

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 import sys
 from pathlib import Path
 
@@ -52,7 +51,10 @@ def _write_table(rows: list[dict], out: Path) -> None:
         for r in rows:
             w.writerow([r[k] if isinstance(r[k], str) else f"{r[k]:.6g}" for k in COLUMNS])
     tmp = out / "shape_indices.h5.tmp"
+    from dem_core.io.results import stamp
+
     with h5py.File(tmp, "w") as f:
+        stamp(f)
         for k, u in COLUMNS.items():
             vals = [r[k] for r in rows]
             data = np.array(vals, dtype=h5py.string_dtype()) if isinstance(vals[0], str) else np.array(vals)
@@ -67,15 +69,21 @@ def plot_histograms(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.ticker import MaxNLocator
 
     fig, axes = plt.subplots(2, 2, figsize=(8, 6))
-    for ax, key, lab in zip(axes.ravel(), ("EI", "FI", "Rd", "Rg"),
-                            ("elongation index EI", "flatness index FI", "roundness Rd",
-                             "roughness Rg")):
+    # fixed ranges, so that two folders' figures compare at a glance: EI, FI and Rd run
+    # over 0..1; Rg over the paper's 0..0.2 (wider when a clast is rougher)
+    for ax, key, lab, hi in zip(axes.ravel(), ("EI", "FI", "Rd", "Rg"),
+                                ("elongation index EI [-]", "flatness index FI [-]",
+                                 "roundness Rd [-]", "roughness Rg [-]"), (1.0, 1.0, 1.0, 0.2)):
         v = np.array([r[key] for r in rows])
-        ax.hist(v, bins=max(5, min(20, len(v) // 3 + 1)), color="0.6", edgecolor="k")
+        hi = max(hi, float(v.max()))
+        ax.hist(v, bins=np.linspace(0.0, hi, 21), color="0.6", edgecolor="k")
+        ax.set_xlim(0.0, hi)
         ax.set_xlabel(lab)
         ax.set_ylabel("number of clasts")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_title(f"{key}: mean {v.mean():.3f}, range {v.min():.3f}-{v.max():.3f}", fontsize=9)
     fig.suptitle(f"Shape indices of {len(rows)} clasts")
     fig.tight_layout()

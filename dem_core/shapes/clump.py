@@ -858,7 +858,10 @@ def save_template(template: ClumpTemplate, path) -> Path:
     import h5py
 
     path = Path(path)
+    from dem_core.io.results import stamp
+
     with h5py.File(path, "w") as f:
+        stamp(f)
         f.attrs["format"] = _FORMAT
         f.attrs["format_version"] = _FORMAT_VERSION
         f.attrs["source"] = template.source
