@@ -202,7 +202,7 @@ def _run(args) -> int:
               f"{s['contacts']} contacts, {s['wall_s']:.2f} s wall")
     print("results:")
     for name, (value, units) in r.results.items():
-        print(f"  {name} = {format_value(value)} [{units}]")
+        print(f"  {name} = {format_value(value)}" + (f" [{units}]" if units else ""))
     print(f"written: {r.path}")
     return EXIT_OK
 

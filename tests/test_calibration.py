@@ -57,6 +57,35 @@ def _calibration(truth: dict, start: dict, tolerance: float) -> dict:
     }
 
 
+def test_one_bond_stiffness_is_recovered_from_a_tensile_modulus(tmp_path, capsys):
+    """The fit loop in one parameter: the bond normal stiffness, started 40 % high, is
+    brought back from the tensile modulus it gave (to 0.1 %), the misfit falling at every
+    accepted step."""
+    d = tmp_path / "truth"
+    assert main([str(TENSILE), "--no-progress", "--out", str(d), "--set",
+                 f"{KEYS['normal_stiffness']}={TRUE['normal_stiffness']!r}"]) == 0
+    with h5py.File(d / "results.h5") as f:
+        modulus = float(f["results/youngs_modulus"][()])
+    cal = {"name": "one_bond", "tolerance": 1e-3,
+           "parameters": [{"name": "normal_stiffness", "start": 1.4 * TRUE["normal_stiffness"],
+                           "min": 1e6, "max": 1e11, "units": "Pa/m"}],
+           "tests": [{"name": "tensile", "scenario": str(TENSILE),
+                      "parameters": {"normal_stiffness": KEYS["normal_stiffness"]},
+                      "targets": [{"result": "youngs_modulus", "value": modulus}]}]}
+    f = tmp_path / "cal.yaml"
+    f.write_text(yaml.safe_dump(cal))
+    assert main(["calibrate", str(f), "--out", str(tmp_path / "out"), "--workers", "2",
+                 "--no-progress"]) == 0
+    assert "iteration 1:" in capsys.readouterr().out
+    with h5py.File(tmp_path / "out" / "calibration.h5") as h:
+        assert h.attrs["status"] == "completed"
+        misfit = h["history/misfit"][()]
+        assert misfit[0] > 0.1 and misfit[-1] < 1e-3 and np.all(np.diff(misfit) < 0)
+        got = float(h["parameters/normal_stiffness"][()])
+    assert got == pytest.approx(TRUE["normal_stiffness"], rel=0.01)
+
+
+@pytest.mark.slow
 def test_bond_stiffnesses_are_recovered_from_their_own_results(tmp_path, capsys):
     truth = _forward(tmp_path)
     start = {"normal_stiffness": 1.3 * TRUE["normal_stiffness"],

@@ -79,6 +79,33 @@ def _run(tmp_path, *overrides):
 DZ = flat_lattice(0.12, 0.022, T).spacing_axial
 
 
+def test_a_short_strip_follows_the_heavy_elastica(tmp_path):
+    """The paper's strip cut to 60 mm (40 mm free, q L^3 / EI ~ 0.7: the bending is
+    already beyond the linear theory's few per cent) at the paper's bonds: the ten
+    displacements within 2 % of the heavy elastica; the run reports it converged."""
+    x, w, L = _run(tmp_path, "boundaries.0.params.length=0.06")
+    EI, q = strip_properties(3.4e8, 2.4e8, length=0.06)
+    assert 0.3 < q * L**3 / EI < 3
+    np.testing.assert_allclose(w, heavy_elastica(x, L, q, EI, DZ), rtol=0.02)
+    with h5py.File(tmp_path / "s" / "results.h5") as f:
+        assert int(f["results/converged"][()]) == 1
+
+
+def test_a_strip_that_cannot_relax_further_stops_as_stalled_and_says_so(tmp_path, capsys):
+    """Asked for an unbalanced-force ratio below round-off, the strip stalls: the test ends
+    after stall_steps without progress (not the stage's 3 million steps), converged 0, and
+    the message says why and what to do."""
+    _run(tmp_path, "boundaries.0.params.length=0.03", "protocol.params.unbalanced_ratio=1e-30",
+         "protocol.params.stall_steps=5000")
+    printed = capsys.readouterr().out
+    with h5py.File(tmp_path / "s" / "results.h5") as f:
+        assert int(f["results/converged"][()]) == 0
+        assert f["stages/steps"][0] < 100_000
+        message = f["results/message"][()].decode()
+    assert "stalled" in message and "unbalanced_ratio" in message and "stalled" in printed
+
+
+@pytest.mark.slow
 def test_suspension_follows_the_heavy_elastica_at_the_paper_parameters(tmp_path):
     """Measured on the project machine (2 min): deviations +0.5 % at the first point
     falling to +0.1 % at the tip (84 mm down on a 101 mm free length); bar 2 %."""

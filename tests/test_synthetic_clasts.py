@@ -65,17 +65,18 @@ def _measured(mesh) -> dict:
     (dict(EI=0.75, FI=0.6, Rd=0.25, Rg=0.05), 3, 'smooth'),
     (dict(EI=0.75, FI=0.6, Rd=0.4, Rg=0.05), 3, 'smooth'),
     (dict(EI=0.9, FI=0.75, Rd=0.2, Rg=0.05), 8, 'smooth'),
-    (dict(EI=0.6, FI=0.5, Rd=0.3, Rg=0.08), 5, 'smooth'),
-    (dict(EI=0.75, FI=0.6, Rd=0.3, Rg=0.11), 3, 'smooth'),
-    (dict(EI=0.75, FI=0.6, Rd=0.35, Rg=0.14), 3, 'smooth'),
-    (dict(EI=0.9, FI=0.75, Rd=0.4, Rg=0.14), 8, 'smooth'),
+    # the rougher ones take 10-50 s each (more search rounds): behind -m slow
+    pytest.param(dict(EI=0.6, FI=0.5, Rd=0.3, Rg=0.08), 5, 'smooth', marks=pytest.mark.slow),
+    pytest.param(dict(EI=0.75, FI=0.6, Rd=0.3, Rg=0.11), 3, 'smooth', marks=pytest.mark.slow),
+    pytest.param(dict(EI=0.75, FI=0.6, Rd=0.35, Rg=0.14), 3, 'smooth', marks=pytest.mark.slow),
+    pytest.param(dict(EI=0.9, FI=0.75, Rd=0.4, Rg=0.14), 8, 'smooth', marks=pytest.mark.slow),
     # sharp and deep: out of the smooth texture's reach, met by the peaked one (the low-Rd,
     # high-Rg corner of the paper's box, out of reach before the form's final stretch)
-    (dict(EI=0.75, FI=0.6, Rd=0.2, Rg=0.14), 3, 'peaked'),
-    (dict(EI=0.9, FI=0.75, Rd=0.25, Rg=0.14), 8, 'peaked'),
-    (dict(EI=0.6, FI=0.5, Rd=0.4, Rg=0.14), 5, 'peaked'),
+    pytest.param(dict(EI=0.75, FI=0.6, Rd=0.2, Rg=0.14), 3, 'peaked', marks=pytest.mark.slow),
+    pytest.param(dict(EI=0.9, FI=0.75, Rd=0.25, Rg=0.14), 8, 'peaked', marks=pytest.mark.slow),
+    pytest.param(dict(EI=0.6, FI=0.5, Rd=0.4, Rg=0.14), 5, 'peaked', marks=pytest.mark.slow),
     # and where both miss, their blend
-    (dict(EI=0.75, FI=0.6, Rd=0.2, Rg=0.11), 3, 'blend'),
+    pytest.param(dict(EI=0.75, FI=0.6, Rd=0.2, Rg=0.11), 3, 'blend', marks=pytest.mark.slow),
 ])
 def test_measured_roundness_hits_the_target_on_textured_clasts(target, seed, shape):
     """Pairs across the paper's ranges (Rd 0.2-0.4, Rg 0.05-0.14) inside the reachable
@@ -123,6 +124,7 @@ def test_matching_is_seeded():
     assert a.metadata == b.metadata
 
 
+@pytest.mark.slow
 def test_unreachable_target_warns_with_the_measured_indices():
     """Rd 0.1 with Rg 0.14 is out of reach (below the paper's range: relief that sharp needs
     harmonics above degree 20, beyond Eq. 6's band; the closest mesh reads ~0.15): it comes

@@ -113,7 +113,7 @@ def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: 
 
     print("results over the runs:")
     for name, (value, units) in summary.items():
-        print(f"  {name} = {format_value(value)} [{units}]")
+        print(f"  {name} = {format_value(value)}" + (f" [{units}]" if units else ""))
     print(f"written: {out / 'results.h5'}")
     return 0 if all(c == 0 for c in codes) else 1
 

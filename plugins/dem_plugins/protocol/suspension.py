@@ -84,14 +84,17 @@ class Handle:
         out = {"position": (self.position, "m"), "displacement": (self.displacement(sim), "m"),
                "free_length": (self.free_length, "m"), "converged": (int(converged), "1"),
                "unbalanced_force_ratio": (r, "1")}
-        if not converged:
-            why = (f"stalled: the unbalanced-force ratio stayed near {self.best:.3g} for "
-                   f"{self.params.stall_steps} steps" if self.stalled else
-                   f"the stage ended at an unbalanced-force ratio of {r:.3g}")
-            out["message"] = (f"not converged ({why}, above unbalanced_ratio "
-                              f"{self.params.unbalanced_ratio:g}); the displacements are not "
-                              "those of the strip at rest: raise local_damping or the stage's "
-                              "steps, or accept a larger unbalanced_ratio", "")
+        if not converged and self.stalled:
+            out["message"] = (f"not converged: stalled, the unbalanced-force ratio stayed near "
+                              f"{self.best:.3g} for {self.params.stall_steps} steps, above "
+                              f"unbalanced_ratio {self.params.unbalanced_ratio:g}; that is as far "
+                              "as this strip relaxes (round-off of its bonds): give an "
+                              "unbalanced_ratio above it", "")
+        elif not converged:
+            out["message"] = (f"not converged: the stage ended at an unbalanced-force ratio of "
+                              f"{r:.3g}, above unbalanced_ratio {self.params.unbalanced_ratio:g}; "
+                              "the displacements are not those of the strip at rest: give the "
+                              "stage more steps (or raise local_damping)", "")
         return out
 
     def state(self) -> dict:
