@@ -3,36 +3,36 @@ method: 10 runs of 3000 steps (the scene as given and free bodies moved by 1e-13
 values:
   clump_deposition.yaml:
     contacts:
-      mean: 0.7333333333333333
+      mean: 0.13333333333333333
       std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.022382973732138857
-      std: 3.76650938196929e-14
-      tolerance: 3.643470451546446e-11
+      mean: 0.011140084530483596
+      std: 5.541836114215913e-15
+      tolerance: 1.8227841504204264e-11
     members: 10
     time:
-      mean: 0.019358763927223147
+      mean: 0.013633319903644789
     wall_force_z:
-      mean: 0.09554721519995754
-      std: 2.288940213483738e-09
-      tolerance: 1.8311521707869902e-08
+      mean: -0.07054064139458746
+      std: 2.542485959338739e-10
+      tolerance: 2.0339887674709913e-09
   gravity_deposition.yaml:
     contacts:
-      mean: 130.33333333333331
-      std: 2.995911226518785e-14
+      mean: 45.266666666666666
+      std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.03835224358324425
-      std: 1.1955183788807914e-12
-      tolerance: 4.4269036001451856e-11
+      mean: 0.03356225771214695
+      std: 1.2030128190163114e-14
+      tolerance: 4.423902932578987e-11
     members: 10
     time:
-      mean: 0.05836481472408645
+      mean: 0.04110315065785489
     wall_force_z:
-      mean: -11.408263907533202
-      std: 9.711861211522604e-08
-      tolerance: 7.769488969218083e-07
+      mean: -6.947756541640613
+      std: 1.9206799538398477e-09
+      tolerance: 2.444509361824882e-08
   membrane_consolidation.yaml:
     contacts:
       mean: 35680.6
