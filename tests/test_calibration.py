@@ -148,9 +148,9 @@ def test_friction_is_assigned_by_the_sliding_procedure(tmp_path, capsys):
 @pytest.mark.parametrize("change, words", [
     (lambda c: c["parameters"][0].update(start=1e12), ["start", "outside"]),
     (lambda c: c["tests"][0]["parameters"].update(bogus="x.y"), ["bogus", "not declared"]),
-    (lambda c: c["tests"][0].update(scenario="missing.yaml"), ["tests.tensile.scenario", "no such file"]),
+    (lambda c: c["tests"][0].update(scenario="missing.yaml"), ["tests.0.scenario", "no such file"]),
     (lambda c: c["tests"][0]["parameters"].update(normal_stiffness="boundaries.0.params.normal_stifness"),
-     ["tests.tensile", "normal_stifness"]),
+     ["tests.0 (tensile)", "normal_stifness"]),
     (lambda c: c.update(tolerance=0), ["tolerance"]),
     (lambda c: [t.update(targets=[]) for t in c["tests"]], ["nothing to fit"]),
 ])
