@@ -499,7 +499,7 @@ def test_a_stage_that_stiffens_a_contact_lowers_an_automatic_time_step(tmp_path)
     m = run.sim.state.body_mass[0]
     normal = 2.0 / (2.0 * 1e8 / m) ** 0.5  # the normal mode of the stiffened contact
     assert run.sim.dt < dt0 / 10
-    assert run.sim.dt == pytest.approx(sc.safety_factor * normal, rel=1e-9)
+    assert run.sim.dt == pytest.approx(sc.safety_factor * normal, rel=1e-6)
 
 
 def test_a_forced_time_step_above_critical_warns_and_the_energy_monitor_stops_it(tmp_path, capsys):

@@ -265,9 +265,7 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
         except ValueError as exc:
             raise ScenarioError(f"{source}: boundaries.{k} ({spec.type}): {exc}") from None
     for k, spec in enumerate(sc.contacts):
-        between = None if spec.between == "all" else [
-            (sc.groups.index(a), sc.groups.index(c)) for a, c in spec.between]
-        sim.add_contact_model(spec.type, plugin_params[("contacts", k)], between=between)
+        sim.add_contact_model(spec.type, plugin_params[("contacts", k)], between=_between(sc, spec))
     if sc.outputs.contact_forces:
         for spec in sc.contacts:
             model = registry.load("contact_model", spec.type)
@@ -419,12 +417,7 @@ def _check_stage_time_steps(run: Run, source: str) -> None:
             continue
         saved = [(bnd, list(bnd.pairs)) for bnd in sim._bindings]
         try:
-            for n in stage.contact_params:
-                c = sc.contacts[n]
-                between = None if c.between == "all" else [
-                    (sc.groups.index(a), sc.groups.index(b)) for a, b in c.between]
-                sim.add_contact_model(c.type, run.plugin_params[("stages", k, "contact_params", n)],
-                                      between=between)
+            _assign_stage_contacts(run, k, stage)
             crit = sim.critical_time_step()
         finally:
             for bnd, pairs in saved:
@@ -437,18 +430,27 @@ def _check_stage_time_steps(run: Run, source: str) -> None:
                 f"time_step <= {sc.safety_factor * crit:.4g} s (or 'auto')")
 
 
+def _between(sc: Scenario, spec) -> list | None:
+    """The group-id pairs of a contacts entry (None: every pair)."""
+    return None if spec.between == "all" else [
+        (sc.groups.index(a), sc.groups.index(b)) for a, b in spec.between]
+
+
+def _assign_stage_contacts(run: Run, k: int, stage) -> None:
+    """Give the contacts entries that stage ``k`` changes their merged parameters."""
+    for n in stage.contact_params:
+        c = run.scenario.contacts[n]
+        run.sim.add_contact_model(c.type, run.plugin_params[("stages", k, "contact_params", n)],
+                                  between=_between(run.scenario, c))
+
+
 def _apply_stage_changes(run: Run, k: int, stage) -> None:
     """What a stage changes at its start: gravity, contact parameters (contacts and their
     history are kept), boundaries removed and added."""
-    sim, sc = run.sim, run.scenario
+    sim = run.sim
     if stage.gravity is not None:
         sim.gravity[:] = stage.gravity
-    for n in stage.contact_params:
-        c = sc.contacts[n]
-        between = None if c.between == "all" else [
-            (sc.groups.index(a), sc.groups.index(b)) for a, b in c.between]
-        sim.add_contact_model(c.type, run.plugin_params[("stages", k, "contact_params", n)],
-                              between=between)
+    _assign_stage_contacts(run, k, stage)
     if stage.contact_params:
         sim.recheck_time_step()  # a stiffer contact: an automatic dt follows it down
     for n in stage.remove_boundaries:
