@@ -52,6 +52,26 @@ INTERFACES: dict[str, dict[str, str]] = {
 }
 
 
+#: optional members of a plugin object, by category (used when present)
+OPTIONAL: dict[str, dict[str, str]] = {
+    "contact_model": {
+        "pair_forces": "numba kernel (contacts, particles, table, model_of, model_id, out): the "
+                       "force of each contact, for snapshots and Simulation.contact_forces()",
+        "wall_forces": "the same for particle-wall contacts",
+        "damping_ratio": "callable(row) -> zeta [-]: the dashpot's critical-damping ratio, which "
+                         "lowers the critical time step by sqrt(1 + zeta^2) - zeta",
+        "elastic_energy": "callable(pairs, hist, row, radius) -> [J]: energy stored in a bond "
+                          "set (the energy monitor holds back in bonded scenes without it)",
+    },
+    "protocol": {
+        "results_units": "{name: units} of the results the handle writes (calibrations check "
+                         "their targets against it before any run)",
+        "results_curves": "the names among results_units that are arrays",
+        "summary": "names of the results that a sweep summary gives a mean and spread",
+    },
+}
+
+
 #: what a protocol's handle may offer (every method optional); boundary handles may offer
 #: ``series`` too (e.g. the membrane's specimen volume)
 PROTOCOL_HANDLE = {

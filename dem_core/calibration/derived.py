@@ -441,8 +441,10 @@ def main(argv: list[str] | None = None) -> int:
     object ``{"source", "inputs", "derived": {name: {value, units, equation, description}}}``.
     Returns 0, or 2 on bad input (the message on stderr names the field and the fix).
     """
+    from dem_core.argtypes import Formatter
+
     parser = argparse.ArgumentParser(
-        prog="demrun derive",
+        prog="demrun derive", formatter_class=Formatter,
         description="Derived parameters (Eq. 24-26) of the paper's calibration from known and "
                     "measured ones (see scenarios/parameters/paper_table1.yaml).")
     parser.add_argument("params", metavar="PARAMS.yaml",

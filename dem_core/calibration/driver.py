@@ -447,12 +447,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="demrun calibrate", formatter_class=Formatter,
         description="Fit model parameters (bond stiffnesses, friction coefficients) to "
-                    "measured targets (see dem_core/calibration/driver.py).")
-    parser.add_argument("calibration", metavar="CALIBRATION.yaml")
+                    "measured targets: Gauss-Newton in ln p, each iteration's runs through the "
+                    "executor (dem_core.calibration.driver documents the file and the method).")
+    parser.add_argument("calibration", metavar="CALIBRATION.yaml",
+                        help="the parameters, the tests (scenarios) and the measured targets")
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
     parser.add_argument("--workers", type=workers, default=None, help="processes (default: one per core)")
     parser.add_argument("--check", action="store_true", help="validate only, run nothing")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     try:
         args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
     except SystemExit as exc:
