@@ -177,7 +177,7 @@ def _sweep(args, sc) -> int:
         key, values = sc.sweep.key, list(sc.sweep.values)
     from dem_core.runner import check_output_folder
 
-    out = check_output_folder(Path(args.out) if args.out is not None else Path("runs") / sc.name)
+    out = check_output_folder(args.out if args.out is not None else Path("runs") / sc.name)
     return run_sweep(args.scenario, key.strip(), values, args.overrides, out,
                      workers=args.workers, overwrite=args.overwrite,
                      progress=not args.no_progress)

@@ -123,11 +123,11 @@ class OutputLock:
         self.release()
 
 
-def check_output_folder(out_dir: Path, what: str = "--out") -> Path:
+def check_output_folder(out_dir, what: str = "--out") -> Path:
     """:class:`InputError` unless ``out_dir`` is (or can be made) a folder to write in."""
-    out_dir = Path(out_dir)
     if str(out_dir).strip() == "":
         raise InputError(f"{what}: empty folder name; give the folder to write the results to")
+    out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"{out_dir}: exists and is not a folder; give {what} a folder")
     probe = out_dir
@@ -192,7 +192,7 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
             raise InputError(f"{restart}: the checkpoint is at stage {info.stage_index}, but its "
                              f"scenario has {len(sc.stages)} stage(s): it is damaged; run the "
                              "scenario again")
-        out_dir = check_output_folder(Path(out) if out is not None else Path(restart).parent)
+        out_dir = check_output_folder(out if out is not None else Path(restart).parent)
         status = _results_status(out_dir / "results.h5")
         if status == "completed" and not overwrite:
             raise InputError(f"{out_dir / 'results.h5'}: that run completed; there is nothing to "
@@ -215,7 +215,7 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
         if scenario is None:
             raise InputError("give a scenario file (or a checkpoint to restart from)")
         sc, params = check_file(scenario, list(overrides))
-        out_dir = check_output_folder(Path(out) if out is not None else Path("runs") / sc.name)
+        out_dir = check_output_folder(out if out is not None else Path("runs") / sc.name)
         if (out_dir / "results.h5").exists() and not overwrite:
             raise InputError(f"{out_dir / 'results.h5'} exists: choose another --out directory, "
                              "or pass --overwrite to replace it")

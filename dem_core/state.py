@@ -133,6 +133,8 @@ class SceneBuilder:
             raise ValueError(f"principal_inertia must be 3 finite values > 0 [kg m^2], got {pi}")
         q = _f64(orientation, (nb, 4))
         _finite("orientation", q)
+        big = np.abs(q).max(axis=1)
+        q = q / np.where(big > 0.0, big, 1.0)[:, None]  # scaled first (no overflow in the norm)
         qn = np.linalg.norm(q, axis=1)
         if np.any(qn < 1e-12):
             raise ValueError(f"orientation {q[int(np.argmin(qn))].tolist()} is not a rotation: a "

@@ -178,6 +178,7 @@ def _add_single_clump(b, spec: SingleClump, k: int, group: int, base_dir: Path, 
     x = np.asarray(spec.position, float)
     if spec.face == "none":
         q = np.asarray(spec.orientation, float)
+        q = q / np.abs(q).max()  # scaled first: [1e300, 1e300, 0, 0] is a rotation too
         q /= np.linalg.norm(q)
     else:
         rf = resting_face(t, scale=s)
@@ -290,8 +291,9 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     _check_initial_overlaps(run, ranges, source)
     _check_stage_time_steps(run, source)
     if sim.dt > MAX_TIME_STEP:
+        where = "contacts.0.params" if len(sc.contacts) == 1 else "contacts.*.params"
         raise ScenarioError(
-            f"{source}: contacts: the time step comes out at {sim.dt:.3g} s (critical "
+            f"{source}: {where}: the time step comes out at {sim.dt:.3g} s (critical "
             f"{sim.dt_critical:.3g} s), more than {MAX_TIME_STEP:g} s: the contact stiffnesses are "
             "far too soft for these masses (check the contacts' params and their units, N/m "
             "or Pa)")
