@@ -34,6 +34,14 @@ def workers(text: str) -> int:
     return v
 
 
+def seed(text: str) -> int:
+    """A random seed: an integer 0 .. 2^32 - 1."""
+    v = _number(text, int)
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"{v}: a seed is an integer from 0 to 2^32 - 1")
+    return v
+
+
 def finite_float(text: str) -> float:
     return _number(text)
 

@@ -123,8 +123,13 @@ def _main(argv: list[str]) -> int:
         if args.scenario or args.overrides or args.sweep:
             raise InputError("--restart continues the stored scenario; give no scenario, --set "
                              "or --sweep with it")
+        if args.check:
+            return _check_restart(args.restart)
         return _run(args)
     if not args.scenario:
+        if args.check or args.overrides or args.sweep or args.out or args.overwrite:
+            raise InputError("give the scenario file to use, e.g. demrun "
+                             "scenarios/two_sphere_impact.yaml --check")
         parser.print_help()
         return EXIT_OK
     from dem_core.scenario import check_file
@@ -144,6 +149,19 @@ def _main(argv: list[str]) -> int:
     return _run(args)
 
 
+def _check_restart(checkpoint: str) -> int:
+    """``demrun --restart CK --check``: the checkpoint and its stored scenario, nothing run."""
+    from dem_core.io.checkpoint import inspect
+    from dem_core.scenario import load_text, validate
+
+    info = inspect(checkpoint)
+    data, lines = load_text(info.scenario, f"{checkpoint} (stored scenario)")
+    sc, _ = validate(data, lines, f"{checkpoint} (stored scenario)")
+    print(f"{checkpoint}: valid checkpoint of {sc.name!r} at step {info.step} (stage "
+          f"{info.stage_index}, {info.stage_done} steps into it)")
+    return EXIT_OK
+
+
 def _sweep(args, sc) -> int:
     """Independent runs over the values of one key (``--sweep`` or the scenario's own
     ``sweep`` block); see :mod:`dem_core.scenario.sweep`."""
@@ -158,8 +176,12 @@ def _sweep(args, sc) -> int:
         if "=" not in args.sweep:
             raise InputError("--sweep takes KEY=V1,V2,... e.g. "
                              "contacts.0.params.friction_coefficient=0.3,0.5")
+        import csv
+
         key, text = args.sweep.split("=", 1)
-        values = [v.strip() for v in text.split(",") if v.strip()]
+        # comma separated; a value with a comma in it is quoted: "a,b","c"
+        values = [v.strip() for v in next(csv.reader([text], skipinitialspace=True), [])
+                  if v.strip()]
         if not key.strip() or not values:
             raise InputError(f"--sweep {args.sweep!r}: give a key and at least one value, e.g. "
                              "contacts.0.params.friction_coefficient=0.3,0.5")
@@ -175,7 +197,7 @@ def _sweep(args, sc) -> int:
                              ) from None
     else:
         key, values = sc.sweep.key, list(sc.sweep.values)
-    from dem_core.runner import check_output_folder
+    from dem_core.io.paths import check_output_folder
 
     out = check_output_folder(args.out if args.out is not None else Path("runs") / sc.name)
     return run_sweep(args.scenario, key.strip(), values, args.overrides, out,

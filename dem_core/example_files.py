@@ -29,10 +29,10 @@ def examples_root() -> Path:
 def copy_examples(dest: str | Path, overwrite: bool = False) -> list[Path]:
     """Copy every example file into ``dest`` (keeping the sub-folders); returns the paths
     written.  Existing files are kept unless ``overwrite``."""
+    from dem_core.io.paths import check_output_folder
+
     root = examples_root()
-    dest = Path(dest)
-    if dest.exists() and not dest.is_dir():
-        raise InputError(f"{dest}: exists and is not a folder; give a folder to copy the examples into")
+    dest = check_output_folder(dest, "DIR")
     files = sorted(p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts
                    and p.suffix in (".yaml", ".h5", ".txt", ".csv"))
     clash = [dest / p.relative_to(root) for p in files if (dest / p.relative_to(root)).exists()]
@@ -40,11 +40,15 @@ def copy_examples(dest: str | Path, overwrite: bool = False) -> list[Path]:
         raise InputError(f"{dest}: {len(clash)} of the example files exist there already (e.g. "
                          f"{clash[0]}); choose another folder, or pass --overwrite")
     out = []
-    for p in files:
-        target = dest / p.relative_to(root)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(p, target)
-        out.append(target)
+    try:
+        for p in files:
+            target = dest / p.relative_to(root)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(p, target)
+            out.append(target)
+    except OSError as exc:
+        raise InputError(f"{dest}: the examples cannot be written there ({exc.strerror or exc}); "
+                         "choose another folder") from None
     return out
 
 

@@ -50,6 +50,7 @@ from dem_core.errors import (
     EXIT_OK,
     InputError,
 )
+from dem_core.io.paths import check_output_folder
 
 
 @dataclass
@@ -121,26 +122,6 @@ class OutputLock:
 
     def __exit__(self, *exc):
         self.release()
-
-
-def check_output_folder(out_dir, what: str = "--out") -> Path:
-    """:class:`InputError` unless ``out_dir`` is (or can be made) a folder to write in."""
-    if str(out_dir).strip() == "":
-        raise InputError(f"{what}: empty folder name; give the folder to write the results to")
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"{out_dir}: exists and is not a folder; give {what} a folder")
-    probe = out_dir
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise InputError(f"{out_dir}: cannot be written ({probe} is not a writable folder); "
-                         f"choose another {what}")
-    for name in ("results.h5", "checkpoint.h5", "snapshots"):
-        f = out_dir / name
-        if name != "snapshots" and f.exists() and not f.is_file():
-            raise InputError(f"{f}: exists and is not a file; remove it or choose another {what}")
-    return out_dir
 
 
 def _results_status(path: Path) -> str | None:

@@ -516,3 +516,195 @@ def test_a_forced_time_step_above_critical_warns_and_the_energy_monitor_stops_it
     with h5py.File(tmp_path / "o" / "results.h5") as h:
         assert h.attrs["status"] == "blew_up"
         assert "energy" in h.attrs["message"]
+
+
+# ======================================================================== the scene as a whole
+MEMBRANE = yaml.safe_load((ROOT / "scenarios" / "membrane_consolidation.yaml").read_text())
+SERVO = yaml.safe_load((ROOT / "scenarios" / "servo_compression.yaml").read_text())
+TENSILE = yaml.safe_load((ROOT / "tests" / "data" / "calibration" / "tensile_small.yaml").read_text())
+SUSPENSION = yaml.safe_load((ROOT / "tests" / "data" / "calibration" / "suspension_small.yaml").read_text())
+BLOCK = yaml.safe_load((ROOT / "scenarios" / "sliding" / "block_wall.yaml").read_text())
+
+
+def _with_stage(base, stage):
+    d = copy.deepcopy(base)
+    d["stages"] = [{"name": "a", "steps": 10}, {"name": "b", "steps": 10, **stage}]
+    return d
+
+
+def _strip(base, **params):
+    d = copy.deepcopy(base)
+    d["boundaries"][0]["params"].update(params)
+    return d
+
+
+def _wall(base, k, **params):
+    d = copy.deepcopy(base)
+    d["boundaries"][k]["params"].update(params)
+    return d
+
+
+SCENE = [
+    ("remove_a_membrane", _with_stage(MEMBRANE, {"remove_boundaries": [2]}),
+     ["stages.1.remove_boundaries", "membrane", "only walls"]),
+    ("remove_a_strip", _with_stage(TENSILE, {"remove_boundaries": [0]}),
+     ["stages.1.remove_boundaries", "membrane_strip"]),
+    ("remove_the_membranes_plate", _with_stage(MEMBRANE, {"remove_boundaries": [1]}),
+     ["stages.1.remove_boundaries", "top_plate of boundaries.2"]),
+    ("wall_group_out_of_range", _wall(DEPOSITION, 0, group=7), ["boundaries.0.params.group",
+                                                               "does not exist"]),
+    ("membrane_plates_the_same", _wall(MEMBRANE, 2, top_plate=0), ["boundaries.2.params",
+                                                                   "both boundaries.0"]),
+    ("membrane_plate_elsewhere", _wall(MEMBRANE, 2, height=0.01),
+     ["boundaries.2.params.top_plate", "must meet"]),
+    ("membrane_plate_not_a_wall", _wall(MEMBRANE, 2, top_plate=2), ["boundaries.2.params.top_plate",
+                                                                    "itself"]),
+    ("tensile_without_far_clamp", _strip(TENSILE, clamp="near"), ["protocol", "clamped at both"]),
+    ("suspension_clamped_twice", _strip(SUSPENSION, clamp="both"), ["protocol", "clamp: near"]),
+    ("suspension_too_many_points", _edit(SUSPENSION, ["protocol", "params", "points"], 100),
+     ["protocol.params.points", "free rows"]),
+    ("strip_all_clamped", _strip(TENSILE, clamp_rows=1000), ["boundaries.0.params", "no row is left free"]),
+    ("strip_too_narrow", _strip(TENSILE, width=0.001), ["boundaries.0.params", "2 or more"]),
+    ("strip_too_short", _strip(TENSILE, length=0.001), ["boundaries.0.params", "3 or more"]),
+    ("sliding_same_groups", _edit(BLOCK, ["protocol", "params", "upper_group"], "plate"),
+     ["protocol.params", "must differ"]),
+    ("sliding_hold_time_infinite", _edit(BLOCK, ["protocol", "params", "hold_time"], "1e400"),
+     ["protocol.params.hold_time", "finite"]),
+    ("sliding_hold_time_text", _edit(BLOCK, ["protocol", "params", "hold_time"], "soon"),
+     ["protocol.params", "hold_time"]),
+    ("contact_params_twice", _with_stage(DEPOSITION, {"contact_params": {
+        0: {"friction_coefficient": 0.1}, "0": {"friction_coefficient": 0.9}}}),
+     ["stages.1.contact_params", "twice"]),
+    ("two_models_one_pair", {**DEPOSITION, "contacts": DEPOSITION["contacts"] * 2},
+     ["contacts.1.between", "already has a contact model"]),
+    ("bond_law_as_contact", _edit(DEPOSITION, ["contacts", 0], {
+        "type": "parallel_bond", "params": {"normal_stiffness": 1e8, "shear_stiffness": 1e8}}),
+     ["contacts.0.type", "bond law"]),
+    ("wall_speed_in_mm_per_s", _wall(DEPOSITION, 0, velocity=[1.0e6, 0, 0]),
+     ["boundaries.0.params", "m/s"]),
+    ("half_length_on_a_plane", _wall(DEPOSITION, 0, half_length=0.05),
+     ["boundaries.0.params", "half_length"]),
+    ("servo_area_beyond_the_disk", _wall(SERVO, 2, servo={"target_stress": 2e4, "max_speed": 0.2,
+                                                          "area": 1.0e3}),
+     ["boundaries.2.params", "larger than the disk"]),
+    ("cylinder_longer_than_100_m", _wall(SERVO, 1, half_length=1e3), ["boundaries.1.params", "metres"]),
+    ("skin_of_a_kilometre", _edit(IMPACT, ["skin"], 1000.0), ["skin", "metres"]),
+    ("radius_of_a_nanometre", _edit(IMPACT, ["particles", 0, "radius"], 1e-9),
+     ["particles.0.radius", "micrometre"]),
+]
+
+
+@pytest.mark.parametrize("case", SCENE, ids=[c[0] for c in SCENE])
+def test_the_scene_is_checked_as_a_whole_by_check(case, tmp_path, capsys):
+    """What contradicts another part of the scene is refused by --check already (not only
+    when a run builds it)."""
+    _, data, words = case
+    f = _scenario(tmp_path, data)
+    _refused([f, "--check"], capsys, f"{f}:", *words)
+
+
+def test_a_model_without_a_wall_kernel_against_walls_is_refused(tmp_path, capsys, monkeypatch):
+    from dem_plugins.contact.linear_elastic import LinearElastic
+
+    monkeypatch.setattr(LinearElastic, "wall_kernel", None)
+    f = _scenario(tmp_path, DEPOSITION)
+    _refused([f, "--no-progress", "--out", tmp_path / "o"], capsys, "[spheres, walls]",
+             "no wall kernel")
+
+
+def test_a_zero_stiffness_is_named(tmp_path, capsys):
+    d = _edit(IMPACT, ["contacts", 0, "params"], {"normal_stiffness": 1e-300, "shear_stiffness": 1e-300,
+                                                   "friction_coefficient": 0.5})
+    _refused([_scenario(tmp_path, d), "--no-progress", "--out", tmp_path / "o"], capsys,
+             "contacts.0.params", "stiffnesses are far too soft")
+
+
+def test_a_stage_that_adds_a_wall_through_the_particles_stops_naming_it(tmp_path, capsys):
+    d = _with_stage(DEPOSITION, {"add_boundaries": [{"type": "rigid_wall", "params": {
+        "shape": "plane", "point": [0, 0, 0.05], "normal": [0, 0, 1], "group": "walls"}}]})
+    err = _refused([_scenario(tmp_path, d), "--no-progress", "--out", tmp_path / "o"], capsys,
+                   "stages.1.add_boundaries.0", "cuts through")
+    with h5py.File(tmp_path / "o" / "results.h5") as h:
+        assert h.attrs["status"] == "failed" and "cuts through" in h.attrs["message"]
+    assert "Traceback" not in err
+
+
+def test_removing_every_servo_wall_under_a_servo_protocol_fails_with_the_reason(tmp_path, capsys):
+    d = copy.deepcopy(SERVO)
+    d["stages"] = [{"name": "a", "steps": 400},
+                   {"name": "b", "steps": 4000, "remove_boundaries": [2], "until_protocol": True}]
+    err = _refused([_scenario(tmp_path, d), "--no-progress", "--out", tmp_path / "o"], capsys,
+                   "removed every servo wall", code=1)
+    with h5py.File(tmp_path / "o" / "results.h5") as h:  # written whole, ragged column padded
+        assert h.attrs["status"] == "failed"
+    assert "Traceback" not in err
+
+
+CAL_TESTS = [
+    ("assign_from_a_curve", {"tests": [{"name": "t", "scenario": "TENSILE",
+                                        "assign": {"k": "strain"}}]}, ["assign.k", "a curve"]),
+    ("target_on_a_text_result", {"tests": [{"name": "t", "scenario": "SUSPENSION",
+                                            "parameters": {"k": "boundaries.0.params.normal_stiffness"},
+                                            "targets": [{"result": "message", "value": 1.0}]}]},
+     ["targets.0.result", "text"]),
+    ("empty_target", {"tests": [{"name": "t", "scenario": "TENSILE",
+                                 "parameters": {"k": "boundaries.0.params.normal_stiffness"},
+                                 "targets": [{"result": "youngs_modulus", "value": []}]}]},
+     ["empty list"]),
+    ("curve_of_the_wrong_length", {"tests": [{"name": "t", "scenario": "SUSPENSION",
+                                              "parameters": {"k": "boundaries.0.params.normal_stiffness"},
+                                              "targets": [{"result": "displacement",
+                                                           "value": [-1e-3, -2e-3, -3e-3]}]}]},
+     ["targets.0.value", "5 values"]),
+]
+
+
+@pytest.mark.parametrize("case", CAL_TESTS, ids=[c[0] for c in CAL_TESTS])
+def test_calibration_reads_are_checked_before_any_run(case, tmp_path, capsys):
+    _, data, words = case
+    cal = {"name": "c", "parameters": [{"name": "k", "start": 3e8, "min": 1e6, "max": 1e11}], **data}
+    for t in cal["tests"]:
+        t["scenario"] = str(ROOT / "tests" / "data" / "calibration" /
+                            {"TENSILE": "tensile_small.yaml", "SUSPENSION": "suspension_small.yaml"}[t["scenario"]])
+    f = tmp_path / "cal.yaml"
+    f.write_text(yaml.safe_dump(cal, sort_keys=False))
+    _refused(["calibrate", f, "--out", tmp_path / "o"], capsys, str(f), *words)
+    assert not (tmp_path / "o").exists()
+
+
+def test_command_line_odds_and_ends(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for cmd in (["shapes", ROOT / "tests" / "data" / "stones", "--out", afile],
+                ["clump", ROOT / "tests" / "data" / "stones" / "low_res_AAA.ply", "--out", afile],
+                ["synth", "--count", "1", "--out", afile],
+                ["examples", afile / "sub"]):
+        _refused(cmd, capsys, "afile")
+    _refused(["synth", "--seed", "-1", "--out", tmp_path / "y"], capsys, "--seed")
+    _refused(["--check"], capsys, "give the scenario file")
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    for name in ("a.stl", "b.ply", "c.obj"):
+        (meshes / name).write_bytes(b"")
+    (meshes / "d.stl").write_bytes((ROOT / "tests" / "data" / "stones" / "low_res_AAA.ply").read_bytes())
+    err = _refused(["shapes", meshes, "--out", tmp_path / "s", "--no-progress"], capsys, "0 bytes",
+                   "looks like a .ply")
+    assert "RuntimeWarning" not in err
+
+
+def test_restart_with_check_runs_nothing(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([str(ROOT / "scenarios" / "two_sphere_impact.yaml"), "--no-progress", "--out", str(out),
+                 "--set", "stages.0.time=0.001", "--set", "outputs.checkpoint_every=20"]) == 0
+    before = (out / "results.h5").read_bytes()
+    assert main(["--restart", str(out / "checkpoint.h5"), "--check"]) == 0
+    assert "valid checkpoint" in capsys.readouterr().out
+    assert (out / "results.h5").read_bytes() == before
+
+
+def test_a_sweep_value_may_hold_a_comma_in_quotes(tmp_path, capsys):
+    assert main([str(ROOT / "scenarios" / "two_sphere_impact.yaml"), "--no-progress", "--out",
+                 str(tmp_path / "sw"), "--workers", "1", "--set", "stages.0.time=0.0001",
+                 "--sweep", 'description="a,b","c"']) == 0
+    assert sorted(p.name for p in (tmp_path / "sw").iterdir() if p.is_dir()) == [
+        "00_description=a_b", "01_description=c"]

@@ -129,10 +129,10 @@ def test_trial_friction_too_low_is_reported(tmp_path):
 
 
 @pytest.mark.parametrize("change, words", [
-    (["gravity=[0, 0, 0]"], ["protocol (sliding)", "gravity"]),
+    (["gravity=[0, 0, 0]"], ["protocol:", "needs gravity"]),
     (["protocol.params.upper_group=rocks"], ["protocol.params.upper_group", "rocks", "not declared"]),
-    (["protocol.params.upper_group=plate"], ["protocol (sliding)", "must differ"]),
-    (["protocol.params.coarse_step=0.001"], ["protocol (sliding)", "coarse_step"]),
+    (["protocol.params.upper_group=plate"], ["protocol.params", "must differ"]),
+    (["protocol.params.coarse_step=0.001"], ["protocol.params", "coarse_step"]),
     (["protocol.params.upper_group=plate", "protocol.params.lower_group=block"],
      ["protocol (sliding)", "no particle is in upper_group"]),
 ])

@@ -95,8 +95,8 @@ def test_a_strip_that_cannot_relax_further_stops_as_stalled_and_says_so(tmp_path
     """Asked for an unbalanced-force ratio below round-off, the strip stalls: the test ends
     after stall_steps without progress (not the stage's 3 million steps), converged 0, and
     the message says why and what to do."""
-    _run(tmp_path, "boundaries.0.params.length=0.03", "protocol.params.unbalanced_ratio=1e-30",
-         "protocol.params.stall_steps=5000")
+    _run(tmp_path, "boundaries.0.params.length=0.03", "protocol.params.points=5",
+         "protocol.params.unbalanced_ratio=1e-30", "protocol.params.stall_steps=5000")
     printed = capsys.readouterr().out
     with h5py.File(tmp_path / "s" / "results.h5") as f:
         assert int(f["results/converged"][()]) == 0

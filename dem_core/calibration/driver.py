@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from dem_core.errors import InputError
 
@@ -63,6 +63,13 @@ class ParameterSpec(_Strict):
 class TargetSpec(_Strict):
     result: str = Field(..., description="name under /results of the test's run")
     value: float | list[float] = Field(..., description="measured value(s), SI units")
+
+    @field_validator("value")
+    @classmethod
+    def _not_empty(cls, v):
+        if isinstance(v, list) and not v:
+            raise ValueError("an empty list: give the measured value(s)")
+        return v
 
 
 class TestSpec(_Strict):
@@ -140,11 +147,61 @@ def result_names(sc) -> set[str] | None:
     return names
 
 
+def _result_problems(t: TestSpec, k: int, sc, params: dict) -> list[tuple[tuple, str]]:
+    """What a test's targets and assignments read, checked against the results its
+    scenario's protocol declares (``results_units``; text results have units ''; arrays
+    in ``results_curves``, their lengths from ``result_shapes(params)``): [(key, message)]."""
+    import difflib
+
+    from dem_core import registry
+
+    known = result_names(sc)
+    if known is None:
+        return []  # a protocol that does not declare its results: read after the runs
+    plugin = registry.load("protocol", sc.protocol.type) if sc.protocol is not None else None
+    units = dict(getattr(plugin, "results_units", {}) or {})
+    curves = set(getattr(plugin, "results_curves", ()) or ())
+    shapes_of = getattr(plugin, "result_shapes", None)
+    lengths = shapes_of(params[("protocol",)]) if shapes_of is not None else {}
+    swept = sc.sweep is not None
+    out = []
+    reads = [(("tests", k, "targets", m, "result"), g.result, g) for m, g in enumerate(t.targets)]
+    reads += [(("tests", k, "assign", p), r, None) for p, r in t.assign.items()]
+    for key, name, g in reads:
+        if name not in known:
+            close = difflib.get_close_matches(name, known, n=1)
+            out.append((key, f"the test's runs write no result {name!r}"
+                             + (f" (did you mean {close[0]!r}?)" if close else "")
+                             + f"; they write: {', '.join(sorted(known))}"))
+            continue
+        if units.get(name, "1") == "" and not swept:
+            out.append((key, f"result {name!r} is text (a note), not a number to fit to"))
+            continue
+        if g is None:
+            if name in curves and not swept:
+                out.append((key, f"result {name!r} is a curve: a parameter takes one number "
+                                 "(assign a scalar result, e.g. a mean)"))
+            continue
+        if swept:
+            continue
+        value_key = key[:-1] + ("value",)
+        is_list = isinstance(g.value, list)
+        if name in curves and not is_list:
+            out.append((value_key, f"result {name!r} is a curve, the target one number: give "
+                                   "the measured values in a list"))
+        elif name not in curves and is_list and len(g.value) > 1:
+            out.append((value_key, f"result {name!r} is one number, the target a list of "
+                                   f"{len(g.value)}: give one value"))
+        elif name in curves and name in lengths and len(g.value) != lengths[name]:
+            out.append((value_key, f"result {name!r} has {lengths[name]} values in this test, "
+                                   f"the target {len(g.value)}"))
+    return out
+
+
 def load(path: str | Path) -> Calibration:
     """Read and check a calibration file, every scenario it names (with a trial override
     of each parameter) and every result name a target or an assignment reads, before
     anything runs."""
-    import difflib
 
     from dem_core.scenario import check_file
     from dem_core.scenario.loader import load_file
@@ -163,41 +220,19 @@ def load(path: str | Path) -> Calibration:
     for k, t in enumerate(cal.tests):
         f = base / t.scenario
         line = lines.get(("tests", k, "scenario"), "?")
+        if f.is_dir():
+            raise CalibrationError(f"{path}:{line}: tests.{k}.scenario: {str(f)!r} is a folder; "
+                                   "give the scenario file (YAML)")
         if not f.is_file():
             raise CalibrationError(f"{path}:{line}: tests.{k}.scenario: no such file {str(f)!r} "
                                    "(paths are relative to the calibration file)")
         try:
-            sc, _ = check_file(f, _overrides(t, start))
+            sc, params = check_file(f, _overrides(t, start))
         except InputError as exc:
             raise CalibrationError(f"{path}:{line}: tests.{k} ({t.name}): the scenario with the "
                                    f"parameters set cannot be used:\n{exc}") from None
-        known = result_names(sc)
-        if known is None:
-            continue  # a protocol that does not declare its results: read after the runs
-        curves = None
-        if sc.protocol is not None:
-            from dem_core import registry
-
-            curves = getattr(registry.load("protocol", sc.protocol.type), "results_curves", None)
-        if curves is not None and sc.sweep is None:
-            for m, g in enumerate(t.targets):
-                is_curve = isinstance(g.value, list) and len(g.value) > 1
-                if g.result in known and is_curve != (g.result in curves):
-                    key = ("tests", k, "targets", m, "value")
-                    raise CalibrationError(
-                        f"{path}:{lines.get(key, line)}: {'.'.join(map(str, key))}: result "
-                        f"{g.result!r} is {'a curve' if g.result in curves else 'one number'}, "
-                        f"the target {'a list' if is_curve else 'one number'}: give "
-                        f"{'the measured values in a list' if g.result in curves else 'one value'}")
-        wanted = [(("tests", k, "targets", m, "result"), g.result) for m, g in enumerate(t.targets)]
-        wanted += [(("tests", k, "assign", p), r) for p, r in t.assign.items()]
-        for key, name in wanted:
-            if name not in known:
-                close = difflib.get_close_matches(name, known, n=1)
-                raise CalibrationError(
-                    f"{path}:{lines.get(key, line)}: {'.'.join(map(str, key))}: the test's runs write "
-                    f"no result {name!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
-                    + f"; they write: {', '.join(sorted(known))}")
+        for key, msg in _result_problems(t, k, sc, params):
+            raise CalibrationError(f"{path}:{lines.get(key, line)}: {'.'.join(map(str, key))}: {msg}")
     return cal
 
 

@@ -109,6 +109,25 @@ class ResultsWriteError(OSError):
     marked ``failed`` with the reason where that could still be written."""
 
 
+def _stack(rows: list, empty_shape: tuple) -> np.ndarray:
+    """Rows of a column as one array; rows whose length changed (a wall added or removed
+    during the run) are padded with NaN to the longest."""
+    if not rows:
+        return np.zeros(empty_shape)
+    arrays = [np.asarray(r, dtype=float) for r in rows]
+    shapes = {a.shape for a in arrays}
+    if len(shapes) == 1:
+        return np.stack(arrays)
+    ndim = max(a.ndim for a in arrays)
+    arrays = [a.reshape(a.shape + (1,) * (ndim - a.ndim)) if a.ndim else a.reshape((1,) * ndim)
+              for a in arrays]
+    full = tuple(max(a.shape[d] for a in arrays) for d in range(ndim))
+    out = np.full((len(arrays),) + full, np.nan)
+    for k, a in enumerate(arrays):
+        out[(k,) + tuple(slice(0, n) for n in a.shape)] = a
+    return out
+
+
 class ResultsWriter:
     """Collects a run's records in memory and writes them atomically (see module doc)."""
 
@@ -233,9 +252,11 @@ class ResultsWriter:
             g = f.create_group("time_series")
             for name, rows in self.series.items():
                 if name == "wall_force":
-                    data = np.array(rows) if rows else np.zeros((0, 0, 3))
+                    data = _stack(rows, (0, 0, 3))
+                elif name in ("step", "contacts"):
+                    data = np.asarray(rows, dtype=np.int64)
                 else:
-                    data = np.asarray(rows, dtype=np.int64 if name in ("step", "contacts") else float)
+                    data = _stack(rows, (0,))
                 d = g.create_dataset(name, data=data)
                 d.attrs["units"] = self.units[name]
             sg = f.create_group("stages")

@@ -7,7 +7,7 @@ path (a tuple of keys and list indices) to the 1-based line it was written on.
 What a file may be, checked before it is parsed (each refusal names the file and, where
 there is one, the line): UTF-8 text (a UTF-8 byte-order mark is accepted; UTF-16/32,
 Latin-1 and binary files are refused with the fix), at most :data:`MAX_BYTES`; at most
-:data:`MAX_VALUES` values once YAML aliases (``*name``) are expanded, so an "alias bomb"
+:data:`MAX_VALUES` values added by YAML aliases (``*name``), so an "alias bomb"
 is refused at once instead of expanding for ever; nested at most :data:`MAX_DEPTH`
 levels.
 """
@@ -28,8 +28,10 @@ class ScenarioError(InputError):
 
 #: largest scenario, calibration or parameter file [bytes]
 MAX_BYTES = 16 * 1024 * 1024
-#: most values (mappings, lists and scalars) a file may expand to through aliases
+#: most values (mappings, lists and scalars) that YAML aliases may add to a file
 MAX_VALUES = 200_000
+#: most values of a file written out (the 16 MiB size cap comes first in practice)
+MAX_PLAIN_VALUES = 5_000_000
 #: deepest nesting of mappings and lists
 MAX_DEPTH = 64
 
@@ -95,17 +97,20 @@ def read_text_file(path: str | Path, what: str = "scenario") -> str:
 
 
 class _Budget:
-    """Counts the values built from one document (aliases included)."""
+    """Counts the values built from one document: all of them, and those built again
+    through an alias (a node met a second time, or inside one)."""
 
     def __init__(self):
         self.values = 0
+        self.aliased = 0
+        self.seen: set[int] = set()
 
 
 def _where(path) -> str:
     return ".".join(map(str, path)) or "(top level)"
 
 
-def _construct(node, path, lines, loader, budget: _Budget, above=()):
+def _construct(node, path, lines, loader, budget: _Budget, above=(), again=False):
     budget.values += 1
     if isinstance(node, yaml.MappingNode | yaml.SequenceNode):
         if id(node) in above:
@@ -113,10 +118,18 @@ def _construct(node, path, lines, loader, budget: _Budget, above=()):
                                 "refers to a block that contains it (a recursive alias): write "
                                 "the values out")
         above = above + (id(node),)
-    if budget.values > MAX_VALUES:
-        raise ScenarioError(f"line {node.start_mark.line + 1}: the document expands to more than "
-                            f"{MAX_VALUES} values; YAML aliases (*name) that repeat large "
-                            "blocks are refused: write the values out")
+        again = again or id(node) in budget.seen
+        budget.seen.add(id(node))
+    if again:
+        budget.aliased += 1
+    if budget.aliased > MAX_VALUES:
+        raise ScenarioError(f"line {node.start_mark.line + 1}: YAML aliases (*name) expand the "
+                            f"document by more than {MAX_VALUES} values (an alias bomb?): write "
+                            "the values out")
+    if budget.values > MAX_PLAIN_VALUES:
+        raise ScenarioError(f"line {node.start_mark.line + 1}: the document holds more than "
+                            f"{MAX_PLAIN_VALUES} values: large particle data belong in a "
+                            "particle file (kind: file)")
     if len(path) > MAX_DEPTH:
         raise ScenarioError(f"line {node.start_mark.line + 1}: {_where(path[:4])}...: nested "
                             f"deeper than {MAX_DEPTH} levels")
@@ -138,10 +151,10 @@ def _construct(node, path, lines, loader, budget: _Budget, above=()):
             if key in out:
                 raise ScenarioError(f"line {knode.start_mark.line + 1}: key {_where(path + (key,))!r} "
                                     "appears twice")
-            out[key] = _construct(vnode, path + (key,), lines, loader, budget, above)
+            out[key] = _construct(vnode, path + (key,), lines, loader, budget, above, again)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, path + (k,), lines, loader, budget, above)
+        return [_construct(v, path + (k,), lines, loader, budget, above, again)
                 for k, v in enumerate(node.value)]
     return loader.construct_object(node, deep=True)
 

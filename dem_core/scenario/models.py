@@ -75,10 +75,14 @@ def _walk(tp, value, path, allow_inf, out) -> None:
         if isinstance(value, float) and not math.isfinite(value) and not allow_inf:
             out.append((path, f"{value} is not allowed: give a finite number"))
             return
-        if (float in members and isinstance(value, str)
-                and value.strip().lower() in _TEXT_NON_FINITE and not allow_inf):
-            out.append((path, f"{value!r} is not allowed: give a finite number"))
-            return
+        if float in members and isinstance(value, str) and not allow_inf:
+            try:
+                as_float = float(value)
+            except ValueError:
+                as_float = 0.0  # not a number: pydantic says so (or another member takes it)
+            if value.strip().lower() in _TEXT_NON_FINITE or not math.isfinite(as_float):
+                out.append((path, f"{value!r} is not allowed: give a finite number"))
+                return
     if isinstance(value, dict):
         models = [m for m in members if _is_model(m)]
         if len(models) > 1:  # a tagged union: the member the data names
@@ -151,9 +155,16 @@ GRAVITY_LIMIT = 1.0e4
 SPEED_LIMIT = 1.0e3
 
 
+#: smallest particle radius accepted [m] (a micrometre: below, a value in other units)
+RADIUS_MIN = 1e-6
+
+
 def _radius_scale(v: float, key: str) -> float:
     if not (v > 0 and math.isfinite(v)):
         raise ValueError(f"{key} must be a finite length > 0 [m]")
+    if v < RADIUS_MIN:
+        raise ValueError(f"{key} = {v:g} m is below a micrometre: scenarios are in SI units "
+                         "(metres)")
     if v > RADIUS_LIMIT:
         raise ValueError(f"{key} = {v} m is larger than {RADIUS_LIMIT:g} m: scenarios are in SI "
                          f"units (metres); if you meant millimetres write {v / 1000:g}")
@@ -545,6 +556,21 @@ class StageSpec(_Strict):
         description="indices of boundaries removed at the stage start (the scenario's "
                     "'boundaries' first, then those added by stages, in order)")
 
+    @field_validator("contact_params", mode="before")
+    @classmethod
+    def _unique_entries(cls, v):
+        if isinstance(v, dict):
+            seen = {}
+            for key in v:
+                try:
+                    n = int(key)
+                except (TypeError, ValueError):
+                    continue  # pydantic says what is wrong with it
+                if n in seen:
+                    raise ValueError(f"contacts entry {n} is given twice ({seen[n]!r} and {key!r})")
+                seen[n] = key
+        return v
+
     @model_validator(mode="after")
     def _check(self):
         if self.steps is None and self.time is None:
@@ -601,6 +627,7 @@ class Scenario(_Strict):
     local_damping: float = Field(0.0, ge=0, lt=1, description="Cundall alpha [-]")
     threads: int = Field(1, ge=1)
     skin: float | None = Field(None, gt=0, description="Verlet skin [m]")
+    _skin = field_validator("skin")(lambda cls, v: v if v is None else _radius_scale(v, "skin"))
     particles: list[ParticleSpec] = Field(default_factory=list, description="may be empty "
                                           "when a boundary brings the particles (a strip)")
     boundaries: list[PluginSpec] = Field(default_factory=list)
@@ -775,20 +802,14 @@ def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scena
             problems.append(f"{source}:{line}: {'.'.join(map(str, base + ('type',)))}: {exc}")
             continue
         params = dict(spec.params)
-        bad = False
-        for gk in [k for k in params if k == "group" or str(k).endswith("_group")]:
-            if not isinstance(params[gk], str):
-                continue
-            if params[gk] not in sc.groups:
-                line = lines.get(base + ("params", gk), "?")
-                problems.append(f"{source}:{line}: {'.'.join(map(str, base))}.params.{gk}: group "
-                                f"{params[gk]!r} is not declared; groups: {', '.join(sc.groups)}")
-                bad = True
-                continue
-            params[gk] = sc.groups.index(params[gk])
-        if bad:
-            continue
         prefix = base if base[0] == "stages" and base[2] == "contact_params" else base + ("params",)
+        n_boundaries = len(sc.boundaries) if base[0] != "stages" else \
+            len(sc.boundaries) + sum(len(st.add_boundaries) for st in sc.stages[:base[1] + 1])
+        refs = _references(plugin.Params, params, sc, base, n_boundaries)
+        if refs:
+            problems.extend(f"{source}:{lines.get(prefix + (key,), lines.get(base, '?'))}: "
+                            f"{'.'.join(map(str, prefix + (key,)))}: {msg}" for key, msg in refs)
+            continue
         numbers = _number_errors(plugin.Params, params, lines, source, prefix)
         if numbers:
             problems.extend(numbers)
@@ -798,9 +819,114 @@ def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scena
         except ValidationError as err:
             # stage contact_params are merged into contacts.N: report them where they stand
             problems.append(format_errors(err, data, lines, source, plugin.Params, prefix=prefix))
+    if not problems:
+        problems = _scene_problems(sc, plugin_params, lines, source)
     if problems:
         raise ScenarioError("\n".join(problems))
     return sc, plugin_params
+
+
+def _references(model, params: dict, sc: Scenario, base: tuple, n_boundaries: int) -> list:
+    """Check and convert (in ``params``) a plugin's references to groups and boundaries
+    (fields typed :data:`dem_core.params.Group` / :data:`~dem_core.params.BoundaryRef`;
+    ``group`` and ``*_group`` fields of a model that declares none are read as groups
+    too).  Returns [(key, message)]."""
+    from dem_core.params import reference_fields
+
+    kinds = reference_fields(model)
+    if not kinds:
+        kinds = {k: "group" for k in params if k == "group" or str(k).endswith("_group")}
+    out = []
+    for key, kind in kinds.items():
+        if key not in params or params[key] is None:
+            continue
+        v = params[key]
+        if kind == "group":
+            if isinstance(v, str) and not isinstance(v, bool):
+                if v not in sc.groups:
+                    out.append((key, f"group {v!r} is not declared; groups: {', '.join(sc.groups)}"))
+                else:
+                    params[key] = sc.groups.index(v)
+            elif isinstance(v, int) and not isinstance(v, bool) and not 0 <= v < len(sc.groups):
+                out.append((key, f"group {v} does not exist: the scenario declares "
+                                 f"{len(sc.groups)} ({', '.join(sc.groups)}); give a name"))
+        elif isinstance(v, int) and not isinstance(v, bool):
+            if not 0 <= v < n_boundaries:
+                out.append((key, f"there is no boundaries.{v} (the scenario has "
+                                 f"{n_boundaries} boundary entries at that point)"))
+            elif base[0] == "boundaries" and v == base[1]:
+                out.append((key, f"boundaries.{v} cannot refer to itself"))
+    return out
+
+
+def _scene_problems(sc: Scenario, plugin_params: dict, lines: dict, source: str) -> list[str]:
+    """What needs the scene as a whole: stage removals (only removable boundaries, none
+    that a live boundary refers to), contacts entries that act on the same group pair, a
+    bond law used as a contact law, and each plugin's own ``check_scene``."""
+    from types import SimpleNamespace
+
+    from dem_core.params import reference_fields
+
+    out = []
+
+    def say(key, msg):
+        line = next((lines[key[:k]] for k in range(len(key), -1, -1) if key[:k] in lines), "?")
+        out.append(f"{source}:{line}: {'.'.join(map(str, key)) or '(top level)'}: {msg}")
+
+    entries = [(("boundaries", k), b) for k, b in enumerate(sc.boundaries)]
+    for k, st in enumerate(sc.stages):
+        entries += [(("stages", k, "add_boundaries", m), b) for m, b in enumerate(st.add_boundaries)]
+    removed: dict[int, int] = {}
+    added = len(sc.boundaries)
+    for k, st in enumerate(sc.stages):
+        for n in st.remove_boundaries:
+            plugin = registry.load("boundary", entries[n][1].type)
+            if not getattr(plugin, "removable", False):
+                say(("stages", k, "remove_boundaries"),
+                    f"boundaries entry {n} ({entries[n][1].type}) cannot be removed: only walls "
+                    "(rigid_wall) can")
+                continue
+            for m, (key, b) in enumerate(entries[:added]):
+                if m == n or m in removed:
+                    continue
+                bp = plugin_params.get(key)
+                for field, kind in reference_fields(type(bp)).items() if bp is not None else ():
+                    if kind == "boundary" and getattr(bp, field, None) == n:
+                        say(("stages", k, "remove_boundaries"),
+                            f"boundaries entry {n} is the {field} of {'.'.join(map(str, key))} "
+                            f"({b.type}), which still acts: it cannot be removed")
+            removed[n] = k
+        added += len(st.add_boundaries)
+    owner: dict[frozenset, int] = {}
+    for k, c in enumerate(sc.contacts):
+        plugin = registry.load("contact_model", c.type)
+        if getattr(plugin, "role", "contact") == "bond":
+            say(("contacts", k, "type"), f"{c.type!r} is a bond law (it holds bonded particles "
+                                         "together, e.g. a membrane's), not a contact law; use a "
+                                         "contact law such as linear_elastic")
+        pairs = ([frozenset((a, b)) for a in sc.groups for b in sc.groups] if c.between == "all"
+                 else [frozenset(p) for p in c.between])
+        for pair in pairs:
+            if pair in owner and owner[pair] != k:
+                names = ", ".join(sorted(pair)) if len(pair) == 2 else f"{next(iter(pair))}, " \
+                    f"{next(iter(pair))}"
+                say(("contacts", k, "between"),
+                    f"the group pair [{names}] already has a contact model (contacts."
+                    f"{owner[pair]}): one model per pair (a stage's contact_params changes one)")
+                break
+            owner.setdefault(pair, k)
+    scene = SimpleNamespace(scenario=sc, params=plugin_params,
+                            boundaries=[(b.type, plugin_params.get(("boundaries", k)))
+                                        for k, b in enumerate(sc.boundaries)])
+    checks = [(("boundaries", k), "boundary", b) for k, b in enumerate(sc.boundaries)]
+    if sc.protocol is not None:
+        checks.append((("protocol",), "protocol", sc.protocol))
+    for key, category, spec in checks:
+        fn = getattr(registry.load(category, spec.type), "check_scene", None)
+        if fn is not None:
+            for field, msg in fn(plugin_params[key], scene):
+                say(key + (("params", field) if field else ()), msg)
+    return out
 
 
 def check_file(path: str | Path, overrides: list[str] = ()) -> tuple[Scenario, dict]:
@@ -833,6 +959,8 @@ def check_inputs(sc: Scenario, path: str | Path, lines: dict | None = None) -> N
 
     def template(key, name):
         f = base / name
+        if f.is_dir():
+            refuse(key, f"{str(f)!r} is a folder; give a template file in it (*.clump.h5)")
         if not f.is_file():
             refuse(key, f"template file {str(f)!r} does not exist ({hint})")
         try:

@@ -278,6 +278,8 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     try:
         sim.prepare()
     except TimeStepTooLarge as exc:
+        if "no stiffness" in str(exc):
+            raise ScenarioError(f"{source}: contacts: {_why_no_stiffness(run)}") from None
         raise ScenarioError(f"{source}: time_step: {exc}") from None
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
@@ -287,6 +289,13 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
             run.protocol = plugin.attach(sim, plugin_params[("protocol",)], run.boundaries)
         except ValueError as exc:
             raise ScenarioError(f"{source}: protocol ({sc.protocol.type}): {exc}") from None
+    for k, stage in enumerate(sc.stages):
+        steps = stage.steps if stage.steps is not None else stage.time / sim.dt
+        if steps > MAX_STAGE_STEPS:
+            raise ScenarioError(
+                f"{source}: stages.{k}: {stage.time:g} s at dt {sim.dt:.3g} s is {steps:.3g} "
+                f"steps, more than {MAX_STAGE_STEPS:.0e}: is a radius or a stiffness in the "
+                "wrong units?")
     _check_contact_coverage(run, source)
     _check_initial_overlaps(run, ranges, source)
     _check_stage_time_steps(run, source)
@@ -303,6 +312,28 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
             f"step {sim.dt_critical:.4g} s (force_time_step: true): the run is expected to be "
             "unstable; the monitor stops it when its energy grows without work done on it")
     return run
+
+
+def _why_no_stiffness(run: Run) -> str:
+    """Why a scene has no stiffness to take its time step from, in the scenario's terms."""
+    sc, sim = run.scenario, run.sim
+    st = sim.state
+    if not np.any(st.inv_mass > 0.0):
+        return ("every particle is held in place (clamped or fixed): nothing can move; free "
+                "some (e.g. fewer clamp_rows)")
+    r = float(st.radius.max())
+    for k, spec in enumerate(sc.contacts):
+        model = registry.load("contact_model", spec.type)
+        kn = model.stiffness(np.asarray(model.pack(run.plugin_params[("contacts", k)]), float), r, r)[0]
+        if not kn > 0.0:
+            return (f"contacts.{k}.params give the normal stiffness {kn:g} N/m: a contact "
+                    "stiffness must be > 0")
+    return ("no contact model or bond between the groups present has a stiffness > 0: check "
+            "the contacts' params (and their groups)")
+
+
+#: the most steps a stage may need (at 1e7 steps/s, a day)
+MAX_STAGE_STEPS = 1e12
 
 
 def _spec_of(ranges, particle: int) -> int:
@@ -340,6 +371,12 @@ def _check_contact_coverage(run: Run, source: str) -> None:
             if isinstance(g, int):
                 wall_groups.add(g)
     model_of = sim.model_of
+    G = model_of.shape[0]
+    walls_ok = {b.model_id for b in sim._bindings if b.model.wall_kernel is not None}
+
+    def model(a, c):
+        return int(model_of[a, c]) if a < G and c < G else -1
+
     moves = {g: bool(np.any(st.inv_mass[st.group == g] > 0.0)) for g in present}
     missing = []
     for a in present:
@@ -348,13 +385,18 @@ def _check_contact_coverage(run: Run, source: str) -> None:
                 continue  # both held in place (a fixed sheet): they never come to meet
             if a == c and len(np.unique(st.body[st.group == a])) < 2:
                 continue  # one body: its pebbles never meet each other
-            if model_of[a, c] < 0 and frozenset((a, c)) not in allowed:
+            if model(a, c) < 0 and frozenset((a, c)) not in allowed:
                 missing.append((a, c, "particles"))
         if not moves[a]:
             continue
         for w in sorted(wall_groups):
-            if model_of[a, w] < 0 and frozenset((a, w)) not in allowed:
+            if frozenset((a, w)) in allowed:
+                continue
+            if model(a, w) < 0:
                 missing.append((a, w, "a wall"))
+            elif model(a, w) not in walls_ok:
+                missing.append((a, w, f"a wall: {sim._bindings[model(a, w)].model.name} has no "
+                                      "wall kernel"))
     if missing:
         pairs = ", ".join(f"[{sc.groups[a]}, {sc.groups[c]}] ({what})" for a, c, what in missing)
         raise ScenarioError(
@@ -470,8 +512,32 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
         extra = {}
         if "boundaries" in inspect.signature(plugin.setup).parameters:
             extra["boundaries"] = run.boundaries
-        run.boundaries.append(plugin.setup(sim, run.plugin_params[("stages", k, "add_boundaries", m)],
-                                           **extra))
+        handle = plugin.setup(sim, run.plugin_params[("stages", k, "add_boundaries", m)], **extra)
+        run.boundaries.append(handle)
+        if getattr(handle, "index", None) is not None:
+            _check_added_wall(sim, int(handle.index), f"stages.{k}.add_boundaries.{m}")
+
+
+def _check_added_wall(sim, w: int, key: str) -> None:
+    """A wall a stage adds must not cut through the particles where they are now."""
+    import numpy as np
+
+    from dem_core.kernels.walls import pair_gaps
+
+    st = sim.state
+    n = st.n_particles
+    gaps = pair_gaps(np.full(n, w, dtype=np.int32), np.arange(n, dtype=np.int32), n,
+                     sim.wall_kind, sim.wall_point, sim.wall_axis, sim.wall_radius,
+                     sim.wall_extent, st.position, st.radius)
+    g = int(sim.wall_group[w])
+    covered = sim.model_of[np.minimum(st.group, sim.model_of.shape[0] - 1), min(g, sim.model_of.shape[0] - 1)] >= 0
+    ratio = -gaps / st.radius
+    bad = np.flatnonzero((ratio > MAX_INITIAL_OVERLAP) & (st.inv_mass > 0.0) & covered)
+    if len(bad):
+        p = int(bad[np.argmax(ratio[bad])])
+        raise InputError(f"{key}: the wall added at this stage cuts through {len(bad)} "
+                         f"particle(s) where they are now (particle {p} by {100 * ratio[p]:.3g} % "
+                         "of its radius): place it clear of them")
 
 
 class StopRequested(Exception):

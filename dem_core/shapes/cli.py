@@ -8,7 +8,16 @@ import csv
 import sys
 from pathlib import Path
 
-from dem_core.argtypes import Formatter, finite_float, positive_float, positive_int, unit_interval, workers
+from dem_core.argtypes import (
+    Formatter,
+    finite_float,
+    positive_float,
+    positive_int,
+    seed as seed_number,
+    unit_interval,
+    workers,
+)
+from dem_core.io.paths import check_output_folder
 
 MESH_SUFFIXES = (".stl", ".ply", ".obj")
 #: columns of shape_indices.csv/.h5 and their units
@@ -27,9 +36,13 @@ def _indices_of(job):
     from dem_core.shapes.indices import shape_indices
     from dem_core.shapes.mesh import MeshError, load_mesh
 
+    import warnings
+
     try:
-        cm = load_mesh(path, units=units)
-        ind = shape_indices(cm)
+        with warnings.catch_warnings():  # a bad mesh's numpy warnings say nothing the error does not
+            warnings.simplefilter("ignore", RuntimeWarning)
+            cm = load_mesh(path, units=units)
+            ind = shape_indices(cm)
     except MeshError as exc:
         return {"file": Path(path).name, "error": str(exc)}
     row = {"file": Path(path).name,
@@ -114,7 +127,7 @@ def shapes_main(argv: list[str]) -> int:
     from dem_core.executor import default_executor
     from dem_core.progress import progress_bar
 
-    args.out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(args.out, create=True)
     bar = progress_bar(len(files), "shapes", "mesh", not args.no_progress)
     ex = default_executor(args.workers)
     try:
@@ -131,8 +144,9 @@ def shapes_main(argv: list[str]) -> int:
                   f"Rd {r['Rd']:.3f}, Rg {r['Rg']:.3f}, d_eq {r['equivalent_diameter'] * 1e3:.1f} mm"
                   + (f"; repaired: {r['repairs']}" if r["repairs"] else ""))
     if not good:
-        print("demrun shapes: no mesh could be used", file=sys.stderr)
-        return 1
+        print("demrun shapes: no mesh could be used (each is named above with what is wrong)",
+              file=sys.stderr)
+        return 2
     _write_table(good, args.out)
     plot_histograms(good, args.out / "shape_histograms.png")
     print(f"written: {args.out / 'shape_indices.csv'}, {args.out / 'shape_indices.h5'}, "
@@ -178,14 +192,18 @@ def clump_main(argv: list[str]) -> int:
     from dem_core.shapes.clump import bubble_pack, filling_rate, save_template
     from dem_core.shapes.mesh import MeshError, load_mesh
 
+    import warnings
+
     meshes = []
     for f in files:
         try:
-            meshes.append(load_mesh(f, units=args.units))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                meshes.append(load_mesh(f, units=args.units))
         except MeshError as exc:
             print(f"demrun clump: {exc}", file=sys.stderr)
             return 2
-    args.out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(args.out, create=True)
     combos = [(d, r) for d in args.distance for r in args.ratio]
     if len(combos) > 1:  # the Fig. 7 study: the table and the plot, no template files
         from dem_core.shapes.clump import plot_sweep, sweep, write_sweep_csv
@@ -222,7 +240,8 @@ def synth_main(argv: list[str]) -> int:
         description="Synthetic crushed-rock meshes (STL) with shape indices drawn in set "
                     "ranges (default: the paper's EI, FI 0.5-1.0, Rd 0.2-0.4, Rg 0.05-0.14).")
     ap.add_argument("--count", type=positive_int, default=10, help="meshes to write")
-    ap.add_argument("--seed", type=int, default=0, help="random seed (the same seed, the same meshes)")
+    ap.add_argument("--seed", type=seed_number, default=0, help="random seed, 0 .. 2^32 - 1 (the same "
+                                                       "seed, the same meshes)")
     ap.add_argument("--equivalent-diameter", type=positive_float, default=0.04,
                     help="diameter of the sphere of equal volume [m]")
     for key in ("EI", "FI", "Rd", "Rg"):
@@ -237,13 +256,14 @@ def synth_main(argv: list[str]) -> int:
             ap.error(f"--{key} {lo_hi[0]:g} {lo_hi[1]:g}: MIN must not exceed MAX")
     if args.count > 10000:
         ap.error(f"--count {args.count}: at most 10000 meshes per call (each takes seconds)")
-    if args.equivalent_diameter > 5.0:
-        ap.error(f"--equivalent-diameter {args.equivalent_diameter:g} m: in metres (millimetres / 1000?)")
+    if not 1e-4 <= args.equivalent_diameter <= 5.0:
+        ap.error(f"--equivalent-diameter {args.equivalent_diameter:g} m: a clast is 0.1 mm to 5 m "
+                 "(the value is in metres)")
     from dem_core.progress import track
     from dem_core.shapes.synthetic import PAPER_RANGES, synthetic_set, targets_met
 
     ranges = {k: tuple(getattr(args, k) or PAPER_RANGES[k]) for k in PAPER_RANGES}
-    args.out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(args.out, create=True)
     clasts = synthetic_set(args.count, seed=args.seed, ranges=ranges,
                            equivalent_diameter=args.equivalent_diameter)
     with open(args.out / "targets.csv", "w", newline="") as f:

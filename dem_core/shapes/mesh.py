@@ -273,6 +273,15 @@ def load_mesh(path: str | os.PathLike, units: str = "auto", repair: bool = True)
         )
     mesh = _read(path)
     if len(mesh.faces) == 0 or len(mesh.vertices) == 0:
+        with open(path, "rb") as f:
+            head = f.read(16)
+        other = {b"ply": ".ply", b"solid": ".stl", b"v ": ".obj", b"#": ".obj"}
+        guess = next((ext for tag, ext in other.items() if head.startswith(tag) and ext != suffix), None)
+        if not head:
+            raise MeshError(f"{path}: the file is empty (0 bytes); re-export the clast surface")
+        if guess:
+            raise MeshError(f"{path}: no faces read as {suffix}: the file looks like a {guess} "
+                            f"file; rename it to {os.path.splitext(path)[0]}{guess}")
         raise MeshError(f"{path}: the mesh is empty (no faces); re-export the clast surface")
     if not np.all(np.isfinite(mesh.vertices)):
         n_bad = int((~np.isfinite(mesh.vertices).all(axis=1)).sum())
@@ -301,8 +310,14 @@ def load_mesh(path: str | os.PathLike, units: str = "auto", repair: bool = True)
             f"{path}: holds {n_bodies} disconnected bodies, but a clast is one body; "
             "save each clast in its own file (or remove stray fragments)"
         )
-    with np.errstate(all="ignore"):
+    import warnings
+
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         volume = float(mesh.volume)
+    if abs(volume) < 1e-30 or not np.isfinite(volume):
+        raise MeshError(f"{path}: the mesh encloses no volume (a flat sheet, a single triangle, "
+                        "or faces that index the wrong vertices); re-export a closed clast surface")
     if not mesh.is_winding_consistent or not volume > 0.0:
         raise MeshError(
             f"{path}: the face winding is inconsistent or the volume is not positive "

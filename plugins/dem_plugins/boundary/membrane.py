@@ -36,6 +36,8 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from dem_core.params import BoundaryRef, Group
+
 from dem_plugins.boundary import membrane_lattice as ml
 
 
@@ -54,11 +56,11 @@ class Params(BaseModel):
     shear_stiffness: float = Field(2.4e8, ge=0, description="bond k_t bar [Pa/m] (Table 1)")
     confining_pressure: float = Field(0.0, description="sigma_c [Pa], positive inwards "
                                                        "(negative: an internal pressure)")
-    group: int = Field(0, ge=0, description="material group of the membrane particles")
-    bottom_plate: int | None = Field(None, ge=0, description="boundaries index of the wall "
-                                                             "the bottom ring is fixed to")
-    top_plate: int | None = Field(None, ge=0, description="boundaries index of the wall the "
-                                                          "top ring is fixed to")
+    group: Group = Field(0, description="material group of the membrane particles (its name)")
+    bottom_plate: BoundaryRef | None = Field(None, description="boundaries index of the wall "
+                                                               "the bottom ring is fixed to")
+    top_plate: BoundaryRef | None = Field(None, description="boundaries index of the wall the "
+                                                            "top ring is fixed to")
     expected_stretch: float = Field(0.1, ge=0, description="largest lattice stretch the run "
                                                            "is expected to reach [-]")
 
@@ -72,6 +74,9 @@ class Params(BaseModel):
                 f"spacing_factor below {0.866 / (1 + self.expected_stretch):.3f}")
         if self.thickness > 0.2 * self.radius:
             raise ValueError("thickness above a fifth of the radius: the membrane is not thin")
+        if self.top_plate is not None and self.top_plate == self.bottom_plate:
+            raise ValueError(f"top_plate and bottom_plate are both boundaries.{self.top_plate}: "
+                             "the two rings need a plate each")
         for name in ("radius", "height", "thickness"):
             if getattr(self, name) > 5.0:
                 raise ValueError(f"{name} = {getattr(self, name):g} m is more than 5 m: lengths "
@@ -206,6 +211,30 @@ def particles(params: Params) -> dict:
     return particles_of(params, _lattice(params))
 
 
+def check_scene(params: Params, scene) -> list[tuple[str, str]]:
+    """The plates a membrane is fixed to are rigid walls across its axis, at its two ends
+    (within two membrane thicknesses)."""
+    out = []
+    p = params
+    for field, idx, z in (("bottom_plate", p.bottom_plate, p.z_bottom),
+                          ("top_plate", p.top_plate, p.z_bottom + p.height)):
+        if idx is None or idx >= len(scene.boundaries):
+            continue
+        kind, wall = scene.boundaries[idx]
+        if kind != "rigid_wall":
+            out.append((field, f"boundaries.{idx} is a {kind}, not a rigid_wall plate"))
+            continue
+        n = np.asarray(wall.normal, float)
+        if wall.shape == "cylinder" or abs(n[2]) < 0.999 * np.linalg.norm(n):
+            out.append((field, f"boundaries.{idx} is not a plate across the membrane's axis "
+                               "(a plane or disk with its normal along z)"))
+        elif abs(wall.point[2] - z) > 2.0 * p.thickness:
+            out.append((field, f"boundaries.{idx} is at z = {wall.point[2]:g} m, but the "
+                               f"membrane's {field.split('_')[0]} ring is at z = {z:g} m "
+                               "(z_bottom, z_bottom + height): they must meet"))
+    return out
+
+
 def setup(sim, params: Params, particles: range | None = None, boundaries=()) -> Membrane:
     """Bond the membrane particles (``particles``: their index range in the scene), fix
     the end rings, hook the pressure."""
@@ -235,6 +264,16 @@ def setup(sim, params: Params, particles: range | None = None, boundaries=()) ->
                 f"the smallest specimen particle (radius {r_min:.4g} m): it would slip between "
                 "them where the lattice stretches locally; use a thinner membrane (smaller "
                 "thickness) or larger specimen particles")
+    if others.any():  # the specimen must be inside the membrane
+        x, y, z = st.position[others].T
+        beside = (z >= params.z_bottom) & (z <= params.z_bottom + params.height)
+        rr = np.hypot(x - params.center[0], y - params.center[1]) + st.radius[others]
+        outside = int(np.count_nonzero(beside & (rr > params.radius + params.thickness)))
+        if outside:
+            raise ValueError(f"{outside} of {int(np.count_nonzero(beside))} specimen particles "
+                             f"between its ends lie outside the membrane (radius {params.radius:g} "
+                             f"m about center {list(params.center)}): move the membrane or the "
+                             "specimen")
     bonds = lat.bonds.astype(np.int64) + first
     sim.add_bonds("parallel_bond", dict(normal_stiffness=params.normal_stiffness,
                                         shear_stiffness=params.shear_stiffness), bonds)
@@ -264,3 +303,4 @@ class MembraneBoundary:
     Params = Params
     setup = staticmethod(setup)
     particles = staticmethod(particles)
+    check_scene = staticmethod(check_scene)

@@ -15,6 +15,7 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from dem_core.params import Group
 from dem_plugins.boundary import membrane_lattice as ml
 
 
@@ -29,7 +30,7 @@ class Params(BaseModel):
     rubber_density: float = Field(941.0, gt=0, description="[kg/m^3]")
     normal_stiffness: float = Field(3.4e8, gt=0, description="bond k_n bar [Pa/m]")
     shear_stiffness: float = Field(2.4e8, ge=0, description="bond k_t bar [Pa/m]")
-    group: int = Field(0, ge=0)
+    group: Group = Field(0, description="material group of the strip's particles (its name)")
     clamp_rows: int = Field(1, ge=1, description="rows clamped at each end")
     clamp: str = Field("both", pattern="^(both|near|none)$",
                        description="'both' ends (tensile), the 'near' end only (suspension) "
@@ -46,7 +47,23 @@ class Params(BaseModel):
         s = self.spacing_factor * self.thickness
         check_particle_count((self.length / (s * math.sqrt(3.0) / 2.0)) * (self.width / s),
                              "the strip lattice")
+        rows, per_row = self.rows(), int(round(self.width / s))
+        if per_row < 2:
+            raise ValueError(f"width {self.width:g} m holds {per_row} particle(s) across at a "
+                             f"spacing of {s:.3g} m: a strip needs 2 or more")
+        if rows < 3:
+            raise ValueError(f"length {self.length:g} m holds {rows} row(s) at a row spacing of "
+                             f"{s * math.sqrt(3.0) / 2.0:.3g} m: a strip needs 3 or more")
+        clamped = {"both": 2, "near": 1, "none": 0}[self.clamp] * self.clamp_rows
+        if clamped >= rows:
+            raise ValueError(f"clamp_rows {self.clamp_rows} clamps {clamped} of the strip's "
+                             f"{rows} rows ({self.clamp}): no row is left free")
         return self
+
+    def rows(self) -> int:
+        """Rows of the lattice along the length (as membrane_lattice.flat_lattice makes it)."""
+        dz = self.spacing_factor * self.thickness * math.sqrt(3.0) / 2.0
+        return max(1, int(round(self.length / dz))) + 1
 
 
 class Strip:

@@ -28,6 +28,8 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from dem_core.params import Group
+
 
 class Servo(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -52,23 +54,40 @@ class Params(BaseModel):
     half_length: float | None = Field(None, gt=0, description="cylinder half length [m]")
     outside: bool = Field(False, description="cylinder only: a solid core with the "
                                              "particles outside it (e.g. inside a membrane)")
-    group: int = Field(0, ge=0, description="material group of the wall")
+    group: Group = Field(0, description="material group of the wall (its name)")
     velocity: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="[m/s]")
     servo: Servo | None = None
 
     @model_validator(mode="after")
     def _shape_fields(self):
-        from dem_core.scenario.models import COORDINATE_LIMIT
+        from dem_core.scenario.models import COORDINATE_LIMIT, SPEED_LIMIT
 
         far = max(abs(x) for x in self.point)
-        if far > COORDINATE_LIMIT or (self.radius or 0.0) > COORDINATE_LIMIT:
-            raise ValueError(f"the wall is {max(far, self.radius or 0.0):g} m from the origin or "
-                             f"across, more than {COORDINATE_LIMIT:g} m: lengths are in metres "
-                             "(millimetres divided by 1000?)")
+        size = max(self.radius or 0.0, self.half_length or 0.0)
+        if far > COORDINATE_LIMIT or size > COORDINATE_LIMIT:
+            raise ValueError(f"the wall is {max(far, size):g} m from the origin or across, more "
+                             f"than {COORDINATE_LIMIT:g} m: lengths are in metres (millimetres "
+                             "divided by 1000?)")
+        speed = math.sqrt(sum(v * v for v in self.velocity))
+        if speed > SPEED_LIMIT or (self.servo is not None and self.servo.max_speed > SPEED_LIMIT):
+            raise ValueError(f"a wall speed of {max(speed, self.servo.max_speed if self.servo else 0):g}"
+                             f" m/s, more than {SPEED_LIMIT:g} m/s: velocities are in m/s")
         if self.shape in ("disk", "cylinder") and self.radius is None:
             raise ValueError(f"a {self.shape} wall needs 'radius' [m]")
+        if self.shape == "plane" and self.radius is not None:
+            raise ValueError("'radius' is for disks and cylinders: a plane is unbounded")
+        if self.shape != "cylinder" and self.half_length is not None:
+            raise ValueError(f"'half_length' is for cylinders, not a {self.shape}")
         if self.shape == "plane" and self.servo is not None and self.servo.area is None:
             raise ValueError("a servo-controlled plane needs 'servo.area' [m^2]")
+        area = self.servo.area if self.servo is not None else None
+        if self.shape == "cylinder" and area is not None:
+            raise ValueError("'servo.area' is for plates: a cylinder's loaded area follows from "
+                             "its radius and contact height")
+        if self.shape == "disk" and area is not None and area > math.pi * self.radius**2 * (1 + 1e-9):
+            raise ValueError(f"servo.area {area:g} m^2 is larger than the disk itself "
+                             f"(pi R^2 = {math.pi * self.radius**2:.4g} m^2): give the loaded "
+                             "area (the specimen's cross-section) in m^2")
         big = max(abs(x) for x in self.normal)
         if big == 0.0 or math.sqrt(sum((x / big) ** 2 for x in self.normal)) * big < 1e-9:
             raise ValueError(f"'normal' {list(self.normal)} must be a non-zero vector (a "
@@ -177,5 +196,6 @@ class RigidWall:
     """Plugin object registered as ``rigid_wall`` (group ``dem_core.boundaries``)."""
 
     name = "rigid_wall"
+    removable = True  # a stage may remove it (remove_boundaries)
     Params = Params
     setup = staticmethod(setup)

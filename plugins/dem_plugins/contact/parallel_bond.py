@@ -442,6 +442,7 @@ class ParallelBond:
     ``dem_core.contact_models``); used through ``Simulation.add_bonds``."""
 
     name = "parallel_bond"
+    role = "bond"  # used through Simulation.add_bonds, never as a 'contacts' entry
     Params = Params
     history_width = HISTORY_WIDTH
     n_coefficients = N_COEFFICIENTS

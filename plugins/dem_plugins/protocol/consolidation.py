@@ -34,6 +34,9 @@ class Params(BaseModel):
                                                              "error corrected per check")
 
 
+NAME = "consolidation"
+
+
 class Handle:
     def __init__(self, sim, params: Params, boundaries):
         self.params = params
@@ -41,6 +44,7 @@ class Handle:
         self.boundaries = boundaries
         if not any(hasattr(b, "measured_pressure") for b in boundaries):
             raise ValueError("consolidation needs a 'membrane' boundary")
+        self.had_servos = bool(self.servos)
         self.held = 0
         self.start_step = sim.step_count
         self.converged_at = -1
@@ -57,6 +61,10 @@ class Handle:
                 and not getattr(w, "removed", False)]
 
     def criterion(self, sim) -> bool:
+        if self.had_servos and not self.servos:
+            raise ValueError(f"{NAME}: a stage removed every servo wall, so nothing reaches "
+                             "the target stress: keep a servo wall while the protocol's "
+                             "criterion ends the stage")
         mem = self.membrane
         target = mem.params.confining_pressure
         self.last_pressure = mem.measured_pressure()

@@ -26,6 +26,9 @@ class Params(BaseModel):
     max_steps: int = Field(200_000, gt=0, description="limit of :func:`run` (programmatic use)")
 
 
+NAME = "servo_compression"
+
+
 class Handle:
     """What :func:`attach` returns (see ``dem_core.registry.PROTOCOL_HANDLE``)."""
 
@@ -36,6 +39,7 @@ class Handle:
         if not self.servos:
             raise ValueError("servo_compression needs at least one rigid_wall with a 'servo' "
                              "block in 'boundaries'")
+        self.had_servos = bool(self.servos)
         self.held = 0
         self.start_step = sim.step_count
         self.converged_at = -1
@@ -46,6 +50,10 @@ class Handle:
                 if getattr(w, "servo", None) is not None and not getattr(w, "removed", False)]
 
     def criterion(self, sim) -> bool:
+        if self.had_servos and not self.servos:
+            raise ValueError(f"{NAME}: a stage removed every servo wall, so nothing reaches "
+                             "the target stress: keep a servo wall while the protocol's "
+                             "criterion ends the stage")
         ok = (all(w.converged for w in self.servos)
               and sim.unbalanced_force_ratio < self.params.unbalanced_ratio)
         self.held = self.held + 1 if ok else 0

@@ -38,15 +38,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from dem_core.params import Group
 
 
 class Params(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     slope_angle: float = Field(..., gt=0, lt=80, description="measured slip angle alpha [deg]")
-    lower_group: int | str = Field(..., description="group of object A (fixed)")
-    upper_group: int | str = Field(..., description="group of object B (free)")
+    lower_group: Group = Field(..., description="group of object A (fixed)")
+    upper_group: Group = Field(..., description="group of object B (free)")
     trial_friction: float | None = Field(None, gt=0, description="starting friction coefficient "
                                                                  "[-] (default tan(alpha) + "
                                                                  "trial_margin)")
@@ -67,6 +69,30 @@ class Params(BaseModel):
                                                                  "raised that counts as slip at "
                                                                  "the trial value [m]")
     check_every: int = Field(100, gt=0)
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.lower_group == self.upper_group:
+            raise ValueError("lower_group and upper_group must differ (object A and object B)")
+        if self.coarse_step < self.friction_step:
+            raise ValueError(f"coarse_step {self.coarse_step:g} must be at least friction_step "
+                             f"{self.friction_step:g}")
+        if self.hold_time != "auto":
+            try:
+                fixed = float(self.hold_time)
+            except ValueError:
+                raise ValueError(f"hold_time {self.hold_time!r} must be a time [s] or 'auto'") from None
+            if not (fixed > 0 and math.isfinite(fixed)):
+                raise ValueError(f"hold_time {self.hold_time!r} must be a finite time > 0 [s] or 'auto'")
+        return self
+
+
+def check_scene(params: Params, scene) -> list[tuple[str, str]]:
+    """The test needs gravity, in the scenario or in a stage."""
+    sc = scene.scenario
+    if not any(sc.gravity) and not any(st.gravity and any(st.gravity) for st in sc.stages):
+        return [("", "the sliding test needs gravity: give e.g. gravity: [0, 0, -9.81]")]
+    return []
 
 
 class Handle:
@@ -276,6 +302,7 @@ class Sliding:
     """Plugin object registered as ``sliding`` (group ``dem_core.protocols``)."""
 
     name = "sliding"
+    check_scene = staticmethod(check_scene)
     #: results a sweep summarises with mean and spread
     summary = ("friction_coefficient",)
     Params = Params

@@ -107,6 +107,27 @@ class Handle:
         self.stalled = bool(d.get("stalled", False))
 
 
+def result_shapes(params: Params) -> dict[str, int]:
+    """Lengths of the array results: one position and displacement per measuring point."""
+    return {"position": params.points, "displacement": params.points}
+
+
+def check_scene(params: Params, scene) -> list[tuple[str, str]]:
+    """The strip hangs from its near end, and has a free row for every measuring point."""
+    strips = [b for kind, b in scene.boundaries if kind == "membrane_strip"]
+    if not strips:
+        return [("", "suspension needs a 'membrane_strip' boundary (clamp: near)")]
+    strip = strips[0]
+    if strip.clamp != "near":
+        return [("", f"suspension hangs a strip clamped at one end (clamp: near); the "
+                     f"membrane_strip has clamp: {strip.clamp}")]
+    free = strip.rows() - strip.clamp_rows
+    if params.points > free:
+        return [("points", f"{params.points} measuring points on {free} free rows: at most one "
+                           "per row")]
+    return []
+
+
 def attach(sim, params: Params, boundaries=()) -> Handle:
     return Handle(sim, params, boundaries)
 
@@ -115,6 +136,8 @@ class Suspension:
     """Plugin object registered as ``suspension`` (group ``dem_core.protocols``)."""
 
     name = "suspension"
+    check_scene = staticmethod(check_scene)
+    result_shapes = staticmethod(result_shapes)
     Params = Params
     attach = staticmethod(attach)
     #: the results it writes to /results (name: units), checked by calibrations

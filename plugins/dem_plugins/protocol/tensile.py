@@ -84,6 +84,22 @@ class Handle:
         self.strain, self.stress, self.failed = list(d["strain"]), list(d["stress"]), bool(d["failed"])
 
 
+def result_shapes(params: Params) -> dict[str, int]:
+    """Lengths of the array results: one strain and stress per increment."""
+    return {"strain": params.increments, "stress": params.increments}
+
+
+def check_scene(params: Params, scene) -> list[tuple[str, str]]:
+    """The test pulls a membrane_strip clamped at both ends."""
+    strips = [b for kind, b in scene.boundaries if kind == "membrane_strip"]
+    if not strips:
+        return [("", "tensile needs a 'membrane_strip' boundary (clamp: both)")]
+    if strips[0].clamp != "both":
+        return [("", f"tensile pulls a strip clamped at both ends; the membrane_strip has "
+                     f"clamp: {strips[0].clamp}")]
+    return []
+
+
 def attach(sim, params: Params, boundaries=()) -> Handle:
     return Handle(sim, params, boundaries)
 
@@ -92,6 +108,8 @@ class Tensile:
     """Plugin object registered as ``tensile`` (group ``dem_core.protocols``)."""
 
     name = "tensile"
+    check_scene = staticmethod(check_scene)
+    result_shapes = staticmethod(result_shapes)
     Params = Params
     attach = staticmethod(attach)
     #: the results it writes to /results (name: units), checked by calibrations
