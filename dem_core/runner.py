@@ -290,7 +290,7 @@ def _execute(run, writer, out_dir: Path, text: str, source: str, resume, progres
         say(f"demrun: stopped: {exc}", file=sys.stderr)
         return RunResult("failed", EXIT_FAILED, out_dir, message=str(exc))
     except (InputError, ValueError) as exc:  # a stage that could not be applied
-        message = f"stopped at step {sim.step_count}: {exc}"
+        message = f"{source}: stopped at step {sim.step_count}: {exc}"
         _keep(writer.snapshot, sim)
         _close(writer, "failed", message, say)
         say(f"demrun: {message}", file=sys.stderr)

@@ -12,6 +12,7 @@ import shutil
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 import yaml
 
@@ -629,15 +630,27 @@ def test_a_stage_that_adds_a_wall_through_the_particles_stops_naming_it(tmp_path
     assert "Traceback" not in err
 
 
-def test_removing_every_servo_wall_under_a_servo_protocol_fails_with_the_reason(tmp_path, capsys):
+def test_removing_every_servo_wall_under_a_servo_protocol_is_refused(tmp_path, capsys):
     d = copy.deepcopy(SERVO)
     d["stages"] = [{"name": "a", "steps": 400},
                    {"name": "b", "steps": 4000, "remove_boundaries": [2], "until_protocol": True}]
-    err = _refused([_scenario(tmp_path, d), "--no-progress", "--out", tmp_path / "o"], capsys,
-                   "removed every servo wall", code=1)
-    with h5py.File(tmp_path / "o" / "results.h5") as h:  # written whole, ragged column padded
-        assert h.attrs["status"] == "failed"
-    assert "Traceback" not in err
+    f = _scenario(tmp_path, d)
+    _refused([f, "--check"], capsys, f"{f}:", "stages.1.remove_boundaries", "every servo wall")
+
+
+def test_a_series_column_that_changes_length_is_padded(tmp_path):
+    """A stage removes a servo wall whose stress the protocol records: the column keeps
+    its rows, the missing wall's entries NaN (the file is written whole)."""
+    d = copy.deepcopy(SERVO)
+    d["boundaries"].append(copy.deepcopy(d["boundaries"][2]))
+    d["boundaries"][3]["params"]["point"] = [0.0, 0.0, 0.2]  # a second servo plate, far above
+    d["stages"] = [{"name": "a", "steps": 400}, {"name": "b", "steps": 400, "remove_boundaries": [3]}]
+    d["outputs"] = {"record_every": 100}
+    f = _scenario(tmp_path, d)
+    assert main([str(f), "--no-progress", "--out", str(tmp_path / "o")]) == 0
+    with h5py.File(tmp_path / "o" / "results.h5") as h:
+        stress = h["time_series/servo_stress"][()]
+    assert stress.shape[1] == 2 and np.isnan(stress[-1, 1]) and np.all(np.isfinite(stress[:4]))
 
 
 CAL_TESTS = [

@@ -379,8 +379,12 @@ class RandomCylinderParticles(_RandomFill):
 
     @model_validator(mode="after")
     def _cyl(self):
+        if self.z_max <= self.z_min:
+            raise ValueError(f"z_max {self.z_max:g} must exceed z_min {self.z_min:g} [m]")
         if self.cylinder_radius < self.radius_max or self.z_max - self.z_min < 2 * self.radius_max:
-            raise ValueError("the cylinder is smaller than the largest sphere")
+            raise ValueError(f"the cylinder (cylinder_radius {self.cylinder_radius:g} m, z_max - "
+                             f"z_min = {self.z_max - self.z_min:g} m) is smaller than the largest "
+                             f"sphere (radius_max {self.radius_max:g} m)")
         return self._room()
 
     def region_volume(self) -> float:
@@ -925,7 +929,9 @@ def _scene_problems(sc: Scenario, plugin_params: dict, lines: dict, source: str)
         fn = getattr(registry.load(category, spec.type), "check_scene", None)
         if fn is not None:
             for field, msg in fn(plugin_params[key], scene):
-                say(key + (("params", field) if field else ()), msg)
+                # a field of the plugin's own params, or (a tuple) a key of the scenario
+                say(field if isinstance(field, tuple) else key + (("params", field) if field else ()),
+                    msg)
     return out
 
 

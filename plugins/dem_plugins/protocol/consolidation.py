@@ -108,6 +108,24 @@ class Handle:
         self.converged_at, self.last_pressure = int(d["converged_at"]), float(d["last_pressure"])
 
 
+def check_scene(params: Params, scene) -> list:
+    """A stage that ends with this protocol's criterion keeps a servo wall to control."""
+    sc = scene.scenario
+    servo = {k for k, (kind, p) in enumerate(scene.boundaries)
+             if kind == "rigid_wall" and getattr(p, "servo", None) is not None}
+    if not servo:
+        return []
+    out = []
+    for k, st in enumerate(sc.stages):
+        servo -= set(st.remove_boundaries)
+        if st.until_protocol and not servo:
+            out.append((("stages", k, "remove_boundaries"),
+                        f"every servo wall is removed by stage {k}, which ends with the {NAME} "
+                        "criterion: nothing would reach the target stress"))
+            break
+    return out
+
+
 def attach(sim, params: Params, boundaries=()) -> Handle:
     return Handle(sim, params, boundaries)
 
@@ -116,6 +134,7 @@ class Consolidation:
     """Plugin object registered as ``consolidation`` (group ``dem_core.protocols``)."""
 
     name = "consolidation"
+    check_scene = staticmethod(check_scene)
     Params = Params
     attach = staticmethod(attach)
     #: the results it writes to /results (name: units), checked by calibrations

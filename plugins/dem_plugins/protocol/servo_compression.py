@@ -83,6 +83,24 @@ class Handle:
             int(d["held"]), int(d["start_step"]), int(d["converged_at"]))
 
 
+def check_scene(params: Params, scene) -> list:
+    """A stage that ends with this protocol's criterion keeps a servo wall to control."""
+    sc = scene.scenario
+    servo = {k for k, (kind, p) in enumerate(scene.boundaries)
+             if kind == "rigid_wall" and getattr(p, "servo", None) is not None}
+    if not servo:
+        return []
+    out = []
+    for k, st in enumerate(sc.stages):
+        servo -= set(st.remove_boundaries)
+        if st.until_protocol and not servo:
+            out.append((("stages", k, "remove_boundaries"),
+                        f"every servo wall is removed by stage {k}, which ends with the {NAME} "
+                        "criterion: nothing would reach the target stress"))
+            break
+    return out
+
+
 def attach(sim, params: Params, boundaries=()) -> Handle:
     """``boundaries``: the handles returned by boundary set-up (servo walls among them)."""
     return Handle(sim, params, boundaries)
@@ -108,6 +126,7 @@ class ServoCompression:
     """Plugin object registered as ``servo_compression`` (group ``dem_core.protocols``)."""
 
     name = "servo_compression"
+    check_scene = staticmethod(check_scene)
     Params = Params
     attach = staticmethod(attach)
     #: the results it writes to /results (name: units), checked by calibrations
