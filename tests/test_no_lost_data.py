@@ -214,9 +214,10 @@ def test_a_results_file_that_cannot_be_written_is_left_valid_and_marked_failed(t
         assert int(c.attrs["step_count"]) <= int(f["time_series/step"][-1])
 
 
-def test_a_plugin_column_that_changes_shape_fails_the_run_with_a_valid_file(tmp_path, capsys):
-    """A boundary whose series changes length between records cannot be stored as one
-    column: the run stops, says which file and why, and the file stays readable."""
+def test_a_plugin_column_that_changes_length_keeps_every_record(tmp_path, capsys):
+    """A boundary whose series changes length between records (a wall added or removed)
+    is stored as one column padded with NaN: every record is kept, each row holds the
+    values offered at that record, and the run completes."""
     import copy
 
     import yaml
@@ -224,12 +225,13 @@ def test_a_plugin_column_that_changes_shape_fails_the_run_with_a_valid_file(tmp_
     from dem_core.runner import run_scenario
     from dem_core.scenario.run import Run
 
-    calls = {"n": 0}
     original = Run.series
 
+    def value(step):
+        return np.arange(1.0, 2.0 + (step // 100) % 3)  # 1, 2 or 3 entries
+
     def ragged(self):
-        calls["n"] += 1
-        return {**original(self), "ragged": (np.zeros(1 + calls["n"] % 3), "1")}
+        return {**original(self), "ragged": (value(self.sim.step_count), "1")}
 
     d = yaml.safe_load(DEPOSITION.read_text())
     d = copy.deepcopy(d)
@@ -242,9 +244,16 @@ def test_a_plugin_column_that_changes_shape_fails_the_run_with_a_valid_file(tmp_
         r = run_scenario(f, out=tmp_path / "out", progress=False)
     finally:
         Run.series = original
-    assert r.status == "failed" and r.exit_code == 1
+    assert r.status == "completed" and r.exit_code == 0
     with h5py.File(tmp_path / "out" / "results.h5") as h:
-        assert h.attrs["status"] == "failed" and "could not be written" in h.attrs["message"]
+        assert h.attrs["status"] == "completed"
+        col = h["time_series/ragged"][()]
+        steps = h["time_series/step"][()]
+    assert list(steps) == list(range(100, 2001, 100)) and len(col) == len(steps)
+    assert col.shape[1] == 3
+    for row, step in zip(col, steps):
+        v = value(step)
+        assert np.array_equal(row[:len(v)], v) and np.all(np.isnan(row[len(v):]))
 
 
 def test_the_lock_file_is_removed_when_a_run_ends(tmp_path):
