@@ -61,6 +61,29 @@ def unit_interval(text: str) -> float:
     return v
 
 
+def add_executor_options(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--workers``, ``--executor`` and ``--scheduler`` for a command that runs batches."""
+    parser.add_argument("--workers", type=workers, default=None,
+                        help=f"worker processes for {what} (default: one per core)")
+    parser.add_argument("--executor", metavar="NAME", default=None,
+                        help="where the runs go: serial, processes (the default), dask, or an "
+                             "installed executor plugin (demrun --list-plugins)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="with --executor dask: 'local' (a LocalCluster here, the "
+                             "default), tcp://HOST:PORT, or a scheduler file (.json)")
+
+
+def executor_choice(args, block=None) -> tuple[str | None, int | None, str | None]:
+    """(name, workers, scheduler) from the command line, else from a file's ``executor``
+    block (``block``: an object with type, workers, scheduler), else the defaults."""
+    name = args.executor or (block.type if block is not None else None)
+    n = args.workers if args.workers is not None else (block.workers if block is not None else None)
+    sched = args.scheduler or (block.scheduler if block is not None else None)
+    if sched is not None and name is None:
+        name = "dask"
+    return name, n, sched
+
+
 class Formatter(argparse.RawDescriptionHelpFormatter):
     """Descriptions kept as written; each option's default shown after its help, unless
     it has none worth showing (a flag, or no default)."""

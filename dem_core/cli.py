@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 
-from dem_core.argtypes import Formatter, workers
+from dem_core.argtypes import Formatter, add_executor_options, executor_choice
 from dem_core.errors import (
     EXIT_BAD_INPUT,
     EXIT_BLEW_UP,
@@ -69,9 +69,8 @@ def _parser() -> argparse.ArgumentParser:
                         "(repeatable)")
     p.add_argument("--sweep", metavar="KEY=V1,V2,...",
                    help="run one independent scene per value (each in OUT/NN_KEY=V), through "
-                        "the executor (a local process pool)")
-    p.add_argument("--workers", type=workers, default=None,
-                   help="processes for a sweep (default: one per core)")
+                        "the executor (a local process pool, or --executor dask)")
+    add_executor_options(p, "a sweep")
     p.add_argument("--restart", metavar="CHECKPOINT",
                    help="continue a stopped run from its checkpoint (same numbers as an "
                         "uninterrupted run)")
@@ -143,9 +142,10 @@ def _main(argv: list[str]) -> int:
         return EXIT_OK
     if args.sweep or sc.sweep is not None:
         return _sweep(args, sc)
-    if args.workers is not None:
-        print("demrun: note: --workers sets the processes of a sweep; one run uses the "
-              f"scenario's 'threads' ({sc.threads}; e.g. --set threads=2)", file=sys.stderr)
+    if args.workers is not None or args.executor or args.scheduler:
+        print("demrun: note: --workers, --executor and --scheduler are for a sweep; one run "
+              f"uses the scenario's 'threads' ({sc.threads}; e.g. --set threads=2)",
+              file=sys.stderr)
     return _run(args)
 
 
@@ -200,9 +200,10 @@ def _sweep(args, sc) -> int:
     from dem_core.io.paths import check_output_folder
 
     out = check_output_folder(args.out if args.out is not None else Path("runs") / sc.name)
+    name, n, scheduler = executor_choice(args, sc.executor)
     return run_sweep(args.scenario, key.strip(), values, args.overrides, out,
-                     workers=args.workers, overwrite=args.overwrite,
-                     progress=not args.no_progress)
+                     workers=n, overwrite=args.overwrite, progress=not args.no_progress,
+                     executor=name, scheduler=scheduler)
 
 
 def _run(args) -> int:

@@ -8,7 +8,8 @@ this project's ``pyproject.toml``)::
 
 * ``dem_core.contact_models``: contact laws (a pair kernel, optionally a wall kernel);
 * ``dem_core.boundaries``: walls, membranes, anything that adds boundary conditions;
-* ``dem_core.protocols``: test protocols that drive a scene through stages.
+* ``dem_core.protocols``: test protocols that drive a scene through stages;
+* ``dem_core.executors``: engines for batches of independent runs (:mod:`dem_core.executor`).
 
 :func:`list_plugins` reads names from package metadata and imports nothing.
 :func:`load` imports only the plugin asked for and checks it against its interface,
@@ -24,6 +25,7 @@ GROUPS = {
     "contact_model": "dem_core.contact_models",
     "boundary": "dem_core.boundaries",
     "protocol": "dem_core.protocols",
+    "executor": "dem_core.executors",
 }
 
 #: attribute -> description, checked when a plugin is loaded
@@ -48,6 +50,11 @@ INTERFACES: dict[str, dict[str, str]] = {
         "name": "str",
         "Params": "pydantic BaseModel subclass",
         "attach": "callable(simulation, params, boundaries) -> handle (see PROTOCOL_HANDLE)",
+    },
+    "executor": {
+        "name": "str, the keyword of --executor",
+        "map": "method (fn, items, progress=None) -> list of fn(item) in order",
+        "close": "method (): release the workers",
     },
 }
 
@@ -170,7 +177,7 @@ def check_interface(category: str, name: str, obj) -> None:
                 continue
             if not hasattr(val, "py_func"):
                 problems.append(f"{attr!r} must be a numba-jitted function ({what})")
-        elif attr in ("pack", "stiffness", "setup", "attach") and not callable(val):
+        elif attr in ("pack", "stiffness", "setup", "attach", "map", "close") and not callable(val):
             problems.append(f"{attr!r} must be callable ({what})")
     if getattr(obj, "name", name) != name:
         problems.append(f"'name' is {getattr(obj, 'name')!r} but the entry point is {name!r}")

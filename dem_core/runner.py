@@ -138,6 +138,19 @@ def _results_status(path: Path) -> str | None:
 
 
 # ---------------------------------------------------------------------- the run
+def scenario_text(sc) -> str:
+    """The validated scenario as stored in ``results.h5`` and checkpoints (YAML, every
+    default and override filled in): two runs with equal texts ran the same input."""
+    import yaml
+
+    return yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False)
+
+
+def results_status(path: str | Path) -> str | None:
+    """Status attribute of an existing results file, ``'unreadable'``, or ``None``."""
+    return _results_status(Path(path))
+
+
 def run_scenario(scenario: str | Path | None = None, out: str | Path | None = None,
                  overrides=(), restart: str | Path | None = None, overwrite: bool = False,
                  progress: bool = True, echo=print, handle_signals: bool = True) -> RunResult:
@@ -150,8 +163,6 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
     :class:`~dem_core.errors.InputError` for input that cannot be used (nothing is
     written then); every other outcome is a :class:`RunResult`.
     """
-    import yaml
-
     from dem_core import TimeStepTooLarge
     from dem_core.io import checkpoint as ckpt
     from dem_core.io.results import ResultsWriter
@@ -201,7 +212,7 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
             raise InputError(f"{out_dir / 'results.h5'} exists: choose another --out directory, "
                              "or pass --overwrite to replace it")
         run = build(sc, params, str(scenario))  # every check before any file is written
-        text = yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False)
+        text = scenario_text(sc)
         source = str(Path(scenario).resolve())
     try:
         lock = OutputLock(out_dir).acquire()
@@ -217,7 +228,8 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
                                    flush_seconds=sc.outputs.flush_seconds)
         else:
             writer = ResultsWriter.resume(out_dir, flush_seconds=sc.outputs.flush_seconds,
-                                          upto_step=run.sim.step_count)
+                                          upto_step=run.sim.step_count,
+                                          stages_before=resume[0])
         for w in run.warnings:
             say(f"warning: {w}", file=sys.stderr)
         return _execute(run, writer, out_dir, text, source, resume, progress, say,

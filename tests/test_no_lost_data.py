@@ -145,6 +145,22 @@ def test_many_random_kills(tmp_path, reference):
         series += 1
 
 
+def test_a_kill_after_a_stage_ended_but_before_its_run_did_keeps_one_row_per_stage(tmp_path,
+                                                                                    reference):
+    """The last checkpoint falls on a stage's last step; the process dies after that
+    stage's row is in results.h5 but before the run is marked completed.  Continued
+    from that checkpoint, the stage's row is written once, not twice."""
+    out = tmp_path / "run"
+    assert main(_args(out)) == 0  # the checkpoint is at step 12000, the stage's end
+    with h5py.File(out / "checkpoint.h5") as f:
+        assert int(f.attrs["step_count"]) == STEPS
+    with h5py.File(out / "results.h5", "r+") as f:  # what a SIGKILL at that moment leaves
+        f.attrs["status"] = "running"
+        del f["results"]
+    assert main(_args(out, restart=True)) == 0
+    _assert_same(reference, _everything(out))
+
+
 def test_restart_refuses_a_completed_run_and_a_corrupt_checkpoint_touches_nothing(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(_args(out)) == 0

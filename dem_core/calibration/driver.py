@@ -39,6 +39,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from dem_core.errors import InputError
+from dem_core.scenario.models import ExecutorSpec
 
 
 class _Strict(BaseModel):
@@ -92,6 +93,7 @@ class Calibration(_Strict):
     max_iterations: int = Field(12, ge=1)
     relative_step: float = Field(0.02, gt=0, lt=0.5, description="finite-difference step in "
                                                                  "ln p [-]")
+    executor: ExecutorSpec | None = Field(None, description="where each iteration's runs go")
 
     @model_validator(mode="after")
     def _names(self):
@@ -205,10 +207,10 @@ def load(path: str | Path) -> Calibration:
 
     from dem_core.scenario import check_file
     from dem_core.scenario.loader import load_file
-    from dem_core.scenario.models import _number_errors, format_errors
+    from dem_core.scenario.models import format_errors, number_errors
 
     data, lines = load_file(path, what="calibration")
-    bad = _number_errors(Calibration, data, lines, str(path))
+    bad = number_errors(Calibration, data, lines, str(path))
     if bad:
         raise CalibrationError("\n".join(bad))
     try:
@@ -270,10 +272,12 @@ class Driver:
     """Runs a calibration (see the module doc); :meth:`run` returns the final values."""
 
     def __init__(self, cal: Calibration, source: str | Path, out: str | Path,
-                 workers: int | None = None, executor=None, echo=print, progress: bool = False):
+                 workers: int | None = None, executor=None, echo=print, progress: bool = False,
+                 executor_name: str | None = None, scheduler: str | None = None):
         self.cal, self.source, self.out = cal, Path(source), Path(out)
         self.base = self.source.parent
         self.workers, self._executor, self.echo = workers, executor, echo
+        self.executor_name, self.scheduler = executor_name, scheduler
         self.progress = progress
         self.fit_names = [p.name for p in cal.parameters
                           if not any(p.name in t.assign for t in cal.tests)]
@@ -284,8 +288,9 @@ class Driver:
     def _evaluate(self, points: list[dict], tag: str, tests=None) -> list[dict]:
         """Run every test at every parameter point (one batch through the executor);
         returns one {test: {result: value}} per point."""
+        from dem_core.batch import RunJob, clear_run_folder, run_batch
         from dem_core.scenario import check_file
-        from dem_core.scenario.sweep import _run_variant, variant_dir, write_summary
+        from dem_core.scenario.sweep import variant_dir, write_summary
 
         tests = [t for t in self.cal.tests if (tests is None or t.name in tests)]
         jobs, where, sweeps = [], [], []
@@ -303,23 +308,16 @@ class Driver:
                 if sc.sweep is not None:
                     sweeps.append((d, sc.sweep.key, list(sc.sweep.values), scenario))
                 for dv, ov in variants:
-                    argv = [str(scenario), "--no-progress", "--overwrite", "--out", str(dv)]
-                    for o in ov:
-                        argv += ["--set", o]
-                    jobs.append(argv)
+                    clear_run_folder(dv)  # afresh; a retried job continues its own attempt
+                    jobs.append(RunJob(str(scenario), str(dv), tuple(ov)))
                 where.append((k, t.name, d))
-        from dem_core.progress import progress_bar
-
-        bar = progress_bar(len(jobs), tag, "run", self.progress, leave=False)
-        try:
-            codes = self.executor.map(_run_variant, jobs, progress=bar.update)
-        finally:
-            bar.close()
+        outcomes = run_batch(jobs, self.executor, tag, self.progress, leave=False)
         self.n_runs += len(jobs)
-        for argv, c in zip(jobs, codes):
-            if c != 0:
-                d = argv[argv.index("--out") + 1]
-                raise CalibrationError(f"run {d} failed (exit {c}); its output is in {d}")
+        for o in outcomes:
+            if not o.ok:
+                raise CalibrationError(f"run {o.out} {o.describe()}: {o.message}")
+            if o.continued_from is not None:
+                self.echo(f"note: run {o.out} {o.describe()}")
         for d, key, vals, scenario in sweeps:
             from dem_core import registry
 
@@ -335,9 +333,9 @@ class Driver:
     @property
     def executor(self):
         if self._executor is None:
-            from dem_core.executor import default_executor
+            from dem_core.executor import get_executor
 
-            self._executor = default_executor(self.workers)
+            self._executor = get_executor(self.executor_name, self.workers, self.scheduler)
             self._own_executor = True
         return self._executor
 
@@ -477,7 +475,7 @@ class Driver:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from dem_core.argtypes import Formatter, workers
+    from dem_core.argtypes import Formatter, add_executor_options, executor_choice
 
     parser = argparse.ArgumentParser(
         prog="demrun calibrate", formatter_class=Formatter,
@@ -487,7 +485,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("calibration", metavar="CALIBRATION.yaml",
                         help="the parameters, the tests (scenarios) and the measured targets")
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
-    parser.add_argument("--workers", type=workers, default=None, help="processes (default: one per core)")
+    add_executor_options(parser, "each iteration's runs")
     parser.add_argument("--check", action="store_true", help="validate only, run nothing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     try:
@@ -504,7 +502,9 @@ def main(argv: list[str] | None = None) -> int:
               f"parameter(s), {len(cal.tests)} test(s))")
         return 0
     out = Path(args.out) if args.out else Path("runs") / cal.name
-    d = Driver(cal, args.calibration, out, workers=args.workers, progress=not args.no_progress)
+    name, n, scheduler = executor_choice(args, cal.executor)
+    d = Driver(cal, args.calibration, out, workers=n, progress=not args.no_progress,
+               executor_name=name, scheduler=scheduler)
     try:
         values = d.run()
     except CalibrationError as exc:

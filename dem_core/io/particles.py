@@ -28,8 +28,8 @@ def read_particle_file(path: str | Path, radius: float | None = None,
 
     ``radius``: the radius of every sphere when the file has 3 columns; ``where``: the
     scenario key that names the file (for the messages)."""
+    from dem_core.limits import COORDINATE_LIMIT, check_particle_count
     from dem_core.scenario.loader import ScenarioError, check_regular_file, decode_text
-    from dem_core.scenario.models import COORDINATE_LIMIT, check_particle_count
 
     p = Path(path)
     key = f" ({where})" if where else ""

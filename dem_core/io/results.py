@@ -160,10 +160,11 @@ class ResultsWriter:
 
     @classmethod
     def resume(cls, out_dir: str | Path, flush_seconds: float = 10.0,
-               upto_step: int | None = None) -> ResultsWriter:
+               upto_step: int | None = None, stages_before: int | None = None) -> ResultsWriter:
         """Continue the results of an interrupted run (its records are read back; those
-        after ``upto_step``, the checkpoint's step, are dropped: a killed run may have
-        recorded past its last checkpoint)."""
+        after ``upto_step``, the checkpoint's step, are dropped, and so are the summaries
+        of stage ``stages_before`` and later, the checkpoint's stage: a killed run may
+        have recorded, or ended its stage, past its last checkpoint)."""
         path = Path(out_dir) / "results.h5"
         with h5py.File(path, "r") as f:
             text = str(f.attrs["scenario"])
@@ -178,6 +179,8 @@ class ResultsWriter:
             for r in range(len(sg[keys[0]]) if keys else 0):
                 stages.append({k: (sg[k][r].decode() if isinstance(sg[k][r], bytes) else sg[k][r])
                                for k in keys})
+            if stages_before is not None:
+                stages = stages[:stages_before]
         w = cls(out_dir, text, overwrite=True, flush_seconds=flush_seconds, _initial=(series, stages, units))
         return w
 

@@ -16,6 +16,14 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from dem_core import registry
+from dem_core.limits import (
+    GRAVITY_LIMIT,
+    RADIUS_LIMIT,
+    RADIUS_MIN,
+    SPEED_LIMIT,
+    check_coordinates,
+    check_particle_count,
+)
 from dem_core.scenario.loader import ScenarioError
 
 Vector = tuple[float, float, float]
@@ -138,25 +146,12 @@ def number_problems(model: type[BaseModel], data, path: tuple = ()) -> list[tupl
     return out
 
 
-def _number_errors(model, data, lines, source, prefix=()) -> list[str]:
+def number_errors(model, data, lines, source, prefix=()) -> list[str]:
     msgs = []
     for path, msg in number_problems(model, data, tuple(prefix)):
         line = next((lines[path[:k]] for k in range(len(path), -1, -1) if path[:k] in lines), "?")
         msgs.append(f"{source}:{line}: {'.'.join(map(str, path))}: {msg}")
     return msgs
-
-
-#: largest particle radius (or clump size) accepted [m]: a rock block, not a millimetre
-#: value written as metres
-RADIUS_LIMIT = 2.0
-#: largest gravity accepted [m/s^2] (a centrifuge at 1000 g)
-GRAVITY_LIMIT = 1.0e4
-#: largest initial speed accepted [m/s]
-SPEED_LIMIT = 1.0e3
-
-
-#: smallest particle radius accepted [m] (a micrometre: below, a value in other units)
-RADIUS_MIN = 1e-6
 
 
 def _radius_scale(v: float, key: str) -> float:
@@ -191,46 +186,6 @@ def _speeds(v, key: str):
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.+=-]{0,99}$"
 
 
-#: coordinates farther than this from the origin are refused [m] (a lab specimen is under
-#: a metre; a file written in millimetres is the usual reason)
-COORDINATE_LIMIT = 100.0
-#: memory of one particle with its share of contact tables and broad phase [bytes]
-#: (measured: ~0.9 kB per sphere of a dense packing, benchmarks/p1_gravity_packing.py)
-BYTES_PER_PARTICLE = 1200
-
-
-def _coordinates(v, key: str):
-    """Refuse coordinates beyond :data:`COORDINATE_LIMIT` (millimetres written as metres)."""
-    import numpy as np
-
-    a = np.abs(np.asarray(v, dtype=float))
-    if a.size and a.max() > COORDINATE_LIMIT:
-        raise ValueError(f"{key}: {a.max():g} m is more than {COORDINATE_LIMIT:g} m from the "
-                         "origin: scenarios are in SI units (metres); if you meant "
-                         f"millimetres divide by 1000")
-    return v
-
-
-def physical_memory() -> int:
-    """Bytes of memory of this machine (0 when unknown)."""
-    import os
-
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
-        return 0
-
-
-def check_particle_count(n: float, what: str) -> None:
-    """Refuse a scene whose particles alone would not fit in this machine's memory."""
-    need = float(n) * BYTES_PER_PARTICLE
-    have = physical_memory()
-    if have and need > 0.8 * have:
-        raise ValueError(f"{what}: {n:.3g} particles need about {need / 2**30:.3g} GiB, more than "
-                         f"this machine's {have / 2**30:.3g} GiB: is a length in millimetres, "
-                         "or a count too large?")
-
-
 def _density_scale(v: float) -> float:
     if not (v > 0 and math.isfinite(v)):
         raise ValueError("density must be > 0 [kg/m^3]")
@@ -263,7 +218,7 @@ class ExplicitParticles(_ParticleBase):
     _vs = field_validator("velocities")(lambda cls, v: v if v is None else _speeds(v, "velocities"))
 
     _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
-    _x = field_validator("positions")(lambda cls, v: _coordinates(v, "positions"))
+    _x = field_validator("positions")(lambda cls, v: check_coordinates(v, "positions"))
 
     @model_validator(mode="after")
     def _check(self):
@@ -286,7 +241,7 @@ class LatticeParticles(_ParticleBase):
 
     _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
 
-    _x = field_validator("origin")(lambda cls, v: _coordinates(v, "origin"))
+    _x = field_validator("origin")(lambda cls, v: check_coordinates(v, "origin"))
 
     @model_validator(mode="after")
     def _check(self):
@@ -295,7 +250,7 @@ class LatticeParticles(_ParticleBase):
         n = math.prod(self.counts)
         check_particle_count(n, f"counts {list(self.counts)}")
         far = max(abs(o) + (c - 1) * self.spacing for o, c in zip(self.origin, self.counts))
-        _coordinates([far], "the lattice's far corner")
+        check_coordinates([far], "the lattice's far corner")
         if self.spacing - 2 * self.jitter < 2 * self.radius * (1 - 1e-9):
             raise ValueError(f"spacing {self.spacing} m minus twice the jitter is less than the "
                              f"diameter {2 * self.radius} m: neighbouring spheres would overlap")
@@ -350,8 +305,8 @@ class RandomBoxParticles(_RandomFill):
     box_min: Vector = Field(..., description="[m]")
     box_max: Vector = Field(..., description="[m]")
 
-    _x1 = field_validator("box_min")(lambda cls, v: _coordinates(v, "box_min"))
-    _x2 = field_validator("box_max")(lambda cls, v: _coordinates(v, "box_max"))
+    _x1 = field_validator("box_min")(lambda cls, v: check_coordinates(v, "box_min"))
+    _x2 = field_validator("box_max")(lambda cls, v: check_coordinates(v, "box_max"))
 
     @model_validator(mode="after")
     def _box(self):
@@ -372,10 +327,10 @@ class RandomCylinderParticles(_RandomFill):
     z_min: float = Field(..., description="[m]")
     z_max: float = Field(..., description="[m]")
 
-    _x1 = field_validator("center")(lambda cls, v: _coordinates(v, "center"))
-    _x2 = field_validator("z_min")(lambda cls, v: _coordinates(v, "z_min"))
-    _x3 = field_validator("z_max")(lambda cls, v: _coordinates(v, "z_max"))
-    _x4 = field_validator("cylinder_radius")(lambda cls, v: _coordinates(v, "cylinder_radius"))
+    _x1 = field_validator("center")(lambda cls, v: check_coordinates(v, "center"))
+    _x2 = field_validator("z_min")(lambda cls, v: check_coordinates(v, "z_min"))
+    _x3 = field_validator("z_max")(lambda cls, v: check_coordinates(v, "z_max"))
+    _x4 = field_validator("cylinder_radius")(lambda cls, v: check_coordinates(v, "cylinder_radius"))
 
     @model_validator(mode="after")
     def _cyl(self):
@@ -396,8 +351,8 @@ class BoxContainer(_Strict):
     box_min: Vector = Field(..., description="[m]")
     box_max: Vector = Field(..., description="[m]")
 
-    _x1 = field_validator("box_min")(lambda cls, v: _coordinates(v, "box_min"))
-    _x2 = field_validator("box_max")(lambda cls, v: _coordinates(v, "box_max"))
+    _x1 = field_validator("box_min")(lambda cls, v: check_coordinates(v, "box_min"))
+    _x2 = field_validator("box_max")(lambda cls, v: check_coordinates(v, "box_max"))
 
     @model_validator(mode="after")
     def _box(self):
@@ -417,9 +372,9 @@ class CylinderContainer(_Strict):
     z_max: float = Field(..., description="[m]")
 
     _r = field_validator("radius")(lambda cls, v: _radius_scale(v, "radius"))
-    _x1 = field_validator("center")(lambda cls, v: _coordinates(v, "center"))
-    _x2 = field_validator("z_min")(lambda cls, v: _coordinates(v, "z_min"))
-    _x3 = field_validator("z_max")(lambda cls, v: _coordinates(v, "z_max"))
+    _x1 = field_validator("center")(lambda cls, v: check_coordinates(v, "center"))
+    _x2 = field_validator("z_min")(lambda cls, v: check_coordinates(v, "z_min"))
+    _x3 = field_validator("z_max")(lambda cls, v: check_coordinates(v, "z_max"))
 
     @model_validator(mode="after")
     def _z(self):
@@ -503,7 +458,7 @@ class SingleClump(_ParticleBase):
     orientation: tuple[float, float, float, float] = Field((1.0, 0.0, 0.0, 0.0),
                                                            description="with face: none")
     _s = field_validator("size")(lambda cls, v: v if v is None else _radius_scale(v, "size"))
-    _x = field_validator("position")(lambda cls, v: _coordinates(v, "position"))
+    _x = field_validator("position")(lambda cls, v: check_coordinates(v, "position"))
 
     @field_validator("orientation")
     @classmethod
@@ -615,6 +570,27 @@ class SweepSpec(_Strict):
         return v
 
 
+class ExecutorSpec(_Strict):
+    """Where a batch runs (a sweep's runs, a calibration's): an executor plugin of the
+    ``dem_core.executors`` group; ``--executor``/``--scheduler``/``--workers`` on the
+    command line take precedence."""
+
+    type: str = Field("processes", description="serial, processes, dask, or a third-party "
+                                               "executor")
+    scheduler: str | None = Field(None, description="dask: 'local', tcp://HOST:PORT or a "
+                                                    "scheduler file (.json)")
+    workers: int | None = Field(None, ge=1, le=1024, description="worker processes (default: "
+                                                                "one per core)")
+
+    @field_validator("type")
+    @classmethod
+    def _known(cls, v):
+        known = registry.names("executor")
+        if v not in known:
+            raise ValueError(f"executor {v!r} is not installed; known: {', '.join(known)}")
+        return v
+
+
 class Scenario(_Strict):
     """A scene and the stages it runs through."""
 
@@ -640,6 +616,7 @@ class Scenario(_Strict):
     protocol: PluginSpec | None = None
     outputs: OutputSpec = Field(default_factory=OutputSpec)
     sweep: SweepSpec | None = Field(None, description="run the scene once per value of a key")
+    executor: ExecutorSpec | None = Field(None, description="where a sweep's runs go")
     allow_no_contact: list[tuple[str, str]] = Field(
         default_factory=list,
         description="group pairs that may meet without a contact model (they pass through "
@@ -780,7 +757,7 @@ def format_errors(err: ValidationError, data, lines, source, model, prefix=()) -
 def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scenario, dict]:
     """Two-stage validation.  Returns the core model and the validated plugin parameters
     ({key path: Params instance}); raises :class:`ScenarioError` with every problem."""
-    bad = _number_errors(Scenario, data, lines, source)
+    bad = number_errors(Scenario, data, lines, source)
     if bad:
         raise ScenarioError("\n".join(bad))
     try:
@@ -814,7 +791,7 @@ def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scena
             problems.extend(f"{source}:{lines.get(prefix + (key,), lines.get(base, '?'))}: "
                             f"{'.'.join(map(str, prefix + (key,)))}: {msg}" for key, msg in refs)
             continue
-        numbers = _number_errors(plugin.Params, params, lines, source, prefix)
+        numbers = number_errors(plugin.Params, params, lines, source, prefix)
         if numbers:
             problems.extend(numbers)
             continue

@@ -3,14 +3,16 @@
 A scenario's ``sweep`` block (or ``demrun S.yaml --sweep KEY=V1,V2,...``) runs the scene
 once per value, each a whole run with its own results, checkpoint and restart, in
 ``OUT/NN_KEY=VALUE/``.  Every variant is validated before any runs; the runs go through
-the executor (:mod:`dem_core.executor`, a local process pool by default), so the 20 slip
-angles of a sliding test or four confining pressures share the cores.
+an executor (:mod:`dem_core.executor`: a local process pool by default, or a Dask
+cluster), so the 20 slip angles of a sliding test or four confining pressures share the
+cores.  An interrupted sweep run again without ``--overwrite`` goes on where it stopped.
 
 ``OUT/results.h5`` is the summary (same conventions as a single run's file):
 
 * attributes ``scenario`` (the scenario as given), ``status`` (``completed`` when every
-  run completed, else ``partial``), ``message`` (which runs failed and how, and the notes
-  of runs whose protocol found no answer, its ``/results/message``);
+  run completed, else ``partial``), ``message`` (which runs failed and how, the notes
+  of runs whose protocol found no answer, its ``/results/message``, and the runs that
+  continued from a checkpoint after a lost worker);
 * ``/sweep/values`` (with attribute ``key``) and ``/sweep/status`` (one per run);
 * ``/results/<name>``: each run's result of that name, stacked in the order of the values
   (NaN where a run has none); for a real-valued scalar also ``<name>_mean`` and
@@ -21,7 +23,6 @@ angles of a sliding test or four confining pressures share the cores.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -37,62 +38,52 @@ def variant_dir(index: int, key: str, value) -> str:
     return f"{index:02d}_{text}"
 
 
-def _run_variant(argv: list[str]) -> int:
-    """One run in a worker: what it prints goes to ``OUT/demrun.log`` (the terminal keeps
-    the sweep's or calibration's own lines)."""
-    import contextlib
+def sweep_jobs(scenario: str | Path, key: str, values: list, overrides, out: Path) -> list:
+    """One :class:`dem_core.batch.RunJob` per value, each checked before any runs
+    (raises :class:`~dem_core.scenario.ScenarioError` naming the value)."""
+    from dem_core.batch import RunJob
+    from dem_core.scenario import ScenarioError, check_file
 
-    from dem_core.cli import main
-
-    out = Path(argv[argv.index("--out") + 1])
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "demrun.log", "w", encoding="utf-8") as log, \
-            contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+    jobs = []
+    for i, v in enumerate(values):
+        variant = tuple(overrides) + ("sweep=null", f"{key}={v}")
         try:
-            return main(argv)
-        except Exception as exc:  # a worker must report, not take the pool down
-            print(f"demrun: run {argv}: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 1
+            check_file(scenario, list(variant))
+        except ScenarioError as exc:
+            raise ScenarioError(f"sweep value {key}={v} (run {i}):\n{exc}") from None
+        jobs.append(RunJob(str(scenario), str(out / variant_dir(i, key, v)), variant))
+    return jobs
 
 
 def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: Path,
               workers: int | None = None, overwrite: bool = False,
-              progress: bool = True) -> int:
+              progress: bool = True, executor: str | None = None,
+              scheduler: str | None = None) -> int:
     """Validate every variant, run them through the executor, write the summary.
-    Returns the exit status (0: every run completed)."""
-    from dem_core.executor import default_executor
-    from dem_core.io.results import OutputExists
-    from dem_core.scenario import ScenarioError, check_file
+    Returns the exit status (0: every run completed).
+
+    Without ``overwrite``, a sweep whose summary is missing (it was interrupted) goes on
+    where it stopped: completed runs are kept, stopped ones continue from their
+    checkpoints (:mod:`dem_core.batch`)."""
+    from dem_core.batch import clear_run_folder, run_batch
+    from dem_core.errors import InputError
+    from dem_core.executor import get_executor
+    from dem_core.scenario import check_file
 
     if (out / "results.h5").exists() and not overwrite:
-        print(f"demrun: {out / 'results.h5'} exists: choose another --out directory, or pass "
-              "--overwrite to replace it", file=sys.stderr)
-        return 2
-    jobs = []
-    for i, v in enumerate(values):
-        variant = list(overrides) + ["sweep=null", f"{key}={v}"]
-        try:  # every variant is checked before any runs
-            check_file(scenario, variant)
-        except ScenarioError as exc:
-            print(f"demrun: sweep value {key}={v} (run {i}):\n{exc}", file=sys.stderr)
-            return 2
-        argv = [scenario, "--no-progress", "--out", str(out / variant_dir(i, key, v))]
-        for o in variant:
-            argv += ["--set", o]
-        if overwrite:
-            argv.append("--overwrite")
-        jobs.append(argv)
+        raise InputError(f"{out / 'results.h5'} exists: choose another --out directory, or pass "
+                         "--overwrite to replace it")
+    jobs = sweep_jobs(scenario, key, values, overrides, out)
+    if overwrite:
+        for job in jobs:
+            clear_run_folder(job.out)
+    ex = get_executor(executor, workers, scheduler)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"sweep over {key}: {len(values)} independent runs in {out}")
-    ex = default_executor(workers)
-    from dem_core.progress import progress_bar
-
-    bar = progress_bar(len(jobs), "runs", "run", progress)
+    print(f"sweep over {key}: {len(values)} independent runs in {out} ({ex.name} executor)")
     try:
-        codes = ex.map(_run_variant, jobs, progress=bar.update)
+        outcomes = run_batch(jobs, ex, "runs", progress)
     finally:
         ex.close()
-        bar.close()
     text = Path(scenario).read_text(encoding="utf-8")
     sc, _ = check_file(scenario, list(overrides) + ["sweep=null"])
     summarise = None
@@ -100,29 +91,26 @@ def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: 
         from dem_core import registry
 
         summarise = getattr(registry.load("protocol", sc.protocol.type), "summary", None)
-    try:
-        summary = write_summary(out, key, values, text, summarise)
-    except OutputExists as exc:  # pragma: no cover - checked above
-        print(f"demrun: {exc}", file=sys.stderr)
-        return 2
-    for i, (v, c) in enumerate(zip(values, codes)):
-        d = out / variant_dir(i, key, v)
-        how = "ok" if c == 0 else f"failed (exit {c}), see {d / 'demrun.log'}"
-        print(f"  {key}={v}: {how} -> {d}")
+    notes = [f"run {i} ({key}={v}) continued from its checkpoint at step {o.continued_from}"
+             for i, (v, o) in enumerate(zip(values, outcomes, strict=True)) if o.continued_from is not None]
+    summary = write_summary(out, key, values, text, summarise, notes=notes)
+    for v, job, o in zip(values, jobs, outcomes, strict=True):
+        print(f"  {key}={v}: {o.describe()} -> {job.out}")
     from dem_core.io.results import format_value
 
     print("results over the runs:")
     for name, (value, units) in summary.items():
         print(f"  {name} = {format_value(value)}" + (f" [{units}]" if units else ""))
     print(f"written: {out / 'results.h5'}")
-    return 0 if all(c == 0 for c in codes) else 1
+    return 0 if all(o.ok for o in outcomes) else 1
 
 
 def write_summary(out: Path, key: str, values: list, scenario_text: str,
-                  summarise: tuple[str, ...] | None = None) -> dict:
+                  summarise: tuple[str, ...] | None = None, notes: list[str] = ()) -> dict:
     """Gather the runs' ``/results`` into ``OUT/results.h5`` (see the module doc); returns
     {name: (value, units)} of what was written.  ``summarise``: the results that get a
-    mean and spread (a protocol's ``summary`` attribute; default every real scalar)."""
+    mean and spread (a protocol's ``summary`` attribute; default every real scalar);
+    ``notes``: lines added to the message (a run that continued after a lost worker)."""
     import h5py
 
     from dem_core.io.results import atomic_h5, stamp
@@ -179,7 +167,7 @@ def write_summary(out: Path, key: str, values: list, scenario_text: str,
         f.attrs["scenario"] = scenario_text
         stamp(f)
         f.attrs["status"] = "completed" if all(s == "completed" for s in status) else "partial"
-        f.attrs["message"] = "; ".join(messages)
+        f.attrs["message"] = "; ".join(messages + list(notes))
         g = f.create_group("sweep")
         d = g.create_dataset("values", data=numeric_values if numeric_values is not None
                              else np.array([str(v) for v in values], dtype=h5py.string_dtype()))

@@ -412,7 +412,7 @@ def _weighted_quantile(values: np.ndarray, weights: np.ndarray, quantile: float)
     return float(values[order][min(np.searchsorted(cumulative, quantile * cumulative[-1]), len(values) - 1)])
 
 
-def _real_spherical_harmonics(theta: np.ndarray, phi: np.ndarray, degree: int) -> np.ndarray:
+def real_spherical_harmonics(theta: np.ndarray, phi: np.ndarray, degree: int) -> np.ndarray:
     """Orthonormal real spherical harmonics up to `degree`, shape ((degree + 1)^2, n).
 
     Row l^2 + l + m holds degree l, order m (m < 0: sin |m| phi, m > 0: cos m phi), so the
@@ -800,7 +800,7 @@ def roughness(
     # the basis is orthonormal on the sphere: least squares = projection, by quadrature
     coefficient = np.zeros(k_high)
     for chunk in chunks:
-        coefficient += _real_spherical_harmonics(theta[chunk], phi[chunk], high) @ \
+        coefficient += real_spherical_harmonics(theta[chunk], phi[chunk], high) @ \
             (radius.ravel()[chunk] * solid_angle.ravel()[chunk])
     detail = np.concatenate([np.zeros(k_low), coefficient[k_low:]])  # r_high - r_low
     # Delta d_i along the direction of each face centroid
@@ -809,7 +809,7 @@ def roughness(
     phi_c = np.arctan2(centre_dir[:, 1], centre_dir[:, 0])
     face_deviation = np.empty(len(area))
     for chunk in (slice(start, start + _CHUNK) for start in range(0, len(area), _CHUNK)):
-        face_deviation[chunk] = np.abs(detail @ _real_spherical_harmonics(theta_c[chunk], phi_c[chunk], high))
+        face_deviation[chunk] = np.abs(detail @ real_spherical_harmonics(theta_c[chunk], phi_c[chunk], high))
     mean_deviation = float(np.sum(face_deviation * area) / area.sum())
     equivalent_radius = 0.5  # unit equivalent diameter: (3 V / (4 pi))^(1/3) = 1/2
     return dict(Rg=mean_deviation / equivalent_radius, high_degree=high, low_degree=low,

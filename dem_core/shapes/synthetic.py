@@ -196,14 +196,14 @@ def _texture_basis(subdivisions: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     of each basis row (k,)).  Cached (36 MB at the default 5 levels); read-only."""
     import trimesh
 
-    from dem_core.shapes.indices import _real_spherical_harmonics
+    from dem_core.shapes.indices import real_spherical_harmonics
 
     sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
     u = sphere.vertices / np.linalg.norm(sphere.vertices, axis=1)[:, None]
     low, high = TEXTURE_DEGREES
     theta = np.arccos(np.clip(u[:, 2], -1.0, 1.0))
     phi = np.arctan2(u[:, 1], u[:, 0])
-    basis = _real_spherical_harmonics(theta, phi, high)[low**2:]  # rows l^2 + l + m, l >= low
+    basis = real_spherical_harmonics(theta, phi, high)[low**2:]  # rows l^2 + l + m, l >= low
     degree = np.floor(np.sqrt(np.arange(low**2, (high + 1) ** 2))).astype(np.int64)
     out = (np.asarray(sphere.faces), u, basis, degree)
     for a in out:

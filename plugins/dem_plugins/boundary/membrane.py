@@ -37,7 +37,6 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dem_core.params import BoundaryRef, Group
-
 from dem_plugins.boundary import membrane_lattice as ml
 
 
@@ -81,7 +80,7 @@ class Params(BaseModel):
             if getattr(self, name) > 5.0:
                 raise ValueError(f"{name} = {getattr(self, name):g} m is more than 5 m: lengths "
                                  "are in metres (millimetres divided by 1000?)")
-        from dem_core.scenario.models import check_particle_count
+        from dem_core.limits import check_particle_count
 
         s = self.spacing_factor * self.thickness
         n = (2.0 * math.pi * self.radius / s) * (self.height / (s * math.sqrt(3.0) / 2.0))

@@ -42,7 +42,7 @@ class Params(BaseModel):
             if getattr(self, name) > 5.0:
                 raise ValueError(f"{name} = {getattr(self, name):g} m is more than 5 m: lengths "
                                  "are in metres (millimetres divided by 1000?)")
-        from dem_core.scenario.models import check_particle_count
+        from dem_core.limits import check_particle_count
 
         s = self.spacing_factor * self.thickness
         check_particle_count((self.length / (s * math.sqrt(3.0) / 2.0)) * (self.width / s),

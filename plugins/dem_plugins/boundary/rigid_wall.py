@@ -60,7 +60,7 @@ class Params(BaseModel):
 
     @model_validator(mode="after")
     def _shape_fields(self):
-        from dem_core.scenario.models import COORDINATE_LIMIT, SPEED_LIMIT
+        from dem_core.limits import COORDINATE_LIMIT, SPEED_LIMIT
 
         far = max(abs(x) for x in self.point)
         size = max(self.radius or 0.0, self.half_length or 0.0)
