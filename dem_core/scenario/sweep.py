@@ -57,14 +57,15 @@ def sweep_jobs(scenario: str | Path, key: str, values: list, overrides, out: Pat
 
 def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: Path,
               workers: int | None = None, overwrite: bool = False,
-              progress: bool = True, executor: str | None = None,
-              scheduler: str | None = None) -> int:
+              progress: bool = True, executor=None, scheduler: str | None = None) -> int:
     """Validate every variant, run them through the executor, write the summary.
     Returns the exit status (0: every run completed).
 
     Without ``overwrite``, a sweep whose summary is missing (it was interrupted) goes on
     where it stopped: completed runs are kept, stopped ones continue from their
-    checkpoints (:mod:`dem_core.batch`)."""
+    checkpoints (:mod:`dem_core.batch`).  ``executor``: an executor's name (made here
+    with ``workers`` and ``scheduler``, closed at the end) or an executor object (the
+    caller's, left open)."""
     from dem_core.batch import clear_run_folder, run_batch
     from dem_core.errors import InputError
     from dem_core.executor import get_executor
@@ -77,13 +78,15 @@ def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: 
     if overwrite:
         for job in jobs:
             clear_run_folder(job.out)
-    ex = get_executor(executor, workers, scheduler)
+    own = executor is None or isinstance(executor, str)
+    ex = get_executor(executor, workers, scheduler) if own else executor
     out.mkdir(parents=True, exist_ok=True)
     print(f"sweep over {key}: {len(values)} independent runs in {out} ({ex.name} executor)")
     try:
         outcomes = run_batch(jobs, ex, "runs", progress)
     finally:
-        ex.close()
+        if own:
+            ex.close()
     text = Path(scenario).read_text(encoding="utf-8")
     sc, _ = check_file(scenario, list(overrides) + ["sweep=null"])
     summarise = None
