@@ -49,6 +49,7 @@ def main(argv=None) -> int:
 
     from dem_core import SceneBuilder, Simulation
     from dem_core.config import set_threads
+    from dem_core.contract import SetupContext
     from dem_plugins.boundary import membrane as mb
 
     set_threads(args.threads)
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
     sim.add_wall("cylinder", (0, 0, 0), (0, 0, 1), radius=args.radius, outside=True, group=1)
     sim.add_contact_model("linear_elastic", dict(effective_modulus=1.06e6, stiffness_ratio=1.46,
                                                  friction_coefficient=0.5))
-    h = mb.setup(sim, p, particles=range(0, len(blk["position"])))
+    h = mb.setup(sim, p, SetupContext(range(0, len(blk["position"])), ()))
     sim.prepare()
     sim.step(1)
     sim.step(20)  # warm: the first steps after set-up are not timed

@@ -80,6 +80,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     p.add_argument("--list-plugins", action="store_true",
                    help="list installed plugins (name, distribution, version); imports nothing")
+    p.add_argument("--check-plugins", action="store_true",
+                   help="run every installed plugin through its contract (load, defaults, a "
+                        "tiny scene); for plugin authors")
     return p
 
 
@@ -118,6 +121,15 @@ def _main(argv: list[str]) -> int:
         for p in list_plugins():
             print(f"{p.category:14s} {p.name:20s} {p.distribution} {p.version}  ({p.target})")
         return EXIT_OK
+    if args.check_plugins:
+        from dem_core.plugin_check import check_all
+
+        found = check_all()
+        for (category, name), problems in found.items():
+            print(f"{category:14s} {name:20s} " + ("ok" if not problems else "FAILS"))
+            for p in problems:
+                print(f"    {p}")
+        return EXIT_OK if not any(found.values()) else EXIT_FAILED
     if args.restart:
         if args.scenario or args.overrides or args.sweep:
             raise InputError("--restart continues the stored scenario; give no scenario, --set "

@@ -28,69 +28,17 @@ GROUPS = {
     "executor": "dem_core.executors",
 }
 
-#: attribute -> description, checked when a plugin is loaded
-INTERFACES: dict[str, dict[str, str]] = {
-    "contact_model": {
-        "name": "str, the keyword used in scenarios",
-        "Params": "pydantic BaseModel subclass with the per-group-pair parameters",
-        "history_width": "int >= 0, history values kept per contact",
-        "n_coefficients": "int, length of the packed coefficient row",
-        "pack": "callable(Params) -> numpy row of n_coefficients floats",
-        "stiffness": "callable(row, r_i, r_j or None) -> (k_n, k_t, k_bend, k_twist)",
-        "pair_kernel": "numba kernel (contacts, particles, table, model_of, model_id, dt, out)",
-        "wall_kernel": "numba kernel (contacts, particles, walls, table, model_of, model_id, "
-                       "dt, out), or None",
-    },
-    "boundary": {
-        "name": "str",
-        "Params": "pydantic BaseModel subclass",
-        "setup": "callable(simulation, params) -> handle",
-    },
-    "protocol": {
-        "name": "str",
-        "Params": "pydantic BaseModel subclass",
-        "attach": "callable(simulation, params, boundaries) -> handle (see PROTOCOL_HANDLE)",
-    },
-    "executor": {
-        "name": "str, the keyword of --executor",
-        "map": "method (fn, items, progress=None) -> list of fn(item) in order",
-        "close": "method (): release the workers",
-    },
-}
+#: the contract of each kind (required and optional members, their meaning and units)
+#: lives in :mod:`dem_core.contract`; these views of it are kept for readers of the registry
+def _table(required: bool) -> dict[str, dict[str, str]]:
+    from dem_core.contract import MEMBERS
+
+    return {cat: {m.name: m.meaning for m in members if m.required == required}
+            for cat, members in MEMBERS.items()}
 
 
-#: optional members of a plugin object, by category (used when present)
-OPTIONAL: dict[str, dict[str, str]] = {
-    "contact_model": {
-        "pair_forces": "numba kernel (contacts, particles, table, model_of, model_id, out): the "
-                       "force of each contact, for snapshots and Simulation.contact_forces()",
-        "wall_forces": "the same for particle-wall contacts",
-        "damping_ratio": "callable(row) -> zeta [-]: the dashpot's critical-damping ratio, which "
-                         "lowers the critical time step by sqrt(1 + zeta^2) - zeta",
-        "elastic_energy": "callable(pairs, hist, row, radius) -> [J]: energy stored in a bond "
-                          "set (the energy monitor holds back in bonded scenes without it)",
-    },
-    "protocol": {
-        "results_units": "{name: units} of the results the handle writes (calibrations check "
-                         "their targets against it before any run)",
-        "results_curves": "the names among results_units that are arrays",
-        "summary": "names of the results that a sweep summary gives a mean and spread",
-    },
-}
-
-
-#: what a protocol's handle may offer (every method optional); boundary handles may offer
-#: ``series`` too (e.g. the membrane's specimen volume)
-PROTOCOL_HANDLE = {
-    "check_every": "int, steps between calls of ``criterion`` (default: the record interval)",
-    "criterion": "callable(simulation) -> bool: the protocol's own stop criterion, ends "
-                 "stages that say ``until_protocol: true``",
-    "series": "callable(simulation) -> {name: (value, units)}: extra time-series columns",
-    "results": "callable(simulation) -> {name: (value, units)}: headline results, written "
-               "to /results and printed by demrun",
-    "state": "callable() -> dict of JSON values: what a checkpoint must keep",
-    "restore": "callable(dict): the inverse of ``state``",
-}
+INTERFACES = _table(True)
+OPTIONAL = _table(False)
 
 
 class PluginError(LookupError):
@@ -159,28 +107,13 @@ def load(category: str, name: str):
 
 
 def check_interface(category: str, name: str, obj) -> None:
-    """Raise :class:`PluginError` listing every missing or malformed attribute."""
-    from pydantic import BaseModel
+    """Raise :class:`PluginError` listing every missing or malformed member (the contract
+    of :mod:`dem_core.contract`)."""
+    from dem_core.contract import check
 
-    problems = []
-    for attr, what in INTERFACES[category].items():
-        if not hasattr(obj, attr):
-            problems.append(f"missing {attr!r} ({what})")
-            continue
-        val = getattr(obj, attr)
-        if attr == "Params" and not (isinstance(val, type) and issubclass(val, BaseModel)):
-            problems.append(f"'Params' must be a pydantic BaseModel subclass ({what})")
-        elif attr in ("history_width", "n_coefficients") and not (isinstance(val, int) and val >= 0):
-            problems.append(f"{attr!r} must be an int >= 0, got {val!r}")
-        elif attr in ("pair_kernel", "wall_kernel"):
-            if val is None and attr == "wall_kernel":
-                continue
-            if not hasattr(val, "py_func"):
-                problems.append(f"{attr!r} must be a numba-jitted function ({what})")
-        elif attr in ("pack", "stiffness", "setup", "attach", "map", "close") and not callable(val):
-            problems.append(f"{attr!r} must be callable ({what})")
+    problems = check(category, obj)
     if getattr(obj, "name", name) != name:
         problems.append(f"'name' is {getattr(obj, 'name')!r} but the entry point is {name!r}")
     if problems:
-        raise PluginError(f"{category} plugin {name!r} does not satisfy the interface: "
-                          + "; ".join(problems))
+        raise PluginError(f"{category} plugin {name!r} does not satisfy the interface "
+                          "(dem_core.contract): " + "; ".join(problems))

@@ -358,6 +358,12 @@ class Simulation:
         if self._prepared and when in ("pre_force", "post_force"):
             self.buf_lo[0], self.buf_hi[0] = 0, self.state.n_particles
 
+    def remove_hooks_of(self, owner) -> None:
+        """Unregister every hook that is a bound method of ``owner`` (a boundary handle
+        taken out of the scene)."""
+        for hooks in self.hooks.values():
+            hooks[:] = [h for h in hooks if getattr(h, "__self__", None) is not owner]
+
     # ------------------------------------------------------------------ prepare
     def prepare(self) -> None:
         """Allocate buffers, pack coefficient tables, check the time step, build lists."""

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -30,3 +34,21 @@ def make_sim(positions, radius, rho=2500.0, velocities=None, params=None, thread
 @pytest.fixture
 def sim_factory():
     return make_sim
+
+
+PLUGIN_SRC = Path(__file__).resolve().parent / "data" / "thirdparty_plugin"
+
+
+@pytest.fixture(scope="session")
+def installed_thirdparty(tmp_path_factory):
+    """Really install the demo distribution (pip, no network, no build isolation) into a
+    private target folder and expose it on PYTHONPATH of child processes."""
+    target = tmp_path_factory.mktemp("site")
+    res = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index",
+                          "--no-build-isolation", "--target", str(target), str(PLUGIN_SRC)],
+                         capture_output=True, text=True, timeout=600)
+    if res.returncode != 0:
+        pytest.fail("pip could not install the demo plugin:\n" + res.stdout + res.stderr)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(target), env.get("PYTHONPATH", "")])
+    return env

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from dem_core import SceneBuilder, Simulation, registry
+from dem_core.contract import SetupContext
 from dem_plugins.boundary import membrane as mb
 from dem_plugins.boundary.membrane_lattice import lattice_modulus
 
@@ -24,7 +25,7 @@ def _empty_membrane(pressure, radius=0.015, height=0.09, threads=1, local_dampin
     sim = Simulation(b.build(), local_damping=local_damping, threads=threads)
     sim.add_contact_model("linear_elastic", dict(effective_modulus=1.06e6, stiffness_ratio=1.46,
                                                  friction_coefficient=0.5))
-    h = mb.setup(sim, p, particles=range(0, len(blk["position"])))
+    h = mb.setup(sim, p, SetupContext(range(0, len(blk["position"])), ()))
     return sim, h, p
 
 
@@ -123,7 +124,7 @@ def test_membrane_particles_coarser_than_the_specimen_are_refused():
     sim.add_contact_model("linear_elastic", dict(effective_modulus=1e6, stiffness_ratio=1.46,
                                                  friction_coefficient=0.5))
     with pytest.raises(ValueError, match="coarser than the smallest specimen particle"):
-        mb.setup(sim, p, particles=range(1, 1 + len(blk["position"])))
+        mb.setup(sim, p, SetupContext(range(1, 1 + len(blk["position"])), ()))
 
 
 def test_bond_forces_come_with_the_contact_forces():

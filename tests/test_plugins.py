@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -60,21 +59,6 @@ print(json.dumps({'listed': listed, 'after': sorted(m for m in sys.modules if m.
     assert out["listed"] == []
     assert "dem_plugins.contact.linear_elastic" in out["after"]
     assert not any("rigid_wall" in m or "protocol" in m for m in out["after"])
-
-
-@pytest.fixture(scope="module")
-def installed_thirdparty(tmp_path_factory):
-    """Really install the demo distribution (pip, no network, no build isolation) into a
-    private target folder and expose it on PYTHONPATH of child processes."""
-    target = tmp_path_factory.mktemp("site")
-    res = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index",
-                          "--no-build-isolation", "--target", str(target), str(PLUGIN_SRC)],
-                         capture_output=True, text=True, timeout=600)
-    if res.returncode != 0:
-        pytest.fail("pip could not install the demo plugin:\n" + res.stdout + res.stderr)
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(target), env.get("PYTHONPATH", "")])
-    return env
 
 
 def test_thirdparty_plugin_is_discovered_loaded_and_runs(installed_thirdparty):

@@ -133,5 +133,5 @@ def test_the_command_line_only_parses_and_prints():
     allowed = {"dem_core", "dem_core.argtypes", "dem_core.errors", "dem_core.registry",
                "dem_core.runner", "dem_core.scenario", "dem_core.scenario.models",
                "dem_core.scenario.sweep", "dem_core.io.checkpoint", "dem_core.io.paths",
-               "dem_core.io.results"}
+               "dem_core.io.results", "dem_core.plugin_check"}
     assert edges["dem_core.cli"] <= allowed, edges["dem_core.cli"] - allowed

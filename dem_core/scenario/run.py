@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from dem_core import registry
+from dem_core.contract import BoundaryHandle, SetupContext
 from dem_core.errors import InputError
 from dem_core.scenario.loader import ScenarioError
 from dem_core.scenario.models import (
@@ -34,12 +35,12 @@ class Run:
     plugin_params: dict = field(default_factory=dict)
     boundaries: list = field(default_factory=list)
     stages: list = field(default_factory=list)
-    protocol: object = None  # the protocol's handle (see dem_core.registry.PROTOCOL_HANDLE)
+    protocol: object = None  # the protocol's handle (see dem_core.contract.HANDLE_MEMBERS)
     warnings: list = field(default_factory=list)  # what a run should print before it starts
 
     def _sources(self):
         return [h for h in (*self.boundaries, self.protocol)
-                if h is not None and not getattr(h, "removed", False)]
+                if h is not None and not getattr(h, "removed", False)]  # a protocol has none
 
     def series(self) -> dict:
         """Extra time-series columns offered by the boundaries and the protocol."""
@@ -258,11 +259,10 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     run = Run(sc, sim, plugin_params)
     for k, spec in enumerate(sc.boundaries):
         plugin = registry.load("boundary", spec.type)
-        extra = {}
-        if k in boundary_particles:
-            extra = {"particles": boundary_particles[k], "boundaries": run.boundaries}
+        context = SetupContext(boundary_particles.get(k), tuple(run.boundaries))
         try:
-            run.boundaries.append(plugin.setup(sim, plugin_params[("boundaries", k)], **extra))
+            run.boundaries.append(_handle(spec.type, plugin.setup(
+                sim, plugin_params[("boundaries", k)], context)))
         except ValueError as exc:
             raise ScenarioError(f"{source}: boundaries.{k} ({spec.type}): {exc}") from None
     for k, spec in enumerate(sc.contacts):
@@ -498,24 +498,25 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
     if stage.contact_params:
         sim.recheck_time_step()  # a stiffer contact: an automatic dt follows it down
     for n in stage.remove_boundaries:
-        handle = run.boundaries[n]
-        for hooks in sim.hooks.values():
-            for h in list(hooks):
-                if getattr(h, "__self__", None) is handle:
-                    hooks.remove(h)
-        sim.remove_wall(handle.index)
-        handle.removed = True
-    import inspect
-
+        run.boundaries[n].remove(sim)
     for m, spec in enumerate(stage.add_boundaries):
         plugin = registry.load("boundary", spec.type)
-        extra = {}
-        if "boundaries" in inspect.signature(plugin.setup).parameters:
-            extra["boundaries"] = run.boundaries
-        handle = plugin.setup(sim, run.plugin_params[("stages", k, "add_boundaries", m)], **extra)
+        handle = _handle(spec.type, plugin.setup(
+            sim, run.plugin_params[("stages", k, "add_boundaries", m)],
+            SetupContext(None, tuple(run.boundaries))))
         run.boundaries.append(handle)
         if getattr(handle, "index", None) is not None:
             _check_added_wall(sim, int(handle.index), f"stages.{k}.add_boundaries.{m}")
+
+
+def _handle(name: str, handle):
+    """A boundary's handle, checked against the contract (dem_core.contract.BoundaryHandle)."""
+    if not isinstance(handle, BoundaryHandle):
+        raise registry.PluginError(
+            f"boundary plugin {name!r}: its setup returned {type(handle).__name__}, which lacks "
+            "'index', 'removed' or 'remove(simulation)' (subclass "
+            "dem_core.contract.BoundaryHandleBase)")
+    return handle
 
 
 def _check_added_wall(sim, w: int, key: str) -> None:

@@ -36,6 +36,7 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from dem_core.contract import BoundaryHandleBase, SetupContext
 from dem_core.params import BoundaryRef, Group
 from dem_plugins.boundary import membrane_lattice as ml
 
@@ -88,8 +89,9 @@ class Params(BaseModel):
         return self
 
 
-class Membrane:
-    """Handle of a membrane in a scene: its particle range, lattice and measures."""
+class Membrane(BoundaryHandleBase):
+    """Handle of a membrane in a scene: its particle range, lattice and measures (a
+    :class:`dem_core.contract.PressureBoundary`)."""
 
     def __init__(self, sim, params: Params, first: int, lat: ml.MembraneLattice,
                  plates: tuple[int, int]):
@@ -108,6 +110,11 @@ class Membrane:
         #: (the membrane's own hoop stiffness carries part of the applied load)
         self.applied_pressure = float(params.confining_pressure)
         self._split = None  # race-free split of the triangles (threads > 1)
+
+    @property
+    def target_pressure(self) -> float:
+        """The confining pressure asked for [Pa]."""
+        return float(self.params.confining_pressure)
 
     def state(self) -> dict:
         return {"applied_pressure": self.applied_pressure}
@@ -234,9 +241,10 @@ def check_scene(params: Params, scene) -> list[tuple[str, str]]:
     return out
 
 
-def setup(sim, params: Params, particles: range | None = None, boundaries=()) -> Membrane:
-    """Bond the membrane particles (``particles``: their index range in the scene), fix
-    the end rings, hook the pressure."""
+def setup(sim, params: Params, context: SetupContext) -> Membrane:
+    """Bond the membrane particles (``context.particles``: their index range in the
+    scene), fix the end rings to the plates (``context.boundaries``), hook the pressure."""
+    particles, boundaries = context.particles, context.boundaries
     lat = _lattice(params)
     if particles is None:  # a running scene (e.g. replacing a rigid cylinder): add them now
         blk = particles_of(params, lat)
@@ -281,7 +289,7 @@ def setup(sim, params: Params, particles: range | None = None, boundaries=()) ->
                             ("top_plate", lat.top, params.top_plate)):
         wall = -1
         if idx is not None:
-            if idx >= len(boundaries) or not hasattr(boundaries[idx], "index"):
+            if idx >= len(boundaries) or getattr(boundaries[idx], "index", None) is None:
                 raise ValueError(f"{name} = {idx}: there is no rigid wall at boundaries.{idx} "
                                  "(the plates must come before the membrane)")
             wall = int(boundaries[idx].index)
@@ -299,6 +307,7 @@ class MembraneBoundary:
     """Plugin object registered as ``membrane`` (group ``dem_core.boundaries``)."""
 
     name = "membrane"
+    example = "dem_core.examples:membrane_consolidation.yaml"  # the contract test's tiny scene
     Params = Params
     setup = staticmethod(setup)
     particles = staticmethod(particles)

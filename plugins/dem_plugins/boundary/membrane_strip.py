@@ -15,6 +15,7 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from dem_core.contract import BoundaryHandleBase, SetupContext
 from dem_core.params import Group
 from dem_plugins.boundary import membrane_lattice as ml
 
@@ -66,7 +67,7 @@ class Params(BaseModel):
         return max(1, int(round(self.length / dz))) + 1
 
 
-class Strip:
+class Strip(BoundaryHandleBase):
     def __init__(self, sim, params: Params, first: int, lat: ml.MembraneLattice):
         self.sim, self.params, self.first, self.lattice = sim, params, first, lat
         rows = lat.ring
@@ -120,9 +121,10 @@ def particles(params: Params) -> dict:
             "group": params.group}
 
 
-def setup(sim, params: Params, particles: range | None = None, boundaries=()) -> Strip:
+def setup(sim, params: Params, context: SetupContext) -> Strip:
     from dem_core.state import DOF_ALL
 
+    particles = context.particles
     lat = _lattice(params)
     if particles is None:
         blk = globals()["particles"](params)
@@ -144,6 +146,7 @@ class MembraneStrip:
     """Plugin object registered as ``membrane_strip`` (group ``dem_core.boundaries``)."""
 
     name = "membrane_strip"
+    example = "dem_core.examples:tensile.yaml"  # the contract test's tiny scene
     Params = Params
     setup = staticmethod(setup)
     particles = staticmethod(particles)

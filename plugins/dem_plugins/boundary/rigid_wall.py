@@ -28,6 +28,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from dem_core.contract import BoundaryHandleBase, SetupContext
 from dem_core.params import Group
 
 
@@ -100,8 +101,9 @@ class Params(BaseModel):
         return self
 
 
-class ServoWall:
-    """Handle returned by :func:`setup`: the wall index, stress measure and servo state."""
+class ServoWall(BoundaryHandleBase):
+    """Handle returned by :func:`setup`: the wall index, stress measure and servo state
+    (a :class:`dem_core.contract.ServoBoundary`)."""
 
     def __init__(self, sim, index: int, params: Params):
         self.sim = sim
@@ -162,6 +164,12 @@ class ServoWall:
         area = self.area()
         self.sigma = float(sim.wall_normal_force[w]) / area
         k = float(sim.wall_stiffness[w])
+        if k == 0.0 and np.any(sim.wall_force[w] != 0.0):
+            raise ValueError(
+                f"servo wall {w}: it carries {float(np.linalg.norm(sim.wall_force[w])):.4g} N but its "
+                "contacts report no stiffness (a contact law whose wall kernel does not fill "
+                "out.wall_stiffness): the servo has no gain; use a law that provides it "
+                "(provides_wall_stiffness, dem_core.contract)")
         err = s.target_stress - self.sigma
         if k > 0.0:
             v = s.relaxation * area * err / (k * sim.dt)
@@ -174,7 +182,7 @@ class ServoWall:
             sim.wall_velocity[w] = v * sim.wall_axis[w]
 
 
-def setup(sim, params: Params) -> ServoWall:
+def setup(sim, params: Params, context: SetupContext | None = None) -> ServoWall:
     """Add the wall to ``sim`` (and its servo hook); returns its :class:`ServoWall`."""
     p = params
     n = np.asarray(p.normal, dtype=float)
@@ -192,10 +200,33 @@ def setup(sim, params: Params) -> ServoWall:
     return handle
 
 
+def check_scene(params: Params, scene) -> list[tuple[str, str]]:
+    """A servo wall needs the contact stiffness of the laws that touch it."""
+    from dem_core import registry
+
+    if params.servo is None:
+        return []
+    sc = scene.scenario
+    group = sc.groups[params.group] if isinstance(params.group, int) else params.group
+    out = []
+    for k, c in enumerate(sc.contacts):
+        touches = c.between == "all" or any(group in pair for pair in c.between)
+        law = registry.load("contact_model", c.type)
+        if touches and law.wall_kernel is not None and not getattr(law, "provides_wall_stiffness",
+                                                                   False):
+            out.append((("contacts", k, "type"),
+                        f"contact law {c.type!r} does not report its wall-contact stiffness "
+                        "(provides_wall_stiffness), which the servo wall in group "
+                        f"{group!r} needs for its gain; use a law that provides it"))
+    return out
+
+
 class RigidWall:
     """Plugin object registered as ``rigid_wall`` (group ``dem_core.boundaries``)."""
 
     name = "rigid_wall"
+    example = "dem_core.examples:gravity_deposition.yaml"  # the contract test's tiny scene
     removable = True  # a stage may remove it (remove_boundaries)
     Params = Params
     setup = staticmethod(setup)
+    check_scene = staticmethod(check_scene)

@@ -443,6 +443,7 @@ class ParallelBond:
 
     name = "parallel_bond"
     role = "bond"  # used through Simulation.add_bonds, never as a 'contacts' entry
+    example = {"normal_stiffness": 1.0e9, "shear_stiffness": 5.0e8}  # a tiny scene's bond
     Params = Params
     history_width = HISTORY_WIDTH
     n_coefficients = N_COEFFICIENTS

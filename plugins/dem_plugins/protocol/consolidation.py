@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from dem_core.contract import PressureBoundary, ServoBoundary, live
+
 
 class Params(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -42,7 +44,7 @@ class Handle:
         self.params = params
         self.check_every = params.check_every
         self.boundaries = boundaries
-        if not any(hasattr(b, "measured_pressure") for b in boundaries):
+        if not live(boundaries, PressureBoundary):
             raise ValueError("consolidation needs a 'membrane' boundary")
         self.had_servos = bool(self.servos)
         self.held = 0
@@ -52,13 +54,11 @@ class Handle:
 
     @property
     def membrane(self):
-        return next(b for b in self.boundaries if hasattr(b, "measured_pressure")
-                    and not getattr(b, "removed", False))
+        return live(self.boundaries, PressureBoundary)[0]
 
     @property
     def servos(self):
-        return [w for w in self.boundaries if getattr(w, "servo", None) is not None
-                and not getattr(w, "removed", False)]
+        return [w for w in live(self.boundaries, ServoBoundary) if w.servo is not None]
 
     def criterion(self, sim) -> bool:
         if self.had_servos and not self.servos:
@@ -66,7 +66,7 @@ class Handle:
                              "the target stress: keep a servo wall while the protocol's "
                              "criterion ends the stage")
         mem = self.membrane
-        target = mem.params.confining_pressure
+        target = mem.target_pressure
         self.last_pressure = mem.measured_pressure()
         err = target - self.last_pressure
         if self.params.pressure_servo and sim.unbalanced_force_ratio < 1e-2:
@@ -91,7 +91,7 @@ class Handle:
         return {
             "applied_pressure": (mem.applied_pressure, "Pa"),
             "measured_confining_pressure": (mem.measured_pressure(), "Pa"),
-            "target_confining_pressure": (mem.params.confining_pressure, "Pa"),
+            "target_confining_pressure": (mem.target_pressure, "Pa"),
             "axial_stress": (np.array([w.sigma for w in self.servos]), "Pa"),
             "specimen_volume": (mem.volume(), "m^3"),
             "converged": (int(self.converged_at >= 0), "1"),
@@ -134,6 +134,7 @@ class Consolidation:
     """Plugin object registered as ``consolidation`` (group ``dem_core.protocols``)."""
 
     name = "consolidation"
+    example = "dem_core.examples:membrane_consolidation.yaml"  # the contract test's tiny scene
     check_scene = staticmethod(check_scene)
     Params = Params
     attach = staticmethod(attach)

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from dem_core.contract import ServoBoundary, live
+
 
 class Params(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -30,7 +32,7 @@ NAME = "servo_compression"
 
 
 class Handle:
-    """What :func:`attach` returns (see ``dem_core.registry.PROTOCOL_HANDLE``)."""
+    """What :func:`attach` returns (see ``dem_core.contract.HANDLE_MEMBERS``)."""
 
     def __init__(self, sim, params: Params, boundaries):
         self.params = params
@@ -46,8 +48,7 @@ class Handle:
 
     @property
     def servos(self) -> list:
-        return [w for w in self.boundaries
-                if getattr(w, "servo", None) is not None and not getattr(w, "removed", False)]
+        return [w for w in live(self.boundaries, ServoBoundary) if w.servo is not None]
 
     def criterion(self, sim) -> bool:
         if self.had_servos and not self.servos:
@@ -126,6 +127,7 @@ class ServoCompression:
     """Plugin object registered as ``servo_compression`` (group ``dem_core.protocols``)."""
 
     name = "servo_compression"
+    example = "dem_core.examples:servo_compression.yaml"  # the contract test's tiny scene
     check_scene = staticmethod(check_scene)
     Params = Params
     attach = staticmethod(attach)

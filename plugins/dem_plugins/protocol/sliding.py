@@ -302,6 +302,7 @@ class Sliding:
     """Plugin object registered as ``sliding`` (group ``dem_core.protocols``)."""
 
     name = "sliding"
+    example = "dem_core.examples:sliding.yaml"  # the contract test's tiny scene
     check_scene = staticmethod(check_scene)
     #: results a sweep summarises with mean and spread
     summary = ("friction_coefficient",)

@@ -136,6 +136,7 @@ class Suspension:
     """Plugin object registered as ``suspension`` (group ``dem_core.protocols``)."""
 
     name = "suspension"
+    example = "dem_core.examples:suspension.yaml"  # the contract test's tiny scene
     check_scene = staticmethod(check_scene)
     result_shapes = staticmethod(result_shapes)
     Params = Params

@@ -108,6 +108,7 @@ class Tensile:
     """Plugin object registered as ``tensile`` (group ``dem_core.protocols``)."""
 
     name = "tensile"
+    example = "dem_core.examples:tensile.yaml"  # the contract test's tiny scene
     check_scene = staticmethod(check_scene)
     result_shapes = staticmethod(result_shapes)
     Params = Params
