@@ -73,6 +73,30 @@ class RunResult:
     def ok(self) -> bool:
         return self.status == "completed"
 
+    def value(self, name: str):
+        """The headline result ``name`` (``/results/NAME``); KeyError names the others."""
+        try:
+            return self.results[name][0]
+        except KeyError:
+            raise KeyError(f"no result {name!r} in {self.path}; results: "
+                           f"{', '.join(sorted(self.results)) or 'none'} (status {self.status})"
+                           ) from None
+
+    def units(self, name: str) -> str:
+        self.value(name)
+        return self.results[name][1]
+
+    def series(self, name: str):
+        """The time-series column ``name`` (``/time_series/NAME`` of ``results.h5``)."""
+        import h5py
+
+        with h5py.File(self.path, "r") as f:
+            ts = f["time_series"]
+            if name not in ts:
+                raise KeyError(f"no time series {name!r} in {self.path}; columns: "
+                               f"{', '.join(sorted(ts))}")
+            return ts[name][()]
+
 
 # ---------------------------------------------------------------------- the folder lock
 class OutputLock:

@@ -167,11 +167,11 @@ def test_check_compiles_no_kernel():
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
-def test_shipped_scenarios_run_a_short_version(path, capsys, tmp_path):
-    assert main([str(path), "--no-progress", "--out", str(tmp_path), "--set",
-                 "stages.0.steps=200", "--set", "sweep=null"]) == 0
-    out = capsys.readouterr().out
-    assert "stage" in out and "200 steps" in out
+def test_shipped_scenarios_run_a_short_version(path, dem_run):
+    """Through the package's pytest fixture (dem_core.pytest_plugin), as a user would."""
+    r = dem_run(path, {"stages.0.steps": 200, "sweep": None})
+    assert r.ok and r.stages[0]["steps"] == 200
+    assert len(r.series("step")) >= 1 and r.value("final_time") > 0.0
 
 
 def test_overlapping_explicit_particles_are_refused_before_running(tmp_path, capsys):
