@@ -20,18 +20,11 @@ from dem_core.kernels.pairs import (
     WallPairView,
     WallView,
 )
-from dem_core.kernels.walls import KIND_NAMES, pair_gaps, wall_normals
+from dem_core.kernels.walls import KIND_NAMES, wall_normals
+from dem_core.monitor import ENERGY_CHECK_EVERY, Monitor, NumericalBlowUp  # noqa: F401 - re-exported
 from dem_core.state import State
 
 HOOKS = ("pre_force", "post_force", "post_integrate")
-
-
-class NumericalBlowUp(RuntimeError):
-    """The run became numerically unstable; the state is kept as it was at detection."""
-
-    def __init__(self, message: str, step: int, body: int, quantity: str, value: float):
-        super().__init__(message)
-        self.step, self.body, self.quantity, self.value = step, body, quantity, value
 
 
 class TimeStepTooLarge(ValueError):
@@ -90,7 +83,7 @@ class Simulation:
        radius, or a step longer than ``max_step_ratio`` radii stops the run with
        :class:`NumericalBlowUp` naming the step, the body and the quantity; every
        ``ENERGY_CHECK_EVERY`` steps, so does energy that grows in a scene nothing works on
-       (a time step above the critical one, :meth:`_check_energy`);
+       (a time step above the critical one, :func:`dem_core.monitor.check_energy`);
     8. ``post_integrate`` hooks (servo control, protocol bookkeeping).
 
     Python work per step is O(number of plugins); every loop over particles, contacts
@@ -109,7 +102,7 @@ class Simulation:
     force_time_step: accept an explicit dt above the critical estimate.
     max_energy_gain: the monitor stops a *passive* run (no moving walls, no boundary
         forces, no prescribed motion) whose kinetic plus gravitational energy grows by
-        more than this fraction of its energy scale (see :meth:`_check_energy`) [-].
+        more than this fraction of its energy scale (see :func:`dem_core.monitor.check_energy`) [-].
     record_body_forces: keep each body's net force and moment of the last step in
         ``state.body_force`` / ``state.body_torque`` [N, N m] (costs memory traffic every
         step, so off unless asked for; can be switched at any time).
@@ -143,7 +136,7 @@ class Simulation:
         self.max_step_ratio = float(max_step_ratio)
         self.record_body_forces = bool(record_body_forces)
         self.max_energy_gain = float(max_energy_gain)
-        self._energy_ref: tuple | None = None  # see _check_energy
+        self.monitor = Monitor()  # the numerical monitor (dem_core.monitor)
         self._requested_dt = dt
         self.dt = float("nan")
         self.time = 0.0
@@ -413,7 +406,7 @@ class Simulation:
         self.dt = self._choose_time_step()
         self._needs_rebuild = True
         self._rebuild()
-        self._check_energy()  # the energy monitor's first reference
+        self.monitor.check_energy(self)  # the energy monitor's first reference
 
     def _setup_broad_phase(self) -> None:
         """Radius levels; for scenes with clumps the bodies' bounding spheres too."""
@@ -756,6 +749,7 @@ class Simulation:
         summary = self.summary
         hooks_pre, hooks_post, hooks_int = (self.hooks[h] for h in HOOKS)
         has_walls = self.wall_kind.shape[0] > 0
+        monitor = self.monitor
         for _ in range(n):
             if self._needs_rebuild:
                 self._rebuild()
@@ -798,17 +792,15 @@ class Simulation:
                            self.wall_radius_rate, self.wall_displacement, summary)
             self.step_count += 1
             self.time += dt
-            if (summary[ki.S_N_BAD] > 0.0 or summary[ki.S_MAX_OVERLAP] > self.max_overlap_ratio
-                    or summary[ki.S_MAX_STEP] > self.max_step_ratio):
-                self._blow_up()
+            monitor.check_step(self)
             d = math.sqrt(summary[ki.S_MAX_DISP2])
             if d > half_skin or d + summary[ki.S_WALL_DISP] > self.skin:
                 self._needs_rebuild = True
-            if self.step_count % self.ENERGY_CHECK_EVERY == 0:
-                self._check_energy()
+            if self.step_count % ENERGY_CHECK_EVERY == 0:
+                monitor.check_energy(self)
             for h in hooks_int:
                 h(self)
-        self._check_energy()
+        monitor.check_energy(self)
 
     def run(self, steps: int, until: Callable[[Simulation], bool] | None = None,
             check_every: int = 100) -> int:
@@ -822,166 +814,6 @@ class Simulation:
             if until is not None and until(self):
                 break
         return done
-
-    # ------------------------------------------------------------------ monitor
-    def _blow_up(self):
-        st = self.state
-        s = self.summary
-        where = f"step {self.step_count} (t = {self.time:.6g} s)"
-        hint = (f"time step {self.dt:.4g} s, critical estimate {self.dt_critical:.4g} s "
-                f"(ratio {self.dt / self.dt_critical:.3g})")
-        if s[ki.S_N_BAD] > 0:
-            bad = ~np.isfinite(st.body_position).all(1) | ~np.isfinite(st.body_velocity).all(1) \
-                | ~np.isfinite(st.body_angular_momentum).all(1)
-            b = int(np.flatnonzero(bad)[0])
-            q = "position" if not np.isfinite(st.body_position[b]).all() else (
-                "velocity" if not np.isfinite(st.body_velocity[b]).all() else "angular momentum")
-            raise NumericalBlowUp(f"numerical blow-up at {where}: body {b} has a non-finite "
-                                  f"{q}; {hint}", self.step_count, b, q, float("nan"))
-        if s[ki.S_MAX_OVERLAP] > self.max_overlap_ratio:
-            b, val = self._worst_overlap()
-            raise NumericalBlowUp(
-                f"numerical blow-up at {where}: body {b} has an overlap of {val:.3g} x its "
-                f"radius (limit max_overlap_ratio = {self.max_overlap_ratio}); {hint}",
-                self.step_count, b, "overlap", val)
-        speed = np.linalg.norm(st.velocity, axis=1) * self.dt / st.radius
-        p = int(np.argmax(speed))
-        b = int(st.body[p])
-        raise NumericalBlowUp(
-            f"numerical blow-up at {where}: body {b} moved {speed[p]:.3g} x its radius in one "
-            f"step (speed {np.linalg.norm(st.velocity[p]):.4g} m/s; limit max_step_ratio = "
-            f"{self.max_step_ratio}); {hint}", self.step_count, b, "speed", float(speed[p]))
-
-    #: steps between two checks of the energy monitor
-    ENERGY_CHECK_EVERY = 100
-
-    def _passive(self) -> bool:
-        """True when nothing does work on the scene: no pre/post-force hooks (membrane
-        pressure, applied loads), no moving wall, no body moved by a prescribed velocity.
-        Gravity is conservative, contacts and bonds are passive (they store or dissipate)."""
-        if self.hooks["pre_force"] or self.hooks["post_force"]:
-            return False
-        if np.any(self.wall_velocity[self.wall_kind >= 0]) or np.any(self.wall_radius_rate):
-            return False
-        st = self.state
-        held = st.fixed_dof != 0
-        if np.any(held) and (np.any(st.prescribed_velocity[held])
-                             or np.any(st.prescribed_angular_velocity[held])):
-            return False
-        return True
-
-    def _energy(self) -> tuple[float, float]:
-        """(kinetic + gravitational energy [J], gravitational scale [J]): the potential of
-        the free bodies, -sum m g.x, and the work gravity does lifting them one median
-        radius, sum m |g| r."""
-        st = self.state
-        free = (st.fixed_dof & 0b000111) == 0
-        m = st.body_mass[free]
-        pe = -float(np.sum(m * (st.body_position[free] @ self.gravity)))
-        scale = float(np.sum(m)) * float(np.linalg.norm(self.gravity)) * float(np.median(st.radius))
-        return st.kinetic_energy() + pe, scale
-
-    def _elastic_bound(self) -> float:
-        """An upper bound of the elastic energy stored now [J]: in the contacts, the
-        stiffest normal stiffness of the scene times the sum of the squared overlaps (half
-        of it for the normal springs, as much again for the tangential ones, whose energy
-        friction keeps below the normal one's); in the bonds, each bond model's own
-        ``elastic_energy`` (infinite for a model without it: the monitor then cannot tell
-        released elastic energy from a numerical gain, and holds back)."""
-        st = self.state
-        i, j, _ = self.particle_pairs()
-        ov2 = 0.0
-        if len(i):
-            d = np.linalg.norm(st.position[j] - st.position[i], axis=1)
-            ov = np.maximum(st.radius[i] + st.radius[j] - d, 0.0)
-            ov2 += float(ov @ ov)
-        ww, wp, _ = self.wall_pairs()
-        if len(wp):
-            gaps = pair_gaps(ww, wp, len(wp), self.wall_kind, self.wall_point, self.wall_axis,
-                             self.wall_radius, self.wall_extent, st.position, st.radius)
-            ov = np.maximum(-gaps, 0.0)
-            ov2 += float(ov @ ov)
-        energy = 0.0
-        if ov2 > 0.0:
-            r = float(st.radius.max())
-            k = max([b.model.stiffness(row, r, r)[0] for b in self._bindings
-                     for _, row, _ in b.pairs] + [0.0])
-            energy += k * ov2
-        for bs in self._bonds:
-            fn = getattr(bs.model, "elastic_energy", None)
-            if fn is None:
-                return math.inf
-            energy += float(fn(bs.pairs, bs.hist, bs.row, st.radius))
-        return energy
-
-    def _check_energy(self) -> None:
-        """The energy monitor.  In a passive scene (:meth:`_passive`) the kinetic plus
-        gravitational energy E can only grow by releasing elastic energy that was stored
-        when the reference was taken, E - E_0 <= U_0.  A growth beyond U_0 plus
-        ``max_energy_gain`` x S, S the scale of the scene's energy (the largest kinetic
-        energy since the reference, U_0, and the gravitational scale of :meth:`_energy`),
-        is numerical: an explicit step integrated above its critical time step gains
-        energy at every contact.  The leapfrog's kinetic energy is that of the half-step
-        velocities, which may exceed the conserved (shadow) energy by as much as the
-        elastic energy stored at the moment, so that is allowed too (it is 0 in free flight,
-        where a gain is plain).  The reference is taken again whenever the scene stops
-        being passive, gravity changes, or contact parameters change."""
-        if not self._passive():
-            self._energy_ref = None
-            return
-        e, g_scale = self._energy()
-        ke = self.state.kinetic_energy()
-        ref = self._energy_ref
-        key = (tuple(self.gravity), len(self._bindings),
-               sum(len(b.pairs) for b in self._bindings), len(self._bonds))
-        if ref is None or ref[0] != key:
-            self._energy_ref = (key, e, self._elastic_bound(), ke, self.step_count)
-            return
-        _, e0, u0, ke_max, step0 = ref
-        ke_max = max(ke_max, ke)
-        self._energy_ref = (key, e0, u0, ke_max, step0)
-        scale = ke_max + u0 + g_scale
-        if not math.isfinite(u0) or not e - e0 > u0 + self.max_energy_gain * scale:
-            return
-        # the leapfrog's kinetic energy (half-step velocities) exceeds its conserved
-        # energy by up to the elastic energy stored now: only a gain beyond that counts
-        u_now = self._elastic_bound()
-        if e - e0 > u0 + u_now + self.max_energy_gain * (scale + u_now):
-            st = self.state
-            speed = np.linalg.norm(st.body_velocity, axis=1)
-            b = int(np.argmax(st.body_mass * speed**2))
-            hint = (f"time step {self.dt:.4g} s, critical estimate {self.dt_critical:.4g} s "
-                    f"(ratio {self.dt / self.dt_critical:.3g})")
-            raise NumericalBlowUp(
-                f"numerical instability at step {self.step_count} (t = {self.time:.6g} s): the "
-                f"kinetic and gravitational energy grew by {e - e0:.4g} J since step {step0} "
-                f"(more than the {u0:.3g} J stored in the contacts then plus "
-                f"{100 * self.max_energy_gain:g} % of the scene's energy scale {scale:.4g} J) "
-                f"although nothing does work on the scene; most energetic: body {b} at "
-                f"{speed[b]:.4g} m/s; {hint}", self.step_count, b, "energy", e - e0)
-
-    def _worst_overlap(self):
-        st = self.state
-        tab = self._tab[self._cur]
-        i = tab["pair_i"][: self.n_pairs]
-        j = tab["pair_j"][: self.n_pairs]
-        best, who = 0.0, 0
-        if len(i):
-            d = np.linalg.norm(st.position[j] - st.position[i], axis=1)
-            ov = (st.radius[i] + st.radius[j] - d) / np.minimum(st.radius[i], st.radius[j])
-            k = int(np.argmax(ov))
-            best, who = float(ov[k]), int(st.body[i[k]])
-        wt = self._wtab[self._wcur]
-        if wt["count"]:
-            gaps = pair_gaps(wt["wall"], wt["particle"], wt["count"], self.wall_kind,
-                             self.wall_point, self.wall_axis, self.wall_radius,
-                             self.wall_extent, st.position, st.radius)
-            p = wt["particle"][: wt["count"]]
-            ov = -gaps / st.radius[p]
-            k = int(np.argmax(ov))
-            if ov[k] > best:
-                best, who = float(ov[k]), int(st.body[p[k]])
-        return who, best
 
     # ------------------------------------------------------------------ measures
     @property
