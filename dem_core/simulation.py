@@ -23,12 +23,9 @@ from dem_core.kernels.pairs import (
 from dem_core.kernels.walls import KIND_NAMES, wall_normals
 from dem_core.monitor import ENERGY_CHECK_EVERY, Monitor, NumericalBlowUp  # noqa: F401 - re-exported
 from dem_core.state import State
+from dem_core.timestep import TimeStepTooLarge, choose_time_step, critical_time_step
 
 HOOKS = ("pre_force", "post_force", "post_integrate")
-
-
-class TimeStepTooLarge(ValueError):
-    """An explicit time step exceeds the critical estimate."""
 
 
 @dataclass
@@ -53,13 +50,6 @@ class _BondSet:
     table: np.ndarray | None = None  # (G, G, n_coefficients), every entry = row
     model_of: np.ndarray | None = None  # (G, G) zeros: model id 0 owns every bond
     view: PairView | None = None
-
-
-def _damping_factor(model, row) -> float:
-    """sqrt(1 + zeta^2) - zeta of a contact model's dashpot (1 without one)."""
-    fn = getattr(model, "damping_ratio", None)
-    zeta = float(fn(row)) if fn is not None else 0.0
-    return math.sqrt(1.0 + zeta * zeta) - zeta if zeta > 0.0 else 1.0
 
 
 class Simulation:
@@ -403,7 +393,7 @@ class Simulation:
         self.n_pairs = 0
         self.n_wall_pairs = 0
         self._prepared = True
-        self.dt = self._choose_time_step()
+        self.dt = choose_time_step(self)
         self._needs_rebuild = True
         self._rebuild()
         self.monitor.check_energy(self)  # the energy monitor's first reference
@@ -506,83 +496,9 @@ class Simulation:
 
     # ------------------------------------------------------------------ time step
     def critical_time_step(self) -> float:
-        """Critical time step 2/omega_max [s] of the stiffest single contact the scene can
-        form, from masses, inertias and each model's normal, tangential and moment
-        stiffness.  The modes: normal ``k_n (1/m_i + 1/m_j)``; sticking tangential with
-        rotation ``k_t (1/m_i + 1/m_j + l_i^2/I_i + l_j^2/I_j)`` (for a sphere on a wall
-        this is 3.5 k_t/m, faster than the normal mode when kr < 3.5); bending/twisting
-        ``k_bend (1/I_i + 1/I_j)``.  A viscous dashpot of critical-damping ratio zeta
-        (a model's optional ``damping_ratio(row)``) lowers the stability limit of the
-        explicit step to ``2/omega (sqrt(1 + zeta^2) - zeta)`` (the central-difference
-        bound with damping): 0.70 x at zeta = 0.36 (restitution 0.3), 0.47 x at
-        restitution 0.01.  A dense packing has several contacts per body: choose
-        ``safety_factor`` accordingly (0.25 by default)."""
-        st = self.state
-        inv_m = st.inv_mass
-        body = st.body
-        I_min = st.body_inertia.min(axis=1)[body]
-        rot_free = (st.fixed_dof[body] & 0b111000) == 0
-        inv_I = np.where(rot_free, 1.0 / I_min, 0.0)
-        arm = np.linalg.norm(st.offset, axis=1) + st.radius
-        omega2 = 0.0
-        groups_present = np.unique(st.group)
-        for b in self._bindings:
-            for g1 in groups_present:
-                sel = np.flatnonzero(st.group == g1)
-                for g2 in range(self.n_groups):
-                    if self.model_of[g1, g2] != b.model_id:
-                        continue
-                    row = b.table[g1, g2]
-                    partner_sel = np.flatnonzero(st.group == g2)
-                    # a particle pair needs two different bodies
-                    if len(np.unique(body[partner_sel])) > (1 if g1 == g2 else 0):
-                        q = partner_sel[np.argmax(inv_m[partner_sel] + arm[partner_sel]**2 * inv_I[partner_sel])]
-                        partners = [(st.radius[q], inv_m[q], arm[q] ** 2 * inv_I[q], inv_I[q])]
-                    else:
-                        partners = []
-                    if np.any((self.wall_group == g2) & (self.wall_kind >= 0)):
-                        partners.append((None, 0.0, 0.0, 0.0))
-                    damp = _damping_factor(b.model, row) ** 2
-                    for rj, imj, lj2, iIj in partners:
-                        # vectorise over the particles of g1 (few distinct radii)
-                        r_u, idx = np.unique(st.radius[sel], return_inverse=True)
-                        for ku, ri in enumerate(r_u):
-                            kn_, ks_, kb_, kt_ = b.model.stiffness(row, float(ri), None if rj is None else float(rj))
-                            s = sel[idx == ku]
-                            w_n = kn_ * (inv_m[s] + imj)
-                            w_t = ks_ * (inv_m[s] + imj + arm[s] ** 2 * inv_I[s] + lj2)
-                            w_r = max(kb_, kt_) * (inv_I[s] + iIj)
-                            omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r)))
-                                         / damp)
-        for bs in self._bonds:
-            row = bs.row
-            i, j = bs.pairs[:, 0], bs.pairs[:, 1]
-            damp = _damping_factor(bs.model, row) ** 2
-            for ri in np.unique(st.radius[i]):
-                kn_, ks_, kb_, kt_ = bs.model.stiffness(row, float(ri), float(ri))
-                w = np.maximum(kn_ * (inv_m[i] + inv_m[j]),
-                               ks_ * (inv_m[i] + inv_m[j] + arm[i] ** 2 * inv_I[i] + arm[j] ** 2 * inv_I[j]))
-                w = np.maximum(w, max(kb_, kt_) * (inv_I[i] + inv_I[j]))
-                omega2 = max(omega2, float(w.max()) / damp)
-        return 2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf
-
-    def _choose_time_step(self) -> float:
-        crit = self.critical_time_step()
-        self.dt_critical = crit
-        if self._requested_dt is None:
-            if not math.isfinite(crit):
-                raise TimeStepTooLarge("no stiffness in the scene to derive a time step from: give dt [s]")
-            return self.safety_factor * crit
-        dt = float(self._requested_dt)
-        if not dt > 0:
-            raise TimeStepTooLarge(f"time step must be > 0 [s], got {dt}")
-        if dt > crit and not self.force_time_step:
-            raise TimeStepTooLarge(
-                f"time step {dt:.4g} s is above the critical time step {crit:.4g} s "
-                f"(2/omega_max of the stiffest contact; ratio {dt / crit:.3g}); use dt <= "
-                f"{self.safety_factor * crit:.4g} s (safety factor {self.safety_factor}), "
-                f"or force it (force_time_step=True) to study instability")
-        return dt
+        """Critical time step [s] of the stiffest single contact the scene can form (see
+        :func:`dem_core.timestep.critical_time_step`)."""
+        return critical_time_step(self)
 
     # ------------------------------------------------------------------ neighbours
     def _rebuild(self) -> None:
