@@ -404,5 +404,7 @@ class LinearElastic:
     damping_ratio = staticmethod(row_damping_ratio)
     pair_kernel = pair_kernel
     wall_kernel = wall_kernel
+    provides_wall_stiffness = True  # the wall kernel adds k_n and the pressing force
+    example = {"normal_stiffness": 1.0e5, "shear_stiffness": 8.0e4, "friction_coefficient": 0.5}
     pair_forces = pair_forces
     wall_forces = wall_forces
