@@ -12,7 +12,8 @@ set-up); ``model_of[g1, g2] == model_id`` says the pair is this model's.  A kern
 over ``chunks`` (one contiguous chunk of pairs per thread, ``numba.prange``), writes into
 the thread's own rows of the output buffers (``out.force[t]``, ``out.torque[t]``,
 ``out.wall_force[t]``, and ``out.wall_stiffness[t, w, :]`` = (sum of normal stiffness
-[N/m], sum of normal force pressing the wall [N]) for servo control), and adds its statistics to ``out.stats[t]`` (see ``STAT_*``).
+[N/m], sum of normal force pressing the wall [N]) for servo control), and adds its
+statistics to ``out.stats[t]`` (see ``STAT_*``).
 A kernel writes only to the particles of the pairs it is given (the core reads thread
 ``t``'s buffer only over the index range of thread ``t``'s pairs).  Bonded pairs
 (persistent lists) use :class:`PairView` too.
@@ -20,8 +21,18 @@ A kernel writes only to the particles of the pairs it is given (the core reads t
 Unpack every field you use into a local variable *before* the ``prange`` loop: numba
 (0.6x) silently drops writes made through a namedtuple attribute inside a parallel loop
 (``tests/test_kernels.py::test_namedtuple_prange_pitfall`` guards the workaround).  The helpers below give the
-shared kinematics so that a law is a few lines; :mod:`dem_plugins.contact.linear_elastic`
-is the worked example.
+shared kinematics so that a law is its force law plus a short loop;
+:mod:`dem_plugins.contact.linear_elastic` is the worked example, and
+:mod:`dem_plugins.contact.hertz_mindlin` a second one:
+
+* geometry and kinematics: :func:`sphere_pair` (or ``dem_core.kernels.walls.wall_gap``),
+  :func:`relative_velocity` / :func:`wall_relative_velocity`;
+* tangential history: :func:`tangential_spring`, then :func:`coulomb_spring`;
+* writing the results: :func:`add_pair_force` / :func:`add_wall_force`,
+  :func:`add_wall_stiffness` (a law that calls it declares ``provides_wall_stiffness``),
+  :func:`clear_history` when a contact ends;
+* statistics: ``acc = NO_STATS`` per thread, :func:`count_contact` per contact,
+  :func:`add_stats` once per thread.
 """
 
 from __future__ import annotations
@@ -160,3 +171,99 @@ def add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz):
     torque[t, j, 0] += lj * cx
     torque[t, j, 1] += lj * cy
     torque[t, j, 2] += lj * cz
+
+
+@jit(inline="always")
+def wall_relative_velocity(velocity, angular_velocity, i, li, wall_velocity, radius_rate, w,
+                           nx, ny, nz):
+    """Velocity of wall w's surface relative to particle i's surface at the contact point
+    [m/s]: the wall's translation plus a cylinder's radial rate along n, minus the particle's
+    centre velocity and its spin's ``w x (li n)``.  n: unit normal from the particle centre
+    towards the wall; li: distance from the centre to the contact point [m]."""
+    rr = radius_rate[w]
+    sx = wall_velocity[w, 0] + rr * nx
+    sy = wall_velocity[w, 1] + rr * ny
+    sz = wall_velocity[w, 2] + rr * nz
+    ux = velocity[i, 0] + li * (angular_velocity[i, 1] * nz - angular_velocity[i, 2] * ny)
+    uy = velocity[i, 1] + li * (angular_velocity[i, 2] * nx - angular_velocity[i, 0] * nz)
+    uz = velocity[i, 2] + li * (angular_velocity[i, 0] * ny - angular_velocity[i, 1] * nx)
+    return sx - ux, sy - uy, sz - uz
+
+
+@jit(inline="always")
+def add_wall_force(force, torque, wall_force, t, i, w, fx, fy, fz, li, nx, ny, nz):
+    """Apply force f [N] on particle i at its contact point ``x_i + li n`` with wall w (and
+    its moment), and -f to the wall's resultant (``wall_force``: (threads, walls, 3))."""
+    force[t, i, 0] += fx
+    force[t, i, 1] += fy
+    force[t, i, 2] += fz
+    torque[t, i, 0] += li * (ny * fz - nz * fy)
+    torque[t, i, 1] += li * (nz * fx - nx * fz)
+    torque[t, i, 2] += li * (nx * fy - ny * fx)
+    wall_force[t, w, 0] -= fx
+    wall_force[t, w, 1] -= fy
+    wall_force[t, w, 2] -= fz
+
+
+@jit(inline="always")
+def add_wall_stiffness(wall_stiffness, t, w, kn, fx, fy, fz, nx, ny, nz):
+    """Servo data of one wall contact: its normal stiffness kn [N/m] and the normal force
+    [N] with which it presses wall w (f: force on the particle, n: particle to wall)."""
+    wall_stiffness[t, w, 0] += kn
+    wall_stiffness[t, w, 1] -= fx * nx + fy * ny + fz * nz
+
+
+@jit(inline="always")
+def clear_history(hist, k, width):
+    """Forget contact k's history (the first ``width`` values): the contact has ended."""
+    for h in range(width):
+        hist[k, h] = 0.0
+
+
+@jit(inline="always")
+def coulomb_spring(h0, h1, h2, ks, fmax):
+    """Tangential spring force ``ks h`` [N] capped at ``fmax`` [N] (Coulomb); at the cap the
+    spring is shortened to match.  Returns (ftx, fty, ftz, h0, h1, h2, sliding)."""
+    ftx = ks * h0
+    fty = ks * h1
+    ftz = ks * h2
+    ft2 = ftx * ftx + fty * fty + ftz * ftz
+    sliding = False
+    if ft2 > fmax * fmax:
+        sliding = True
+        if ft2 > 0.0:
+            s = fmax / math.sqrt(ft2)
+            ftx *= s
+            fty *= s
+            ftz *= s
+            if ks > 0.0:
+                h0, h1, h2 = ftx / ks, fty / ks, ftz / ks
+    return ftx, fty, ftz, h0, h1, h2, sliding
+
+
+#: a thread's statistics before its first contact (see :func:`count_contact`)
+NO_STATS = (0.0, 0.0, 0.0, 0.0)
+
+
+@jit(inline="always")
+def count_contact(acc, fx, fy, fz, rel, sliding):
+    """A thread's running statistics ``acc`` = (sum of |f| [N], force-carrying contacts,
+    largest overlap / radius [-], sliding contacts) with one more contact of force f [N],
+    relative overlap ``rel`` and sliding flag.  Start from :data:`NO_STATS`."""
+    fsum, nact, maxov, nslide = acc
+    fsum += math.sqrt(fx * fx + fy * fy + fz * fz)
+    nact += 1.0
+    if rel > maxov:
+        maxov = rel
+    if sliding:
+        nslide += 1.0
+    return fsum, nact, maxov, nslide
+
+
+@jit(inline="always")
+def add_stats(stats, t, acc):
+    """Add a thread's running statistics (:func:`count_contact`) to ``stats[t]``."""
+    stats[t, STAT_FORCE_SUM] += acc[0]
+    stats[t, STAT_ACTIVE] += acc[1]
+    stats[t, STAT_MAX_OVERLAP] = max(stats[t, STAT_MAX_OVERLAP], acc[2])
+    stats[t, STAT_SLIDING] += acc[3]

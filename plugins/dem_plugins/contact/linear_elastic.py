@@ -29,14 +29,18 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dem_core.config import jit, pjit
 from dem_core.kernels.pairs import (
-    STAT_ACTIVE,
-    STAT_FORCE_SUM,
-    STAT_MAX_OVERLAP,
-    STAT_SLIDING,
+    NO_STATS,
     add_pair_force,
+    add_stats,
+    add_wall_force,
+    add_wall_stiffness,
+    clear_history,
+    coulomb_spring,
+    count_contact,
     relative_velocity,
     sphere_pair,
     tangential_spring,
+    wall_relative_velocity,
 )
 from dem_core.kernels.walls import wall_gap
 
@@ -131,21 +135,7 @@ def _law(mu, kn, ks, cn, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt):
     vty = vy - vn * ny
     vtz = vz - vn * nz
     h0, h1, h2 = tangential_spring(h0, h1, h2, nx, ny, nz, vtx, vty, vtz, dt)
-    ftx = ks * h0
-    fty = ks * h1
-    ftz = ks * h2
-    ft2 = ftx * ftx + fty * fty + ftz * ftz
-    fmax = mu * max(fn, 0.0)
-    sliding = False
-    if ft2 > fmax * fmax:
-        sliding = True
-        if ft2 > 0.0:
-            s = fmax / math.sqrt(ft2)
-            ftx *= s
-            fty *= s
-            ftz *= s
-            if ks > 0.0:
-                h0, h1, h2 = ftx / ks, fty / ks, ftz / ks
+    ftx, fty, ftz, h0, h1, h2, sliding = coulomb_spring(h0, h1, h2, ks, mu * max(fn, 0.0))
     return (-fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, h0, h1, h2, sliding)
 
 
@@ -167,10 +157,7 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
     stats = out.stats
     # (fields unpacked before prange: see dem_core.kernels.pairs)
     for t in numba.prange(chunks.shape[0] - 1):
-        fsum = 0.0
-        nact = 0.0
-        maxov = 0.0
-        nslide = 0.0
+        acc = NO_STATS
         for k in range(chunks[t], chunks[t + 1]):
             i = pi_[k]
             j = pj_[k]
@@ -181,8 +168,7 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             ov, nx, ny, nz = sphere_pair(pos, rad, i, j)
             if ov <= 0.0:
                 if hist[k, H_KN] != 0.0:  # the contact ends: forget it
-                    for h in range(6):
-                        hist[k, h] = 0.0
+                    clear_history(hist, k, 6)
                 continue
             ri = rad[i]
             rj = rad[j]
@@ -206,17 +192,8 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             hist[k, 1] = h1
             hist[k, 2] = h2
             add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz)
-            fsum += math.sqrt(fx * fx + fy * fy + fz * fz)
-            nact += 1.0
-            rel = ov / min(ri, rj)
-            if rel > maxov:
-                maxov = rel
-            if sl:
-                nslide += 1.0
-        stats[t, STAT_FORCE_SUM] += fsum
-        stats[t, STAT_ACTIVE] += nact
-        stats[t, STAT_MAX_OVERLAP] = max(stats[t, STAT_MAX_OVERLAP], maxov)
-        stats[t, STAT_SLIDING] += nslide
+            acc = count_contact(acc, fx, fy, fz, ov / min(ri, rj), sl)
+        add_stats(stats, t, acc)
 
 
 @pjit
@@ -246,10 +223,7 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
     wstiff = out.wall_stiffness
     stats = out.stats
     for t in numba.prange(chunks.shape[0] - 1):
-        fsum = 0.0
-        nact = 0.0
-        maxov = 0.0
-        nslide = 0.0
+        acc = NO_STATS
         for k in range(chunks[t], chunks[t + 1]):
             w = wl[k]
             i = pl[k]
@@ -262,8 +236,7 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
                                        pos[i, 0], pos[i, 1], pos[i, 2], ri)
             if gap >= 0.0:
                 if hist[k, H_KN] != 0.0:
-                    for h in range(6):
-                        hist[k, h] = 0.0
+                    clear_history(hist, k, 6)
                 continue
             ov = -gap
             kn = hist[k, H_KN]
@@ -278,43 +251,16 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             ks = hist[k, H_KS]
             cn = hist[k, H_CN]
             li = ri - 0.5 * ov
-            # wall surface velocity (translation + radial motion of a cylinder)
-            rr = wrate[w]
-            sx = wvel[w, 0] + rr * nx
-            sy = wvel[w, 1] + rr * ny
-            sz = wvel[w, 2] + rr * nz
-            # particle surface velocity at c = x + li n
-            ux = vel[i, 0] + li * (wv[i, 1] * nz - wv[i, 2] * ny)
-            uy = vel[i, 1] + li * (wv[i, 2] * nx - wv[i, 0] * nz)
-            uz = vel[i, 2] + li * (wv[i, 0] * ny - wv[i, 1] * nx)
-            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gw, C_MU], kn, ks, cn, ov, sx - ux,
-                                             sy - uy, sz - uz, nx, ny, nz,
-                                             hist[k, 0], hist[k, 1], hist[k, 2], dt)
+            vx, vy, vz = wall_relative_velocity(vel, wv, i, li, wvel, wrate, w, nx, ny, nz)
+            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gw, C_MU], kn, ks, cn, ov, vx, vy, vz,
+                                             nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
             hist[k, 0] = h0
             hist[k, 1] = h1
             hist[k, 2] = h2
-            force[t, i, 0] += fx
-            force[t, i, 1] += fy
-            force[t, i, 2] += fz
-            torque[t, i, 0] += li * (ny * fz - nz * fy)
-            torque[t, i, 1] += li * (nz * fx - nx * fz)
-            torque[t, i, 2] += li * (nx * fy - ny * fx)
-            wforce[t, w, 0] -= fx
-            wforce[t, w, 1] -= fy
-            wforce[t, w, 2] -= fz
-            wstiff[t, w, 0] += kn
-            wstiff[t, w, 1] -= fx * nx + fy * ny + fz * nz  # normal force pressing the wall
-            fsum += math.sqrt(fx * fx + fy * fy + fz * fz)
-            nact += 1.0
-            rel = ov / ri
-            if rel > maxov:
-                maxov = rel
-            if sl:
-                nslide += 1.0
-        stats[t, STAT_FORCE_SUM] += fsum
-        stats[t, STAT_ACTIVE] += nact
-        stats[t, STAT_MAX_OVERLAP] = max(stats[t, STAT_MAX_OVERLAP], maxov)
-        stats[t, STAT_SLIDING] += nslide
+            add_wall_force(force, torque, wforce, t, i, w, fx, fy, fz, li, nx, ny, nz)
+            add_wall_stiffness(wstiff, t, w, kn, fx, fy, fz, nx, ny, nz)
+            acc = count_contact(acc, fx, fy, fz, ov / ri, sl)
+        add_stats(stats, t, acc)
 
 
 @jit
@@ -372,13 +318,8 @@ def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
             continue
         ov = -gap
         li = ri - 0.5 * ov
-        rr = walls.radius_rate[w]
-        ux = vel[i, 0] + li * (wv[i, 1] * nz - wv[i, 2] * ny)
-        uy = vel[i, 1] + li * (wv[i, 2] * nx - wv[i, 0] * nz)
-        uz = vel[i, 2] + li * (wv[i, 0] * ny - wv[i, 1] * nx)
-        vx = walls.velocity[w, 0] + rr * nx - ux
-        vy = walls.velocity[w, 1] + rr * ny - uy
-        vz = walls.velocity[w, 2] + rr * nz - uz
+        vx, vy, vz = wall_relative_velocity(vel, wv, i, li, walls.velocity, walls.radius_rate, w,
+                                            nx, ny, nz)
         fn = hist[k, H_KN] * ov - hist[k, H_CN] * (vx * nx + vy * ny + vz * nz)
         ks = hist[k, H_KS]
         out[k, 0] = -fn * nx + ks * hist[k, 0]
@@ -402,9 +343,9 @@ class LinearElastic:
     pack = staticmethod(pack)
     stiffness = staticmethod(stiffness)
     damping_ratio = staticmethod(row_damping_ratio)
+    example = {"normal_stiffness": 1.0e5, "shear_stiffness": 8.0e4, "friction_coefficient": 0.5}
+    provides_wall_stiffness = True  # the wall kernel adds k_n and the pressing force
     pair_kernel = pair_kernel
     wall_kernel = wall_kernel
-    provides_wall_stiffness = True  # the wall kernel adds k_n and the pressing force
-    example = {"normal_stiffness": 1.0e5, "shear_stiffness": 8.0e4, "friction_coefficient": 0.5}
     pair_forces = pair_forces
     wall_forces = wall_forces

@@ -1,0 +1,216 @@
+"""Contact model ``hertz_mindlin``: Hertz normal force, no-slip Mindlin tangential spring.
+
+``F_n = 4/3 E* sqrt(R*) d^(3/2)`` (overlap d [m]); tangential ``F_t = k_t u_t`` from an incremental
+spring, ``k_t = 8 G* sqrt(R* d)``, capped by Coulomb friction ``mu F_n``.  ``1/E* = (1 - nu1^2)/E1 +
+(1 - nu2^2)/E2``, ``1/G* = (2 - nu1)/G1 + (2 - nu2)/G2`` (``G = E/(2 (1 + nu))``), ``R* = r1 r2/(r1 + r2)``.
+A wall is flat at the contact (R* = r) and rigid (its terms 0) unless given ``wall_youngs_modulus``
+and ``wall_poissons_ratio``: LIGGGHTS and YADE mix a wall's own material in like a particle's, so
+give the walls' values to rerun their scenes.  A coefficient of restitution e sets dashpots as
+LIGGGHTS's ``hertz`` does: ``beta = ln e / sqrt(ln^2 e + pi^2)``, ``c = -2 sqrt(5/6) beta sqrt(S m*)``
+[N s/m] with ``S = 2 E* sqrt(R* d)`` (normal) or ``k_t`` (tangential, while the contact sticks).  As
+there F_n is not clipped at 0 (the dashpot may pull as an impact ends): e is then exact, whatever
+the speed.
+History (6): the spring [m], ``2 E* sqrt(R*)``, ``8 G* sqrt(R*)`` [N/m^1.5], ``-2 sqrt(5/6) beta
+sqrt(m*)`` [kg^0.5], set when the contact is born (0: none).  The critical time step takes the
+stiffness at the overlap ``max_relative_overlap`` x the smaller radius, an upper bound while the
+overlaps stay below it (the run's max overlap statistic tells).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from dem_core.config import jit, pjit
+from dem_core.kernels import pairs as kp
+from dem_core.kernels.walls import wall_gap
+
+C_E, C_G, C_EW, C_GW, C_MU, C_DAMP, C_OVERLAP = range(7)  # E*, G* [Pa] pair and wall, mu, c
+H_A, H_B, H_C = 3, 4, 5  # history: 2 E* sqrt(R*), 8 G* sqrt(R*), -2 sqrt(5/6) beta sqrt(m*)
+
+
+class Params(BaseModel):
+    """Parameters of one group pair: the particles' material, the other group's if it differs
+    (a contact entry between two groups), the walls' if they are not rigid.  Particle-wall
+    contacts take the first material for the particle."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    youngs_modulus: float = Field(..., gt=0, description="E of the particles [Pa]")
+    poissons_ratio: float = Field(..., gt=-1, le=0.5, description="nu of the particles [-]")
+    partner_youngs_modulus: float | None = Field(None, gt=0, description="E of the other group [Pa]")
+    partner_poissons_ratio: float | None = Field(None, gt=-1, le=0.5, description="its nu [-]")
+    wall_youngs_modulus: float | None = Field(None, gt=0, description="E of walls [Pa] (none: rigid)")
+    wall_poissons_ratio: float | None = Field(None, gt=-1, le=0.5, description="nu of walls [-]")
+    friction_coefficient: float = Field(..., ge=0, description="Coulomb friction mu [-]")
+    restitution_coefficient: float = Field(1.0, gt=0, le=1, description="e [-] (1: no dashpots)")
+    max_relative_overlap: float = Field(0.05, gt=0, le=0.5, description="largest d / r [-] (time step)")
+
+    @model_validator(mode="after")
+    def _in_pairs(self):
+        for w in ("partner", "wall"):
+            given = getattr(self, f"{w}_youngs_modulus"), getattr(self, f"{w}_poissons_ratio")
+            if (given[0] is None) != (given[1] is None):
+                raise ValueError(f"give {w}_youngs_modulus [Pa] and {w}_poissons_ratio [-] together")
+        return self
+
+
+def _compliance(e, nu) -> tuple[float, float]:
+    """((1 - nu^2)/E, (2 - nu)/G) [1/Pa] of one body; (0, 0) for a rigid one (E None)."""
+    return (0.0, 0.0) if e is None else ((1 - nu * nu) / e, 2 * (2 - nu) * (1 + nu) / e)
+
+
+def pack(p: Params) -> np.ndarray:
+    """Coefficient row of a group pair (done once at set-up)."""
+    e1, g1 = _compliance(p.youngs_modulus, p.poissons_ratio)
+    e2, g2 = (e1, g1) if p.partner_youngs_modulus is None else _compliance(
+        p.partner_youngs_modulus, p.partner_poissons_ratio)
+    ew, gw = _compliance(p.wall_youngs_modulus, p.wall_poissons_ratio)
+    le = math.log(p.restitution_coefficient)
+    return np.array([1 / (e1 + e2), 1 / (g1 + g2), 1 / (e1 + ew), 1 / (g1 + gw), p.friction_coefficient,
+                     -2 * math.sqrt(5 / 6) * le / math.sqrt(le * le + math.pi**2), p.max_relative_overlap])
+
+
+def stiffness(row: np.ndarray, r_i: float, r_j: float | None) -> tuple[float, float, float, float]:
+    """(k_n, k_t, 0, 0) [N/m]: ``dF_n/dd = 2 E* sqrt(R* d)`` and ``8 G* sqrt(R* d)`` at the
+    overlap d = ``max_relative_overlap`` x the smaller radius; ``r_j=None`` for a wall."""
+    wall = r_j is None
+    rs = r_i if wall else r_i * r_j / (r_i + r_j)
+    s = math.sqrt(rs * row[C_OVERLAP] * (r_i if wall else min(r_i, r_j)))
+    return 2.0 * row[C_EW if wall else C_E] * s, 8.0 * row[C_GW if wall else C_G] * s, 0.0, 0.0
+
+
+@jit(inline="always")
+def _contact(hist, k, d, e_star, g_star, damp, rs, inv_mass_sum):
+    """Pair k touches (overlap d [m]): sets a new contact's constants (R* [m], 1/m* [1/kg])."""
+    if d <= 0.0:
+        if hist[k, H_A] != 0.0:
+            kp.clear_history(hist, k, 6)
+        return False
+    if hist[k, H_A] == 0.0:
+        hist[k, H_A], hist[k, H_B] = 2.0 * e_star * math.sqrt(rs), 8.0 * g_star * math.sqrt(rs)
+        hist[k, H_C] = damp / math.sqrt(inv_mass_sum) if inv_mass_sum > 0.0 else 0.0
+    return True
+
+
+@jit(inline="always")
+def _law(mu, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
+    """Force [N] on particle i (v [m/s]: the partner's surface relative to i's), the new spring
+    into ``hist[k, :3]`` unless dt = 0, and whether it slides."""
+    sq, c = math.sqrt(d), hist[k, H_C]
+    sn, kt = hist[k, H_A] * sq, hist[k, H_B] * sq  # S_n = 2 E* sqrt(R* d), k_t [N/m]
+    vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
+    fn = sn * d * (2.0 / 3.0) - c * math.sqrt(sn) * vn
+    vtx, vty, vtz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+    h0, h1, h2 = kp.tangential_spring(hist[k, 0], hist[k, 1], hist[k, 2], nx, ny, nz, vtx, vty, vtz, dt)
+    ftx, fty, ftz, h0, h1, h2, sliding = kp.coulomb_spring(h0, h1, h2, kt, mu * max(fn, 0.0))
+    if not sliding:
+        ct = c * math.sqrt(kt)
+        ftx, fty, ftz = ftx + ct * vtx, fty + ct * vty, ftz + ct * vtz
+    if dt > 0.0:
+        hist[k, 0], hist[k, 1], hist[k, 2] = h0, h1, h2
+    return -fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, sliding
+
+
+@pjit
+def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
+    """Particle-particle contacts (see :mod:`dem_core.kernels.pairs` for the contract)."""
+    pi_, pj_, hist, chunks = contacts  # every field unpacked before prange
+    pos, vel, omg, rad, grp, invm = particles
+    force, torque, stats = out.force, out.torque, out.stats
+    for t in numba.prange(chunks.shape[0] - 1):
+        acc = kp.NO_STATS
+        for k in range(chunks[t], chunks[t + 1]):
+            i, j = pi_[k], pj_[k]
+            if model_of[grp[i], grp[j]] != model_id:
+                continue
+            d, nx, ny, nz = kp.sphere_pair(pos, rad, i, j)
+            row = table[grp[i], grp[j]]
+            ri, rj = rad[i], rad[j]
+            if _contact(hist, k, d, row[C_E], row[C_G], row[C_DAMP], ri * rj / (ri + rj), invm[i] + invm[j]):
+                li, lj = ri - 0.5 * d, rj - 0.5 * d
+                vx, vy, vz = kp.relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
+                fx, fy, fz, sl = _law(row[C_MU], hist, k, d, vx, vy, vz, nx, ny, nz, dt)
+                kp.add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz)
+                acc = kp.count_contact(acc, fx, fy, fz, d / min(ri, rj), sl)
+        kp.add_stats(stats, t, acc)
+
+
+@pjit
+def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
+    """Particle-wall contacts; each wall's resultant, stiffness and pressing force summed."""
+    wl, pl, hist, chunks = contacts
+    pos, vel, omg, rad, grp, invm = particles
+    wkind, wpoint, waxis, wrad, wext, wvel, wrate, wgrp = walls
+    force, torque, wforce, wstiff, stats = out
+    for t in numba.prange(chunks.shape[0] - 1):
+        acc = kp.NO_STATS
+        for k in range(chunks[t], chunks[t + 1]):
+            w, i = wl[k], pl[k]
+            if model_of[grp[i], wgrp[w]] != model_id:
+                continue
+            ri = rad[i]
+            gap, nx, ny, nz = wall_gap(wkind[w], wpoint[w], waxis[w], wrad[w], wext[w], pos[i, 0], pos[i, 1],
+                                       pos[i, 2], ri)
+            row = table[grp[i], wgrp[w]]
+            if _contact(hist, k, -gap, row[C_EW], row[C_GW], row[C_DAMP], ri, invm[i]):
+                li = ri + 0.5 * gap
+                vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, li, wvel, wrate, w, nx, ny, nz)
+                fx, fy, fz, sl = _law(row[C_MU], hist, k, -gap, vx, vy, vz, nx, ny, nz, dt)
+                kp.add_wall_force(force, torque, wforce, t, i, w, fx, fy, fz, li, nx, ny, nz)
+                kp.add_wall_stiffness(wstiff, t, w, hist[k, H_A] * math.sqrt(-gap), fx, fy, fz, nx, ny, nz)
+                acc = kp.count_contact(acc, fx, fy, fz, -gap / ri, sl)
+        kp.add_stats(stats, t, acc)
+
+
+@jit
+def pair_forces(contacts, particles, table, model_of, model_id, out):
+    """Current force on i [N] of each touching pair of this model into ``out[k]`` (the stored
+    spring, not advanced); history is not changed.  For snapshots, not the stepping loop."""
+    pi_, pj_, hist = contacts.pair_i, contacts.pair_j, contacts.hist
+    pos, vel, omg, rad, grp, invm = particles
+    for k in range(out.shape[0]):
+        i, j = pi_[k], pj_[k]
+        d, nx, ny, nz = kp.sphere_pair(pos, rad, i, j)
+        if model_of[grp[i], grp[j]] == model_id and hist[k, H_A] != 0.0 and d > 0.0:
+            vx, vy, vz = kp.relative_velocity(vel, omg, i, j, rad[i] - 0.5 * d, rad[j] - 0.5 * d, nx, ny, nz)
+            out[k, 0], out[k, 1], out[k, 2], sl = _law(table[grp[i], grp[j], C_MU], hist, k, d, vx, vy, vz,
+                                                      nx, ny, nz, 0.0)
+
+
+@jit
+def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
+    """As :func:`pair_forces` for particle-wall pairs (force on the particle)."""
+    wl, pl, hist = contacts.wall, contacts.particle, contacts.hist
+    pos, vel, omg, rad, grp, invm = particles
+    wkind, wpoint, waxis, wrad, wext, wvel, wrate, wgrp = walls
+    for k in range(out.shape[0]):
+        w, i = wl[k], pl[k]
+        gap, nx, ny, nz = wall_gap(wkind[w], wpoint[w], waxis[w], wrad[w], wext[w],
+                                   pos[i, 0], pos[i, 1], pos[i, 2], rad[i])
+        if model_of[grp[i], wgrp[w]] == model_id and hist[k, H_A] != 0.0 and gap < 0.0:
+            li = rad[i] + 0.5 * gap
+            vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, li, wvel, wrate, w, nx, ny, nz)
+            out[k, 0], out[k, 1], out[k, 2], sl = _law(table[grp[i], wgrp[w], C_MU], hist, k, -gap, vx, vy,
+                                                      vz, nx, ny, nz, 0.0)
+
+
+class HertzMindlin:
+    """Plugin object registered under ``hertz_mindlin`` (``dem_core.contact_models``)."""
+
+    name = "hertz_mindlin"
+    Params = Params
+    history_width = 6
+    n_coefficients = 7
+    pack = staticmethod(pack)
+    stiffness = staticmethod(stiffness)
+    damping_ratio = staticmethod(lambda row: 0.5 * float(row[C_DAMP]))  # zeta = -sqrt(5/6) beta
+    example = {"youngs_modulus": 1.0e7, "poissons_ratio": 0.25, "friction_coefficient": 0.5}
+    provides_wall_stiffness = True  # the wall kernel adds S_n and the pressing force
+    pair_kernel = pair_kernel
+    wall_kernel = wall_kernel
+    pair_forces = pair_forces
+    wall_forces = wall_forces
