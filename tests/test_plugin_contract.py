@@ -51,19 +51,34 @@ def test_the_built_in_handles_declare_their_capabilities(tmp_path):
 
 
 def _child(code: str, env) -> dict:
+    """Run ``code`` in a child process; its last line of output (JSON), with its stderr."""
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          timeout=600)
     assert res.returncode == 0, res.stderr
-    return json.loads(res.stdout.strip().splitlines()[-1])
+    return {**json.loads(res.stdout.strip().splitlines()[-1]), "stderr": res.stderr}
 
 
-def test_third_party_laws_go_through_the_same_contract(installed_thirdparty):
-    got = _child("""
+SERVO = ROOT / "scenarios" / "servo_compression.yaml"
+
+
+def test_third_party_laws_go_through_the_same_contract(installed_thirdparty, tmp_path):
+    """In one child process with the demo distribution installed: each law through the
+    contract; a law that declares no wall stiffness refused by a servo wall before the
+    run; a law that declares it but stays silent stops the servo run with the reason
+    (instead of a wall driven at its top speed into the specimen)."""
+    got = _child(f"""
 import json
 from dem_core.plugin_check import check_plugin
+from dem_core.cli import main
 names = ['demo_hertz_free', 'demo_broken', 'demo_silent_wall', 'demo_quiet_wall',
          'demo_undeclared_wall']
-print(json.dumps({n: check_plugin('contact_model', n) for n in names}))
+out = {{n: check_plugin('contact_model', n) for n in names}}
+law = ['--set', 'contacts.0.params={{stiffness: 1.0e5}}']
+out['quiet_check'] = main([{str(SERVO)!r}, '--check', '--set', 'contacts.0.type=demo_quiet_wall'] + law)
+out['silent_run'] = main([{str(SERVO)!r}, '--no-progress', '--out', {str(tmp_path / "run")!r},
+                          '--set', 'contacts.0.type=demo_silent_wall', '--set',
+                          'stages.0.steps=20000'] + law)
+print(json.dumps(out))
 """, installed_thirdparty)
     assert got["demo_hertz_free"] == [] and got["demo_quiet_wall"] == []
     assert "missing 'pair_kernel'" in " ".join(got["demo_broken"])
@@ -71,35 +86,11 @@ print(json.dumps({n: check_plugin('contact_model', n) for n in names}))
     assert "declares provides_wall_stiffness" in silent and "wall stiffness of 0" in silent
     (undeclared,) = got["demo_undeclared_wall"]
     assert "must declare provides_wall_stiffness" in undeclared
-
-
-SERVO = ROOT / "scenarios" / "servo_compression.yaml"
-
-
-def test_a_servo_wall_refuses_a_law_without_wall_stiffness_before_the_run(installed_thirdparty):
-    res = subprocess.run([sys.executable, "-m", "dem_core.cli", str(SERVO), "--check",
-                          "--set", "contacts.0.type=demo_quiet_wall",
-                          "--set", "contacts.0.params={stiffness: 1.0e5}"],
-                         capture_output=True, text=True, env=installed_thirdparty, timeout=600)
-    assert res.returncode == 2, res.stdout + res.stderr
-    assert "contacts.0.type" in res.stderr and "provides_wall_stiffness" in res.stderr
-    assert "Traceback" not in res.stderr
-
-
-def test_a_servo_wall_pressed_by_a_silent_law_stops_the_run_with_the_reason(
-        installed_thirdparty, tmp_path):
-    """A law that declares the wall stiffness but does not write it passes --check; the
-    servo finds out at the first contact and the run fails, saying why (instead of a
-    wall driven at its top speed into the specimen)."""
-    out = tmp_path / "run"
-    res = subprocess.run([sys.executable, "-m", "dem_core.cli", str(SERVO), "--no-progress",
-                          "--out", str(out), "--set", "contacts.0.type=demo_silent_wall",
-                          "--set", "contacts.0.params={stiffness: 1.0e5}",
-                          "--set", "stages.0.steps=20000"],
-                         capture_output=True, text=True, env=installed_thirdparty, timeout=600)
-    assert res.returncode == 1, res.stdout + res.stderr
-    assert "report no stiffness" in res.stderr and "Traceback" not in res.stderr
+    assert got["quiet_check"] == 2 and got["silent_run"] == 1
+    stderr = got["stderr"]
+    assert "contacts.0.type" in stderr and "provides_wall_stiffness" in stderr
+    assert "report no stiffness" in stderr and "Traceback" not in stderr
     import h5py
 
-    with h5py.File(out / "results.h5") as f:
+    with h5py.File(tmp_path / "run" / "results.h5") as f:
         assert f.attrs["status"] == "failed" and "no stiffness" in f.attrs["message"]

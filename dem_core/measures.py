@@ -1,0 +1,65 @@
+"""Measures of a :class:`dem_core.Simulation` that allocate (for snapshots and the micro
+analysis, not for every step)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dem_core.kernels.walls import wall_normals
+
+
+def contact_forces(sim) -> dict[str, np.ndarray]:
+    """Every force-carrying contact now (for snapshots and micro analysis; allocates,
+    so not for every step).  Keys: ``contact_pairs`` (n, 2) particle indices i < j,
+    ``contact_point`` [m], ``contact_normal`` (unit, i to j), ``contact_force`` [N]
+    (on i; j gets the opposite), and ``wall_contact_pairs`` (wall, particle),
+    ``wall_contact_point``, ``wall_contact_normal`` (particle to wall),
+    ``wall_contact_force`` (on the particle); ``bond_pairs`` and ``bond_force`` (on i)
+    of every bond set whose model has ``pair_forces``.  Each contact model supplies the force
+    through its optional ``pair_forces``/``wall_forces`` kernels; a model without them
+    raises ``NotImplementedError``."""
+    if not sim._prepared:
+        sim.prepare()
+    st = sim.state
+    pv = sim._particle_view
+    i, j, _ = sim.particle_pairs()
+    f = np.zeros((len(i), 3))
+    ww, wp, _ = sim.wall_pairs()
+    fw = np.zeros((len(wp), 3))
+    for b in sim._bindings:
+        if getattr(b.model, "pair_forces", None) is None:
+            raise NotImplementedError(f"contact model {b.model.name!r} offers no "
+                                      "'pair_forces' kernel")
+        if len(i):
+            b.model.pair_forces(sim._pair_view, pv, b.table, sim.model_of, b.model_id, f)
+        wf = getattr(b.model, "wall_forces", None)
+        if len(wp) and wf is not None:
+            wf(sim._wall_pair_view, pv, sim._wall_view, b.table, sim.model_of,
+               b.model_id, fw)
+    on = np.flatnonzero(np.any(f != 0.0, axis=1))
+    i, j, f = i[on], j[on], f[on]
+    d = st.position[j] - st.position[i]
+    dist = np.linalg.norm(d, axis=1)
+    n = d / dist[:, None]
+    ov = st.radius[i] + st.radius[j] - dist
+    point = st.position[i] + (st.radius[i] - 0.5 * ov)[:, None] * n
+    on = np.flatnonzero(np.any(fw != 0.0, axis=1))
+    ww, wp, fw = ww[on], wp[on], fw[on]
+    gaps, nw = wall_normals(ww, wp, sim.wall_kind, sim.wall_point, sim.wall_axis,
+                            sim.wall_radius, sim.wall_extent, st.position, st.radius)
+    wpoint = st.position[wp] + (st.radius[wp] + 0.5 * gaps)[:, None] * nw
+    bp, bf = [np.zeros((0, 2), np.int64)], [np.zeros((0, 3))]
+    for b in sim._bonds:
+        fk = getattr(b.model, "pair_forces", None)
+        if fk is None or not len(b.pairs):
+            continue
+        out = np.zeros((len(b.pairs), 3))
+        fk(b.view, pv, b.table, b.model_of, 0, out)
+        bp.append(b.pairs.astype(np.int64))
+        bf.append(out)
+    return {"bond_pairs": np.concatenate(bp), "bond_force": np.concatenate(bf),
+            "contact_pairs": np.c_[i, j].astype(np.int64), "contact_point": point,
+            "contact_normal": n, "contact_force": f,
+            "wall_contact_pairs": np.c_[ww, wp].astype(np.int64),
+            "wall_contact_point": wpoint, "wall_contact_normal": nw,
+            "wall_contact_force": fw}
