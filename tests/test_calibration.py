@@ -124,6 +124,7 @@ def test_bond_stiffnesses_are_recovered_from_their_own_results(tmp_path, capsys)
         assert np.max(np.abs(final - target)) / np.max(np.abs(target)) < 1e-3
 
 
+@pytest.mark.slow  # 10 s; the sliding test's own suite covers the procedure
 def test_friction_is_assigned_by_the_sliding_procedure(tmp_path, capsys):
     """A slip-angle target needs no iteration: the sliding test at the measured angles
     gives the friction coefficient at slip; the calibration takes their mean (here two

@@ -164,6 +164,7 @@ def _die_in_the_middle(job: RunJob):
     return run_job(job)
 
 
+@pytest.mark.slow  # 8 s; the dask worker killed above is the default suite's case
 def test_a_process_pool_that_loses_a_worker_resubmits_and_the_run_continues(tmp_path):
     job = RunJob(str(DEPOSITION), str(tmp_path / "r"), tuple(SETTINGS[:1]) + (
         "stages.0.unbalanced_force_ratio=1e-30", "outputs.checkpoint_every=1000"))

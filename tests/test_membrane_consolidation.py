@@ -102,7 +102,7 @@ def test_consolidation_stops_at_the_measured_pressure(tmp_path):
     assert out["applied_pressure"][0] > target
 
 
-@pytest.mark.parametrize("bond_factor", [0.1, 1.0, 10.0])
+@pytest.mark.parametrize("bond_factor", [0.1, pytest.param(1.0, marks=pytest.mark.slow), 10.0])
 def test_membrane_is_stable_under_the_paper_stiffness_contrast(tmp_path, bond_factor):
     """Clasts at E = 2 GPa inside the 1.06 MPa membrane, bonds at 0.1x, 1x and 10x the
     paper's: no blow-up (the core raises NumericalBlowUp), no sphere escapes, bonded

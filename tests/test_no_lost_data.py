@@ -124,6 +124,8 @@ def _killed_until_done(out: Path, rng: random.Random, rounds: int = 12) -> int:
     return kills
 
 
+@pytest.mark.slow  # 22 s; test_many_random_kills is its long form, and the default suite
+# keeps the deterministic kills (the stage end here, the checkpoint in test_results_io)
 def test_random_kills_lose_no_record_and_end_bit_for_bit(tmp_path, reference):
     """Killed at random moments (SIGKILL: no handler runs) and continued from the last
     checkpoint each time (from the start when no checkpoint was written yet), the run

@@ -49,6 +49,7 @@ def test_block_that_cannot_roll_slips_at_tan_alpha_over_a_sweep(tmp_path):
         assert abs(_slip_angle(m) - a) < 1.0
 
 
+@pytest.mark.slow  # 10 s; the block and membrane-piece tests cover the threshold
 def test_flat_faced_clast_on_a_plate_slips_at_tan_alpha(tmp_path):
     """A clump of a scanned stone laid on its flattest face (free to turn) slides as a
     block: the friction at slip is within one step below tan(alpha), within 1 degree."""

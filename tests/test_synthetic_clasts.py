@@ -63,8 +63,9 @@ def _measured(mesh) -> dict:
 
 @pytest.mark.parametrize("target, seed, shape", [
     (dict(EI=0.75, FI=0.6, Rd=0.25, Rg=0.05), 3, 'smooth'),
-    (dict(EI=0.75, FI=0.6, Rd=0.4, Rg=0.05), 3, 'smooth'),
-    (dict(EI=0.9, FI=0.75, Rd=0.2, Rg=0.05), 8, 'smooth'),
+    # the default suite keeps the lowest Rd; these two go with the longer studies
+    pytest.param(dict(EI=0.75, FI=0.6, Rd=0.4, Rg=0.05), 3, 'smooth', marks=pytest.mark.slow),
+    pytest.param(dict(EI=0.9, FI=0.75, Rd=0.2, Rg=0.05), 8, 'smooth', marks=pytest.mark.slow),
     # the rougher ones take 10-50 s each (more search rounds): behind -m slow
     pytest.param(dict(EI=0.6, FI=0.5, Rd=0.3, Rg=0.08), 5, 'smooth', marks=pytest.mark.slow),
     pytest.param(dict(EI=0.75, FI=0.6, Rd=0.3, Rg=0.11), 3, 'smooth', marks=pytest.mark.slow),
@@ -97,6 +98,7 @@ def test_measured_roundness_hits_the_target_on_textured_clasts(target, seed, sha
     assert mesh.metadata["synthetic"]["texture_shape"] == shape
 
 
+@pytest.mark.slow  # 17 s; the textured targets above cover Rd in the default suite
 def test_measured_roundness_is_set_by_the_target_not_by_the_texture():
     """Same form, seed and Rg: the measured Rd follows the requested one (the former
     generator gave 0.34-0.39 for any input at this Rg), through the texture's centre
