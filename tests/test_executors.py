@@ -60,6 +60,17 @@ def _assert_same_files(a: dict, b: dict) -> None:
             assert np.array_equal(v, b[k]), k
 
 
+@pytest.fixture(scope="module", autouse=True)
+def compiled_kernels(tmp_path_factory):
+    """The scene's kernels compiled here first, once: the worker processes spawned below
+    then load them from the on-disk cache instead of each compiling them on a cold one."""
+    from dem_core.runner import run_scenario
+
+    out = tmp_path_factory.mktemp("warm") / "run"
+    assert run_scenario(DEPOSITION, out=out, overrides=SETTINGS[1:] + ["stages.0.steps=10"],
+                        progress=False, echo=None).ok
+
+
 @pytest.fixture(scope="module")
 def dask_executor():
     pytest.importorskip("dask.distributed")
