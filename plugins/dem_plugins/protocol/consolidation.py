@@ -20,6 +20,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from dem_core.contract import PressureBoundary, ServoBoundary, live
+from dem_plugins.protocol.common import servo_walls_kept
 
 
 class Params(BaseModel):
@@ -110,20 +111,7 @@ class Handle:
 
 def check_scene(params: Params, scene) -> list:
     """A stage that ends with this protocol's criterion keeps a servo wall to control."""
-    sc = scene.scenario
-    servo = {k for k, (kind, p) in enumerate(scene.boundaries)
-             if kind == "rigid_wall" and getattr(p, "servo", None) is not None}
-    if not servo:
-        return []
-    out = []
-    for k, st in enumerate(sc.stages):
-        servo -= set(st.remove_boundaries)
-        if st.until_protocol and not servo:
-            out.append((("stages", k, "remove_boundaries"),
-                        f"every servo wall is removed by stage {k}, which ends with the {NAME} "
-                        "criterion: nothing would reach the target stress"))
-            break
-    return out
+    return servo_walls_kept(scene, NAME)
 
 
 def attach(sim, params: Params, boundaries=()) -> Handle:
