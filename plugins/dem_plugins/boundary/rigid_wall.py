@@ -164,7 +164,8 @@ class ServoWall(BoundaryHandleBase):
         area = self.area()
         self.sigma = float(sim.wall_normal_force[w]) / area
         k = float(sim.wall_stiffness[w])
-        if k == 0.0 and np.any(sim.wall_force[w] != 0.0):
+        f = sim.wall_force[w]
+        if k == 0.0 and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0):  # no array per step
             raise ValueError(
                 f"servo wall {w}: it carries {float(np.linalg.norm(sim.wall_force[w])):.4g} N but its "
                 "contacts report no stiffness (a contact law whose wall kernel does not fill "
