@@ -1,7 +1,9 @@
 """Numba flags in one place (the stumpy/pynndescent habit).
 
 Every kernel of the project is decorated with :func:`jit` or :func:`pjit` from here, so
-that caching, fastmath and the parallel switch are set once.  ``DEM_NUMBA_CACHE=0``
+that caching, fastmath and the parallel switch are set once (a :func:`pjit` kernel is
+compiled without ``parallel`` while the kernels run on one thread, see
+:class:`ThreadedKernel`).  ``DEM_NUMBA_CACHE=0``
 turns the on-disk cache off; the cache lives in ``~/.cache/dem-geomech/numba-<hash>``
 (``XDG_CACHE_HOME`` respected; ``NUMBA_CACHE_DIR`` set by the user wins), the hash of
 every kernel source, so an edited helper never leaves a stale inlined copy behind.
@@ -75,10 +77,70 @@ def jit(*args, **kwargs):
     return numba.njit(*args, **kwargs)
 
 
+#: Whether the kernels run on more than one thread now (None: not yet asked); kept by
+#: :func:`set_threads` so that a :class:`ThreadedKernel` call does not ask numba
+#: (``numba.get_num_threads`` costs about 1 us, a call of a small scene's kernel a few).
+_parallel_now: bool | None = None
+
+
+class ThreadedKernel:
+    """A kernel with ``numba.prange`` loops, compiled twice on demand: without
+    ``parallel`` when the kernels run on one thread, with it otherwise.
+
+    Numba's parallel compilation takes about twice as long as the serial one (a scene of
+    two spheres: 34 s against 17 s on a cold cache, measured on 2 cores) and a run on one
+    thread (the scenario default) gains nothing from it.  Both variants come from the
+    same source; ``prange`` is ``range`` in the serial one, and every kernel splits its
+    work into fixed chunks summed in a fixed order, so the two give the same numbers.
+    Each variant has its own on-disk cache entry (the serial one under the qualified name
+    ``NAME__serial``: numba keys its cache on the function's name, not on its flags).
+    Called from Python only; inside another kernel call ``.serial`` or ``.parallel``.
+    """
+
+    def __init__(self, py_func, kwargs: dict):
+        import functools
+        import types
+
+        twin = types.FunctionType(py_func.__code__, py_func.__globals__, py_func.__name__,
+                                  py_func.__defaults__, py_func.__closure__)
+        twin.__qualname__ = py_func.__qualname__ + "__serial"
+        twin.__module__ = py_func.__module__
+        twin.__doc__ = py_func.__doc__
+        self.py_func = py_func
+        self.serial = jit(**kwargs)(twin)
+        self.parallel = jit(parallel=True, **kwargs)(py_func)
+        functools.update_wrapper(self, py_func)
+
+    def __call__(self, *args):
+        p = _parallel_now
+        if p is None:
+            p = _refresh_parallel()
+        return (self.parallel if p else self.serial)(*args)
+
+    @property
+    def signatures(self) -> list:
+        """The signatures compiled so far, of both variants."""
+        return list(self.serial.signatures) + list(self.parallel.signatures)
+
+    def __repr__(self) -> str:
+        return f"<ThreadedKernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
+
+
+def _refresh_parallel() -> bool:
+    global _parallel_now
+    _parallel_now = numba.get_num_threads() > 1
+    return _parallel_now
+
+
 def pjit(*args, **kwargs):
-    """Parallel variant of :func:`jit`; loops over ``numba.prange`` run on threads."""
-    kwargs["parallel"] = True
-    return jit(*args, **kwargs)
+    """Parallel variant of :func:`jit`: a :class:`ThreadedKernel`, whose loops over
+    ``numba.prange`` run on threads when more than one is set (:func:`set_threads`)."""
+    kwargs.pop("parallel", None)
+    if args and callable(args[0]):
+        return ThreadedKernel(args[0], kwargs)
+    if args:
+        raise TypeError("pjit takes no explicit signature; decorate the function bare")
+    return lambda f: ThreadedKernel(f, kwargs)
 
 
 def max_threads() -> int:
@@ -101,4 +163,5 @@ def set_threads(n: int | None) -> int:
                 f"(NUMBA_NUM_THREADS), got {n}"
             )
         numba.set_num_threads(n)
+    _refresh_parallel()
     return numba.get_num_threads()

@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 
 from conftest import linear
 from dem_core import SceneBuilder, Simulation
+from dem_core.config import set_threads
 from dem_core.kernels.integrate import even_chunks
 from dem_core.kernels.pairs import ForceOutput, PairView, ParticleView, WallPairView, WallView
 from dem_plugins.contact import linear_elastic as le
@@ -168,7 +169,7 @@ def test_linear_pair_kernel_matches_reference(by_modulus, threads):
     T = threads
     out = ForceOutput(np.zeros((T, len(rad), 3)), np.zeros((T, len(rad), 3)), np.zeros((T, 1, 3)),
                       np.zeros((T, 1, 2)), np.zeros((T, 4)))
-    numba.set_num_threads(T)
+    set_threads(T)
     H = hist.copy()
     view = PairView(np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1]), H,
                     even_chunks(len(pairs), T))
@@ -263,7 +264,7 @@ def test_wall_kernel_matches_reference(kind):
                      np.zeros(1, np.int32))
     out = ForceOutput(np.zeros((1, n, 3)), np.zeros((1, n, 3)), np.zeros((1, 1, 3)),
                       np.zeros((1, 1, 2)), np.zeros((1, 4)))
-    numba.set_num_threads(1)
+    set_threads(1)
     allp = np.arange(n, dtype=np.int32)
     H = hist.copy()
     view = WallPairView(np.zeros(n, np.int32), allp, H, even_chunks(n, 1))

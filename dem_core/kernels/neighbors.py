@@ -123,9 +123,11 @@ def build_hash(position, level, level_cell, n_levels, chunks):
                     tlo[lv, d] = v
                 if v > thi[lv, d]:
                     thi[lv, d] = v
-        lo[t] = tlo
-        hi[t] = thi
-        members[t] = tm
+        for lv in range(n_levels):  # element-wise: a slice copy compiles numba's shape check
+            members[t, lv] = tm[lv]
+            for d in range(3):
+                lo[t, lv, d] = tlo[lv, d]
+                hi[t, lv, d] = thi[lv, d]
     grid = np.zeros((n_levels, 7), dtype=np.int64)
     table_offset = np.zeros(n_levels + 1, dtype=np.int64)
     for lv in range(n_levels):

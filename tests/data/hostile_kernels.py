@@ -5,13 +5,22 @@ axes, degenerate triangles, empty lists, one particle.  A kernel may give NaN fo
 input, and a Python-level check may raise; what it must never do is read or write
 outside its arrays (sentinel entries past every output's used part are checked) or
 crash the interpreter.  Prints ``ok <cases>`` and exits 0 when every case held.
+
+Work is split into one and two chunks everywhere.  By default every kernel runs its
+one-thread variant (dem_core.config.ThreadedKernel: the same source, compiled without
+``parallel``); ``DEM_HOSTILE_PARALLEL=1`` also steps scenes on two threads, compiling
+the parallel variants too (the slow bounds-checked run does).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
+
+#: numba thread counts the scenes are stepped with
+THREADS = (1, 2) if os.environ.get("DEM_HOSTILE_PARALLEL") == "1" else (1,)
 
 CASES = 0
 
@@ -40,10 +49,12 @@ def hostile_positions(n=40, seed=0):
 
 # ---------------------------------------------------------------- neighbour lists
 def neighbours():
+    from dem_core.config import set_threads
     from dem_core.kernels import neighbors as kn
     from dem_core.kernels.integrate import even_chunks
 
-    for threads in (1, 2):
+    for threads in (1, 2):  # chunks; numba threads as THREADS says
+        set_threads(2 if threads == 2 and 2 in THREADS else 1)
         pos = hostile_positions()
         n = len(pos)
         rad = np.full(n, 0.004)
@@ -141,7 +152,7 @@ def steps():
     pos = rng.uniform(0.0, 0.04, (30, 3)) + np.arange(30)[:, None] * [0.0, 0.0, 0.009]
     walls = [("plane", (0, 0, -0.01), (0, 0, 1)), ("cylinder", (0, 0, 0), (0, 0, 1), 0.3),
              ("disk", (0, 0, 0.5), (0, 0, -1), 0.0, 0.2)]
-    for threads in (1, 2):
+    for threads in THREADS:
         for what in ("position", "velocity", "far", "coincident", "wall"):
             case(lambda: poison_and_step(scene(pos, threads=threads, walls=walls), what))
         for what in ("position", "orientation", "coincident", "far"):
