@@ -79,7 +79,7 @@ def measure(pos, rad, threads, steps=50):
     reb = sim.n_rebuilds - r0
     t = time.perf_counter()
     for _ in range(3):
-        sim._rebuild()
+        sim.rebuild_neighbours()
     t_build = (time.perf_counter() - t) / 3
     return t_step, t_build, sim.n_pairs / len(rad), reb
 

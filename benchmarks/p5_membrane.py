@@ -69,7 +69,7 @@ def main(argv=None) -> int:
     sim.step(20)  # warm: the first steps after set-up are not timed
     t_setup = time.perf_counter() - t0
     n = sim.state.n_particles
-    m = sum(len(bs.pairs) for bs in sim._bonds)
+    m = sum(len(bs.pairs) for bs in sim.interactions.bonds)
 
     import math
     import subprocess

@@ -18,23 +18,23 @@ def contact_forces(sim) -> dict[str, np.ndarray]:
     of every bond set whose model has ``pair_forces``.  Each contact model supplies the force
     through its optional ``pair_forces``/``wall_forces`` kernels; a model without them
     raises ``NotImplementedError``."""
-    if not sim._prepared:
+    if not sim.prepared:
         sim.prepare()
     st = sim.state
-    pv = sim._particle_view
+    pv = sim.particle_view
     i, j, _ = sim.particle_pairs()
     f = np.zeros((len(i), 3))
     ww, wp, _ = sim.wall_pairs()
     fw = np.zeros((len(wp), 3))
-    for b in sim._bindings:
+    for b in sim.interactions.bindings:
         if getattr(b.model, "pair_forces", None) is None:
             raise NotImplementedError(f"contact model {b.model.name!r} offers no "
                                       "'pair_forces' kernel")
         if len(i):
-            b.model.pair_forces(sim._pair_view, pv, b.table, sim.model_of, b.model_id, f)
+            b.model.pair_forces(sim.pair_view, pv, b.table, sim.model_of, b.model_id, f)
         wf = getattr(b.model, "wall_forces", None)
         if len(wp) and wf is not None:
-            wf(sim._wall_pair_view, pv, sim._wall_view, b.table, sim.model_of,
+            wf(sim.wall_pair_view, pv, sim.wall_view, b.table, sim.model_of,
                b.model_id, fw)
     on = np.flatnonzero(np.any(f != 0.0, axis=1))
     i, j, f = i[on], j[on], f[on]
@@ -49,7 +49,7 @@ def contact_forces(sim) -> dict[str, np.ndarray]:
                             sim.wall_radius, sim.wall_extent, st.position, st.radius)
     wpoint = st.position[wp] + (st.radius[wp] + 0.5 * gaps)[:, None] * nw
     bp, bf = [np.zeros((0, 2), np.int64)], [np.zeros((0, 3))]
-    for b in sim._bonds:
+    for b in sim.interactions.bonds:
         fk = getattr(b.model, "pair_forces", None)
         if fk is None or not len(b.pairs):
             continue

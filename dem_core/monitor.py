@@ -120,10 +120,10 @@ def elastic_bound(sim) -> float:
     energy = 0.0
     if ov2 > 0.0:
         r = float(st.radius.max())
-        k = max([b.model.stiffness(row, r, r)[0] for b in sim._bindings
+        k = max([b.model.stiffness(row, r, r)[0] for b in sim.interactions.bindings
                  for _, row, _ in b.pairs] + [0.0])
         energy += k * ov2
-    for bs in sim._bonds:
+    for bs in sim.interactions.bonds:
         fn = getattr(bs.model, "elastic_energy", None)
         if fn is None:
             return math.inf
@@ -148,8 +148,8 @@ def check_energy(sim) -> None:
     e, g_scale = energy(sim)
     ke = sim.state.kinetic_energy()
     ref = sim.monitor.reference
-    key = (tuple(sim.gravity), len(sim._bindings),
-           sum(len(b.pairs) for b in sim._bindings), len(sim._bonds))
+    key = (tuple(sim.gravity), len(sim.interactions.bindings),
+           sum(len(b.pairs) for b in sim.interactions.bindings), len(sim.interactions.bonds))
     if ref is None or ref[0] != key:
         sim.monitor.reference = (key, e, elastic_bound(sim), ke, sim.step_count)
         return
@@ -178,23 +178,19 @@ def check_energy(sim) -> None:
 
 def worst_overlap(sim):
     st = sim.state
-    tab = sim._tab[sim._cur]
-    i = tab["pair_i"][: sim.n_pairs]
-    j = tab["pair_j"][: sim.n_pairs]
+    i, j, _ = sim.particle_pairs()
     best, who = 0.0, 0
     if len(i):
         d = np.linalg.norm(st.position[j] - st.position[i], axis=1)
         ov = (st.radius[i] + st.radius[j] - d) / np.minimum(st.radius[i], st.radius[j])
         k = int(np.argmax(ov))
         best, who = float(ov[k]), int(st.body[i[k]])
-    wt = sim._wtab[sim._wcur]
-    if wt["count"]:
-        gaps = pair_gaps(wt["wall"], wt["particle"], wt["count"], sim.wall_kind,
-                         sim.wall_point, sim.wall_axis, sim.wall_radius,
-                         sim.wall_extent, st.position, st.radius)
-        p = wt["particle"][: wt["count"]]
-        ov = -gaps / st.radius[p]
+    ww, wp, _ = sim.wall_pairs()
+    if len(wp):
+        gaps = pair_gaps(ww, wp, len(wp), sim.wall_kind, sim.wall_point, sim.wall_axis,
+                         sim.wall_radius, sim.wall_extent, st.position, st.radius)
+        ov = -gaps / st.radius[wp]
         k = int(np.argmax(ov))
         if ov[k] > best:
-            best, who = float(ov[k]), int(st.body[p[k]])
+            best, who = float(ov[k]), int(st.body[wp[k]])
     return who, best

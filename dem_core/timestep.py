@@ -40,7 +40,7 @@ def critical_time_step(sim) -> float:
     arm = np.linalg.norm(st.offset, axis=1) + st.radius
     omega2 = 0.0
     groups_present = np.unique(st.group)
-    for b in sim._bindings:
+    for b in sim.interactions.bindings:
         for g1 in groups_present:
             sel = np.flatnonzero(st.group == g1)
             for g2 in range(sim.n_groups):
@@ -68,7 +68,7 @@ def critical_time_step(sim) -> float:
                         w_r = max(kb_, kt_) * (inv_I[s] + iIj)
                         omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r)))
                                      / damp)
-    for bs in sim._bonds:
+    for bs in sim.interactions.bonds:
         row = bs.row
         i, j = bs.pairs[:, 0], bs.pairs[:, 1]
         damp = damping_factor(bs.model, row) ** 2
@@ -86,11 +86,11 @@ def choose_time_step(sim) -> float:
     requested one, refused above the critical step unless forced."""
     crit = critical_time_step(sim)
     sim.dt_critical = crit
-    if sim._requested_dt is None:
+    if sim.requested_dt is None:
         if not math.isfinite(crit):
             raise TimeStepTooLarge("no stiffness in the scene to derive a time step from: give dt [s]")
         return sim.safety_factor * crit
-    dt = float(sim._requested_dt)
+    dt = float(sim.requested_dt)
     if not dt > 0:
         raise TimeStepTooLarge(f"time step must be > 0 [s], got {dt}")
     if dt > crit and not sim.force_time_step:
@@ -100,3 +100,17 @@ def choose_time_step(sim) -> float:
             f"{sim.safety_factor * crit:.4g} s (safety factor {sim.safety_factor}), "
             f"or force it (force_time_step=True) to study instability")
     return dt
+
+
+def recheck_time_step(sim) -> None:
+    """After the scene changed (particles, bonds or stiffer contacts added): a new
+    critical step; an automatic time step follows it down, an explicit one above it is
+    refused (:class:`TimeStepTooLarge`)."""
+    crit = critical_time_step(sim)
+    sim.dt_critical = crit
+    if sim.requested_dt is None:
+        sim.dt = min(sim.dt, sim.safety_factor * crit)
+    elif sim.dt > crit and not sim.force_time_step:
+        raise TimeStepTooLarge(
+            f"time step {sim.dt:.4g} s is above the critical time step {crit:.4g} s of the "
+            "scene with what was added; use a smaller dt")

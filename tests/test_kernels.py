@@ -67,7 +67,7 @@ def test_history_survives_rebuild_and_pairs_within_a_body_are_excluded():
     assert {(int(a), int(c)) for a, c in zip(i, j)} == {(0, 2), (1, 2)}  # never (0, 1)
     h[:, :] = np.arange(h.size).reshape(h.shape) + 1.0
     before = {(int(a), int(c)): h[k].copy() for k, (a, c) in enumerate(zip(i, j))}
-    sim._rebuild()
+    sim.rebuild_neighbours()
     i2, j2, h2 = sim.particle_pairs()
     for k, (a, c) in enumerate(zip(i2, j2)):
         np.testing.assert_array_equal(h2[k], before[(int(a), int(c))])
@@ -310,7 +310,7 @@ def test_sphere_integrator_matches_reference(threads):
     x, v, w, Fn = _naive_step(st, F, Tq, sim.dt, sim.gravity, 0.3)
     # integrate only (no contacts: spheres are far apart); the forces arrive the way a
     # boundary plugin applies them, through a post_force hook into buffer 0
-    sim._bindings.clear()
+    sim.interactions.bindings.clear()
 
     def apply(s):
         s.force_buf[0] += F
@@ -364,7 +364,7 @@ def test_changing_friction_between_stages_keeps_contacts_and_history():
     sim.add_contact_model("linear_elastic", linear(1e3, mu=0.1))
     _, _, h2 = sim.particle_pairs()
     np.testing.assert_array_equal(h2, before)
-    assert sim._bindings[0].table[0, 0, le.C_MU] == 0.1
+    assert sim.interactions.bindings[0].table[0, 0, le.C_MU] == 0.1
 
 
 def test_bonded_pairs_are_excluded_from_detection_and_act_once():
@@ -406,7 +406,7 @@ def test_wall_history_survives_rebuild(threads):
     assert {(int(a), int(c)) for a, c in zip(w, p)} == expected
     h[:] = rng.normal(size=h.shape)
     before = {(int(a), int(c)): h[k].copy() for k, (a, c) in enumerate(zip(w, p))}
-    sim._rebuild()
+    sim.rebuild_neighbours()
     w2, p2, h2 = sim.wall_pairs()
     for k, (a, c) in enumerate(zip(w2, p2)):
         np.testing.assert_array_equal(h2[k], before[(int(a), int(c))])
@@ -466,8 +466,9 @@ def test_neighbour_list_dense_grid_and_wrapped_table(dense, ratio):
     sim = Simulation(b.build(), dt=1e-6, skin=0.3 * r / ratio)
     sim.add_contact_model("linear_elastic", linear(1e3))
     sim.prepare()
-    _, _, _, grid = kn.build_hash(sim.state.position, sim.level, 2 * sim.level_rmax + sim.skin,
-                                  len(sim.level_rmax), sim.row_chunks)
+    c = sim.contacts
+    _, _, _, grid = kn.build_hash(sim.state.position, c.level, 2 * c.level_rmax + sim.skin,
+                                  len(c.level_rmax), c.row_chunks)
     assert bool(grid[-1, 6]) == dense  # the level of the large spheres
     i, j, _ = sim.particle_pairs()
     ours = {tuple(sorted(p)) for p in zip(i.tolist(), j.tolist())}
@@ -497,7 +498,7 @@ def test_clump_scene_pairs_match_brute_force(threads):
     bonded = [[n0, n0 + 1], [n0 + 2, n0 + 7]]
     sim.add_bonds("linear_elastic", linear(1e3), bonded)
     sim.prepare()
-    assert sim._body_path
+    assert sim.contacts.body_path
     st = sim.state
     i, j, h = sim.particle_pairs()
     ours = {tuple(p) for p in zip(i.tolist(), j.tolist())}
@@ -509,7 +510,7 @@ def test_clump_scene_pairs_match_brute_force(threads):
     h[:, :] = np.arange(h.size).reshape(h.shape) + 1.0
     before = {(int(a), int(c)): h[k].copy() for k, (a, c) in enumerate(zip(i, j))}
     st.position[:] += rng.uniform(-1e-4, 1e-4, st.position.shape)  # within the skin
-    sim._rebuild()
+    sim.rebuild_neighbours()
     i2, j2, h2 = sim.particle_pairs()
     kept = 0
     for k, (a, c) in enumerate(zip(i2.tolist(), j2.tolist())):

@@ -532,7 +532,7 @@ def cut_force(sim, lat, k, axis):
     b = lat.bonds
     cross = (lat.ring[b[:, 0]] == k) & (lat.ring[b[:, 1]] == k + 1)
     per = np.zeros(lat.n_particles)
-    np.add.at(per, b[cross, 0], -sim._bonds[0].hist[cross, axis])
+    np.add.at(per, b[cross, 0], -sim.interactions.bonds[0].hist[cross, axis])
     return per
 
 

@@ -77,7 +77,7 @@ class Recorder:
         self.position.append(st.position.copy())
         self.velocity.append(st.velocity.copy())
         self.angular_velocity.append(st.angular_velocity.copy())
-        self.hist.append(sim._bonds[self.k].hist.copy())
+        self.hist.append(sim.interactions.bonds[self.k].hist.copy())
 
     def arrays(self):
         return (np.array(self.position), np.array(self.velocity),
@@ -111,8 +111,8 @@ def test_axial_stretch_gives_kn_A_delta():
     np.testing.assert_allclose(st.body_force[0], -f_j, rtol=1e-12)
     assert np.abs(st.body_torque).max() < 1e-12 * KN * A * delta * D0
     out = np.zeros((1, 3))
-    b = sim._bonds[0]
-    ParallelBond.pair_forces(b.view, sim._particle_view, b.table, b.model_of, 0, out)
+    b = sim.interactions.bonds[0]
+    ParallelBond.pair_forces(b.view, sim.particle_view, b.table, b.model_of, 0, out)
     np.testing.assert_array_equal(out[0], -f_j)  # force on i
 
 
@@ -130,7 +130,7 @@ def test_shear_from_equal_spins_gives_kt_A_delta():
     theta = 200 * w * sim.dt
     A, _, _ = section(RI)
     li, lj = lever_arms(D0)
-    hist = sim._bonds[0].hist[0]
+    hist = sim.interactions.bonds[0].hist[0]
     fs = KT * A * D0 * theta
     np.testing.assert_allclose(hist[0:3], [0.0, fs, 0.0], rtol=1e-9, atol=1e-9 * fs)
     np.testing.assert_allclose(hist[3:6], 0.0, atol=1e-12 * fs * D0)
@@ -183,7 +183,7 @@ def test_relative_twist_gives_kt_J_theta():
     theta = 200 * w * sim.dt
     _, _, J = section(RI)
     mt = KT * J * theta
-    hist = sim._bonds[0].hist[0]
+    hist = sim.interactions.bonds[0].hist[0]
     np.testing.assert_allclose(hist[3:6], [-mt, 0.0, 0.0], rtol=1e-9, atol=1e-9 * mt)
     np.testing.assert_allclose(hist[0:3], 0.0, atol=1e-12 * mt / D0)
     np.testing.assert_allclose(st.body_torque[1], [-mt, 0.0, 0.0], rtol=1e-9, atol=1e-9 * mt)
@@ -205,7 +205,7 @@ def test_relative_bend_gives_kn_I_theta_and_the_shear_couple():
     theta = 200 * w * sim.dt
     A, I, _ = section(RI)
     li, lj = lever_arms(D0)
-    hist = sim._bonds[0].hist[0]
+    hist = sim.interactions.bonds[0].hist[0]
     fs = KT * A * lj * theta
     mb = KN * I * theta
     scale = fs * D0 + mb
@@ -504,7 +504,7 @@ def test_compressed_bond_does_not_break_in_tension():
     sim.state.set_fixed([1], DOF_ALL, velocity=(-0.1, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0))
     sim.step(20_001)
     A, _, _ = section(RI)
-    h = sim._bonds[0].hist[0]
+    h = sim.interactions.bonds[0].hist[0]
     assert h[pb.H_BROKEN] == 0.0
     assert h[0] / A == pytest.approx(KN * 0.1 * 20_000 * sim.dt, rel=1e-9)  # F on j pushes j away
 

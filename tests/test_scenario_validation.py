@@ -334,7 +334,7 @@ def test_stages_change_friction_and_remove_and_add_walls(tmp_path):
     run_stages(run, progress=False)
     assert sim.wall_kind[1] == -1  # the x = 0 wall is gone ...
     assert (sim.state.position[:, 0] < 0).sum() > 10  # ... and spheres left through it
-    assert sim._bindings[0].table[0, 0, 3] == 0.05  # friction lowered (column C_MU)
+    assert sim.interactions.bindings[0].table[0, 0, 3] == 0.05  # friction lowered (column C_MU)
     assert sim.n_walls == 6 and sim.wall_point[5, 2] == 0.2
 
 

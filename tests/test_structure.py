@@ -135,3 +135,40 @@ def test_the_command_line_only_parses_and_prints():
                "dem_core.scenario.sweep", "dem_core.io.checkpoint", "dem_core.io.paths",
                "dem_core.io.results", "dem_core.plugin_check"}
     assert edges["dem_core.cli"] <= allowed, edges["dem_core.cli"] - allowed
+
+
+def _private_attribute_reads(mods: dict[str, Path]):
+    """``sim._x`` / ``self.sim._x`` / ``run.sim._x`` outside dem_core.simulation."""
+    for mod, path in mods.items():
+        if mod == "dem_core.simulation":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
+                    and not node.attr.startswith("__")):
+                owner = node.value
+                name = owner.id if isinstance(owner, ast.Name) else \
+                    owner.attr if isinstance(owner, ast.Attribute) else ""
+                if name == "sim":
+                    yield f"{mod}:{node.lineno}: sim.{node.attr}"
+
+
+def test_no_module_reads_the_simulations_private_fields(tmp_path):
+    """Checkpoints, measures, the monitor, the time step and every plugin go through the
+    simulation's public members and the state of the objects it delegates to (walls,
+    interactions, contact tables)."""
+    mods = _modules()
+    reads = list(_private_attribute_reads(mods))
+    assert reads == []
+    # the finder finds one
+    probe = tmp_path / "probe.py"
+    probe.write_text("def f(sim):\n    return sim._tab\n", encoding="utf-8")
+    assert list(_private_attribute_reads({"probe": probe})) == ["probe:2: sim._tab"]
+
+
+def test_the_simulation_keeps_the_step_and_delegates_the_rest():
+    """Walls, interactions and contact tables live in modules of their own."""
+    text = (ROOT / "dem_core" / "simulation.py").read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= 450
+    _, edges, _ = _graph()
+    assert {"dem_core.walls", "dem_core.interactions", "dem_core.contacts",
+            "dem_core.monitor", "dem_core.timestep"} <= edges["dem_core.simulation"]

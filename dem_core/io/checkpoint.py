@@ -20,42 +20,37 @@ import numpy as np
 
 from dem_core.io.results import atomic_h5, stamp
 
-FORMAT = 1
-SIM_ARRAYS = ("wall_kind", "wall_point", "wall_axis", "wall_radius", "wall_extent",
-              "wall_velocity", "wall_radius_rate", "wall_group", "wall_displacement",
-              "wall_force", "wall_stiffness", "wall_normal_force", "gravity", "summary",
-              "pair_chunks", "wall_pair_chunks", "buf_lo", "buf_hi", "row_chunks",
-              "_row_count", "_row_touch")
-SIM_SCALARS = ("time", "step_count", "dt", "dt_critical", "n_rebuilds", "n_pairs",
-               "n_wall_pairs", "_needs_rebuild")
+#: 2: the walls, the contact tables and the bonds each in a group of their own
+FORMAT = 2
+#: per-simulation scalars a checkpoint keeps (attributes of the file)
+SIM_SCALARS = ("time", "step_count", "dt", "dt_critical", "needs_rebuild")
+#: groups: the particles and bodies, per-simulation arrays, and each owner's state
+GROUPS = ("state", "simulation", "walls", "contacts", "bonds")
+
+
+def simulation_state(sim) -> dict[str, dict]:
+    """Everything the next step of ``sim`` reads, by owner: ``state`` (particles and
+    bodies, :class:`dem_core.state.State`), ``simulation`` (gravity, step statistics,
+    force-buffer ranges), ``walls`` (:meth:`dem_core.walls.WallSet.state`), ``contacts``
+    (:meth:`dem_core.contacts.ContactTables.state`) and ``bonds``
+    (:meth:`dem_core.interactions.Interactions.state`)."""
+    if not sim.prepared:
+        sim.prepare()
+    return dict(state={k: v for k, v in vars(sim.state).items() if isinstance(v, np.ndarray)},
+                simulation=dict(gravity=sim.gravity, summary=sim.summary, buf_lo=sim.buf_lo,
+                                buf_hi=sim.buf_hi),
+                walls=sim.walls.state(), contacts=sim.contacts.state(),
+                bonds=sim.interactions.state())
 
 
 def write_simulation(f, sim) -> None:
     """Every array and scalar the next step of ``sim`` reads, into h5py file or group ``f``."""
-    st = sim.state
     for name in SIM_SCALARS:
         f.attrs[name] = getattr(sim, name)
-    g = f.create_group("state")
-    for name, arr in vars(st).items():
-        if isinstance(arr, np.ndarray):
+    for group, arrays in simulation_state(sim).items():
+        g = f.create_group(group)
+        for name, arr in arrays.items():
             g.create_dataset(name, data=arr)
-    g = f.create_group("simulation")
-    for name in SIM_ARRAYS:
-        g.create_dataset(name, data=getattr(sim, name))
-    tab = sim._tab[sim._cur]
-    n = sim.n_pairs
-    g = f.create_group("pairs")
-    g.create_dataset("row_start", data=tab["row_start"])
-    for k in ("pair_i", "pair_j", "hist"):
-        g.create_dataset(k, data=tab[k][:n])
-    wt = sim._wtab[sim._wcur]
-    c = wt["count"]
-    g = f.create_group("wall_pairs")
-    for k in ("wall", "particle", "hist"):
-        g.create_dataset(k, data=wt[k][:c])
-    g = f.create_group("bonds")
-    for k, b in enumerate(sim._bonds):
-        g.create_dataset(str(k), data=b.hist)
 
 
 def save(path: str | Path, run, stage_index: int, stage_done: int, scenario_text: str,
@@ -141,6 +136,10 @@ def inspect(path: str | Path) -> CheckpointInfo:
             fmt = f.attrs.get("format")
             if isinstance(fmt, bytes):
                 fmt = fmt.decode("utf-8", "replace")
+            if isinstance(fmt, int | np.integer) and 0 < fmt < FORMAT and "scenario" in f.attrs:
+                raise InputError(f"{p}: a checkpoint of an earlier version (format {fmt}; this "
+                                 f"version reads format {FORMAT}): run the scenario again "
+                                 "(with --overwrite to replace the folder's results)")
             if fmt != FORMAT:
                 kind = ("a results file, not a checkpoint" if "time_series" in f else
                         "a clump template, not a checkpoint" if fmt == "dem_core.clump_template"
@@ -149,8 +148,7 @@ def inspect(path: str | Path) -> CheckpointInfo:
                 raise InputError(f"{p}: {kind}; a run keeps its checkpoint in OUT/checkpoint.h5")
             missing = [k for k in ("scenario", "stage_index", "stage_done", "threads", "source",
                                    *SIM_SCALARS) if k not in f.attrs]
-            missing += [g for g in ("state", "simulation", "pairs", "wall_pairs", "bonds")
-                        if g not in f]
+            missing += [g for g in GROUPS if g not in f]
             if missing:
                 raise InputError(f"{p}: the checkpoint lacks {', '.join(missing)}: {redo}")
 
@@ -199,44 +197,29 @@ def read_source(path: str | Path) -> str:
 
 
 def read_simulation(f, sim, path: str = "") -> None:
-    """Copy what :func:`write_simulation` stored into ``sim`` (in place, so arrays that
-    share memory keep sharing it)."""
-    st = sim.state
+    """Copy what :func:`write_simulation` stored into ``sim``, a scene built from the same
+    scenario (particle arrays in place, so arrays that share memory keep sharing it)."""
+    if not sim.prepared:
+        sim.prepare()
     for name in SIM_SCALARS:
-        v = f.attrs[name]
-        setattr(sim, name, type(getattr(sim, name))(v))
-    for name, arr in vars(st).items():
+        setattr(sim, name, type(getattr(sim, name))(f.attrs[name]))
+    for name, arr in vars(sim.state).items():
         if isinstance(arr, np.ndarray):
             data = f["state"][name][()]
             if data.shape != arr.shape:
                 raise ValueError(f"{path}: state.{name} has shape {data.shape}, the scene "
                                  f"{arr.shape}: the checkpoint belongs to another scene")
             arr[...] = data
-    g = f["simulation"]
-    for name in SIM_ARRAYS:
-        cur = getattr(sim, name)
-        data = g[name][()]
-        if isinstance(cur, np.ndarray) and cur.shape == data.shape:
-            cur[...] = data
-        else:
-            setattr(sim, name, data)
-    n = sim.n_pairs
-    tab = sim._tab[sim._cur]
-    if tab["pair_i"].shape[0] < n:
-        tab = sim._tab[sim._cur] = sim._empty_table(int(n * 1.3) + 16, sim.history_width)
-    tab["row_start"] = f["pairs/row_start"][()]
-    for k in ("pair_i", "pair_j", "hist"):
-        tab[k][:n] = f["pairs"][k][()]
-    c = sim.n_wall_pairs
-    wt = sim._wtab[sim._wcur]
-    if wt["wall"].shape[0] < c:
-        wt = sim._wtab[sim._wcur] = sim._empty_wall_table(int(c * 1.3) + 16, sim.history_width)
-    for k in ("wall", "particle", "hist"):
-        wt[k][:c] = f["wall_pairs"][k][()]
-    wt["count"] = c
-    for k, b in enumerate(sim._bonds):
-        b.hist[...] = f["bonds"][str(k)][()]
-    sim._make_views()
+    for name in ("gravity", "summary", "buf_lo", "buf_hi"):
+        getattr(sim, name)[...] = f["simulation"][name][()]
+
+    def group(name):
+        return {k: v[()] for k, v in f[name].items()}
+
+    sim.walls.load_state(group("walls"))
+    sim.contacts.load_state(group("contacts"))
+    sim.interactions.load_state(group("bonds"))
+    sim.refresh_views()
 
 
 def restore(path: str | Path, run) -> None:

@@ -372,7 +372,7 @@ def _check_contact_coverage(run: Run, source: str) -> None:
                 wall_groups.add(g)
     model_of = sim.model_of
     G = model_of.shape[0]
-    walls_ok = {b.model_id for b in sim._bindings if b.model.wall_kernel is not None}
+    walls_ok = {b.model_id for b in sim.interactions.bindings if b.model.wall_kernel is not None}
 
     def model(a, c):
         return int(model_of[a, c]) if a < G and c < G else -1
@@ -395,7 +395,7 @@ def _check_contact_coverage(run: Run, source: str) -> None:
             if model(a, w) < 0:
                 missing.append((a, w, "a wall"))
             elif model(a, w) not in walls_ok:
-                missing.append((a, w, f"a wall: {sim._bindings[model(a, w)].model.name} has no "
+                missing.append((a, w, f"a wall: {sim.interactions.bindings[model(a, w)].model.name} has no "
                                       "wall kernel"))
     if missing:
         pairs = ", ".join(f"[{sc.groups[a]}, {sc.groups[c]}] ({what})" for a, c, what in missing)
@@ -459,7 +459,7 @@ def _check_stage_time_steps(run: Run, source: str) -> None:
     for k, stage in enumerate(sc.stages):
         if not stage.contact_params:
             continue
-        saved = [(bnd, list(bnd.pairs)) for bnd in sim._bindings]
+        saved = [(bnd, list(bnd.pairs)) for bnd in sim.interactions.bindings]
         try:
             _assign_stage_contacts(run, k, stage)
             crit = sim.critical_time_step()

@@ -141,7 +141,7 @@ def poison_and_step(sim, what):
         st.refresh_particles()
     try:
         for _ in range(3):
-            sim._needs_rebuild = True
+            sim.needs_rebuild = True
             sim.step(5)
     except NumericalBlowUp:
         pass
