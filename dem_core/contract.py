@@ -88,6 +88,11 @@ MEMBERS: dict[str, tuple[Member, ...]] = {
                "'group' int}: particles the boundary is made of, added before the scene is "
                "built; their index range comes back as context.particles"),
         Member("removable", False, "value", "bool: a stage may remove it (default False)"),
+        Member("Role", False, "model", "pydantic BaseModel of what a stage's walls entry may "
+                                       "make of it (its handle then offers set_role)"),
+        Member("check_role", False, "callable",
+               "(params, role, scenario) -> [(field or key, message)]: whether a stage's role "
+               "suits this boundary, run by --check"),
         Member("check_scene", False, "callable",
                "(params, scenario) -> [(key, message)]: checks that need the whole scenario, "
                "run by --check before anything is built"),
@@ -128,6 +133,11 @@ HANDLE_MEMBERS: tuple[Member, ...] = (
                                         "time-series columns"),
     Member("results", False, "callable", "(simulation) -> {name: (value, units)}: headline "
                                          "results, written to /results (protocols)"),
+    Member("on_stage", False, "callable", "(simulation, stage index, stage name): called "
+                                          "when a stage starts, after its changes (protocols)"),
+    Member("set_role", False, "callable", "(simulation, role, boundaries): apply a stage's "
+                                          "stages[].walls entry (boundaries whose plugin has "
+                                          "a Role)"),
     Member("state", False, "callable", "() -> dict of JSON values: what a checkpoint keeps"),
     Member("restore", False, "callable", "(dict): the inverse of state"),
 )

@@ -166,10 +166,20 @@ def test_check_compiles_no_kernel():
     assert compiled == "0"
 
 
+def _later_stages_short(path, steps: int = 200) -> dict:
+    """Overrides that cut every stage after the first to ``steps`` steps (no criterion)."""
+    n = len(yaml.safe_load(path.read_text(encoding="utf-8"))["stages"])
+    out = {}
+    for k in range(1, n):
+        out.update({f"stages.{k}.steps": steps, f"stages.{k}.time": None,
+                    f"stages.{k}.until_protocol": False})
+    return out
+
+
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_shipped_scenarios_run_a_short_version(path, dem_run):
     """Through the package's pytest fixture (dem_core.pytest_plugin), as a user would."""
-    r = dem_run(path, {"stages.0.steps": 200, "sweep": None})
+    r = dem_run(path, {"stages.0.steps": 200, "sweep": None, **_later_stages_short(path)})
     assert r.ok and r.stages[0]["steps"] == 200
     assert len(r.series("step")) >= 1 and r.value("final_time") > 0.0
 
@@ -230,9 +240,11 @@ def _short_run_cli(path, tmp_path) -> dict:
     import h5py
 
     out = tmp_path / path.stem
+    later = [x for k, v in _later_stages_short(path).items()
+             for x in ("--set", f"{k}={'null' if v is None else str(v).lower()}")]
     assert main([str(path), "--no-progress", "--out", str(out), "--set",
                  f"stages.0.steps={SHORT_STEPS}", "--set", "threads=1",
-                 "--set", "sweep=null"]) == 0  # a sweep's scene, once
+                 "--set", "sweep=null", *later]) == 0  # a sweep's scene, once
     with h5py.File(out / "results.h5") as f:
         return _headline({k: d[()] for k, d in f["time_series"].items()})
 
@@ -245,7 +257,10 @@ def _short_run_perturbed(path, seed: int) -> dict:
     from dem_core.io.results import ResultsWriter
     from dem_core.scenario.run import build, run_stages
 
-    sc, params = check_file(path, [f"stages.0.steps={SHORT_STEPS}", "threads=1", "sweep=null"])
+    later = [f"{k}={'null' if v is None else str(v).lower()}"
+             for k, v in _later_stages_short(path).items()]
+    sc, params = check_file(path, [f"stages.0.steps={SHORT_STEPS}", "threads=1", "sweep=null",
+                                   *later])
     run = build(sc, params, str(path))
     st = run.sim.state
     free = np.flatnonzero((st.fixed_dof & DOF_TRANSLATION) == 0)
@@ -281,8 +296,8 @@ def _statistics(members: list[dict]) -> dict:
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_shipped_scenarios_match_reference_statistics(path, tmp_path):
-    """A short run (3000 steps, 1 thread) of each shipped scenario against the statistics
-    in tests/reference/scenarios.yaml (kinetic energy, vertical wall force and contacts
+    """A short run (3000 steps, any later stage 200, 1 thread) of each shipped scenario
+    against the statistics in tests/reference/scenarios.yaml (kinetic energy, vertical wall force and contacts
     averaged over the second half of the records).  Most of these scenes are chaotic (a packing
     amplifies the last bit of any change, so another CPU or numba build gives another
     trajectory): the reference is an ensemble of ENSEMBLE runs, the scene as given and

@@ -514,8 +514,13 @@ class StageSpec(_Strict):
         default_factory=list,
         description="indices of boundaries removed at the stage start (the scenario's "
                     "'boundaries' first, then those added by stages, in order)")
+    walls: dict[int, dict] = Field(
+        default_factory=dict,
+        description="from this stage on, boundary N takes this role (checked by its plugin's "
+                    "Role), e.g. {4: {strain_rate: 0.01, against: 5}, 0: {servo: {...}}}; the "
+                    "wall stays where it is")
 
-    @field_validator("contact_params", mode="before")
+    @field_validator("contact_params", "walls", mode="before")
     @classmethod
     def _unique_entries(cls, v):
         if isinstance(v, dict):
@@ -526,7 +531,7 @@ class StageSpec(_Strict):
                 except (TypeError, ValueError):
                     continue  # pydantic says what is wrong with it
                 if n in seen:
-                    raise ValueError(f"contacts entry {n} is given twice ({seen[n]!r} and {key!r})")
+                    raise ValueError(f"entry {n} is given twice ({seen[n]!r} and {key!r})")
                 seen[n] = key
         return v
 
@@ -645,6 +650,12 @@ class Scenario(_Strict):
                 if not 0 <= n < len(self.contacts):
                     raise ValueError(f"stages.{k}.contact_params: there is no contacts.{n} "
                                      f"(the scenario has {len(self.contacts)} contact entries)")
+            for n in st.walls:
+                if not 0 <= n < n_boundaries + len(st.add_boundaries) or n in removed \
+                        or n in st.remove_boundaries:
+                    raise ValueError(f"stages.{k}.walls: boundary {n} does not exist at that "
+                                     f"stage (0..{n_boundaries + len(st.add_boundaries) - 1}, "
+                                     f"removed: {sorted(removed | set(st.remove_boundaries)) or 'none'})")
             for n in st.remove_boundaries:
                 if not 0 <= n < n_boundaries or n in removed:
                     raise ValueError(f"stages.{k}.remove_boundaries: boundary {n} does not exist "
@@ -775,31 +786,48 @@ def validate(data: dict, lines: dict, source: str = "<scenario>") -> tuple[Scena
             specs.append((("stages", k, "contact_params", n), "contact_model", merged))
     if sc.protocol is not None:
         specs.append((("protocol",), "protocol", sc.protocol))
+    every = list(sc.boundaries) + [b for st in sc.stages for b in st.add_boundaries]
+    for k, st in enumerate(sc.stages):
+        for n, role in st.walls.items():
+            specs.append((("stages", k, "walls", n), "role", PluginSpec(type=every[n].type,
+                                                                         params=role)))
     for base, category, spec in specs:
-        try:
-            plugin = registry.load(category, spec.type)
-        except registry.PluginError as exc:
-            line = lines.get(base + ("type",), lines.get(base, "?"))
-            problems.append(f"{source}:{line}: {'.'.join(map(str, base + ('type',)))}: {exc}")
-            continue
+        if category == "role":
+            plugin = registry.load("boundary", spec.type)
+            if getattr(plugin, "Role", None) is None:
+                problems.append(f"{source}:{lines.get(base, '?')}: {'.'.join(map(str, base))}: "
+                                f"boundary {base[3]} ({spec.type}) has no roles a stage could "
+                                "change (only walls, rigid_wall, have)")
+                continue
+            model, prefix = plugin.Role, base
+        else:
+            model = None
+        if model is None:
+            try:
+                plugin = registry.load(category, spec.type)
+            except registry.PluginError as exc:
+                line = lines.get(base + ("type",), lines.get(base, "?"))
+                problems.append(f"{source}:{line}: {'.'.join(map(str, base + ('type',)))}: {exc}")
+                continue
+            model = plugin.Params
+            prefix = base if base[0] == "stages" and base[2] == "contact_params" else base + ("params",)
         params = dict(spec.params)
-        prefix = base if base[0] == "stages" and base[2] == "contact_params" else base + ("params",)
         n_boundaries = len(sc.boundaries) if base[0] != "stages" else \
             len(sc.boundaries) + sum(len(st.add_boundaries) for st in sc.stages[:base[1] + 1])
-        refs = _references(plugin.Params, params, sc, base, n_boundaries)
+        refs = _references(model, params, sc, base, n_boundaries)
         if refs:
             problems.extend(f"{source}:{lines.get(prefix + (key,), lines.get(base, '?'))}: "
                             f"{'.'.join(map(str, prefix + (key,)))}: {msg}" for key, msg in refs)
             continue
-        numbers = number_errors(plugin.Params, params, lines, source, prefix)
+        numbers = number_errors(model, params, lines, source, prefix)
         if numbers:
             problems.extend(numbers)
             continue
         try:
-            plugin_params[base] = plugin.Params.model_validate(params)
+            plugin_params[base] = model.model_validate(params)
         except ValidationError as err:
             # stage contact_params are merged into contacts.N: report them where they stand
-            problems.append(format_errors(err, data, lines, source, plugin.Params, prefix=prefix))
+            problems.append(format_errors(err, data, lines, source, model, prefix=prefix))
     if not problems:
         problems = _scene_problems(sc, plugin_params, lines, source)
     if problems:
@@ -902,6 +930,13 @@ def _scene_problems(sc: Scenario, plugin_params: dict, lines: dict, source: str)
     checks = [(("boundaries", k), "boundary", b) for k, b in enumerate(sc.boundaries)]
     if sc.protocol is not None:
         checks.append((("protocol",), "protocol", sc.protocol))
+    for k, st in enumerate(sc.stages):
+        for n in st.walls:
+            key, plugin = ("stages", k, "walls", n), registry.load("boundary", entries[n][1].type)
+            fn = getattr(plugin, "check_role", None)
+            if fn is not None and key in plugin_params:
+                for field, msg in fn(plugin_params[entries[n][0]], plugin_params[key], scene):
+                    say(field if isinstance(field, tuple) else key + tuple(field.split(".")), msg)
     for key, category, spec in checks:
         fn = getattr(registry.load(category, spec.type), "check_scene", None)
         if fn is not None:

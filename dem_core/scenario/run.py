@@ -490,7 +490,8 @@ def _assign_stage_contacts(run: Run, k: int, stage) -> None:
 
 def _apply_stage_changes(run: Run, k: int, stage) -> None:
     """What a stage changes at its start: gravity, contact parameters (contacts and their
-    history are kept), boundaries removed and added."""
+    history are kept), boundaries removed and added, the roles of walls (stages[].walls:
+    the handle's ``set_role``)."""
     sim = run.sim
     if stage.gravity is not None:
         sim.gravity[:] = stage.gravity
@@ -507,6 +508,9 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
         run.boundaries.append(handle)
         if getattr(handle, "index", None) is not None:
             _check_added_wall(sim, int(handle.index), f"stages.{k}.add_boundaries.{m}")
+    for n in stage.walls:  # after the additions: a role may name a wall added here
+        run.boundaries[n].set_role(sim, run.plugin_params[("stages", k, "walls", n)],
+                                   tuple(run.boundaries))
 
 
 def _handle(name: str, handle):
@@ -579,6 +583,8 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
             continue
         if not (resume and k_stage == first):
             _apply_stage_changes(run, k_stage, stage)
+            if run.protocol is not None and hasattr(run.protocol, "on_stage"):
+                run.protocol.on_stage(sim, k_stage, stage.name)
         if stage.steps is not None:
             total = stage.steps
         else:

@@ -113,6 +113,22 @@ values:
       mean: 0.0
       std: 0.0
       tolerance: 0.0
+  triaxial_box.yaml:
+    contacts:
+      mean: 0.5
+      std: 0.0
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 0.00023055035191657595
+      std: 4.051268270682583e-11
+      tolerance: 3.2410146165460663e-10
+    members: 10
+    time:
+      mean: 0.021979762146803517
+    wall_force_z:
+      mean: 0.0
+      std: 0.0
+      tolerance: 0.0
   two_sphere_impact.yaml:
     contacts:
       mean: 0.0

@@ -1,23 +1,53 @@
 """Boundary plugin ``rigid_wall``: planes, finite plates (disks) and cylinders.
 
-Each wall moves with a prescribed velocity or under servo control to a target stress.
-The resultant force of the particles on the wall is measured every step
-(``Simulation.wall_force[w]`` [N]; ``wall_normal_force[w]``: sum of the contact normal
-forces [N]).
+Roles.  A wall is velocity-driven (a constant velocity; 0: fixed), servo-controlled to a
+target normal stress, or driven at a constant true strain rate against another wall; a
+stage switches a wall between them (``stages[].walls``, see :class:`Role`) and keeps the
+wall where it is; from Python: :meth:`ServoWall.set_velocity`, :meth:`ServoWall.set_servo`,
+:meth:`ServoWall.set_strain_rate`, :meth:`ServoWall.fix`.  A stage removes a wall with
+``remove_boundaries``.
 
-Servo (PFC style).  The wall velocity along its inward normal is updated every step::
+Stress.  ``sigma = N / A`` [Pa], N the sum of the wall's contact normal forces
+(``Simulation.wall_normal_force``), A its current loaded area (``area``):
 
-    v = G (sigma_target - sigma),    G = relaxation * A / (k_sum dt)
+* a number [m^2];
+* ``box``: a plane or disk of a cuboid: the product of the current distances between the
+  two pairs of opposite plane walls perpendicular to it;
+* ``cylinder``: a plate inside the scene's cylinder wall: pi R^2, R the cylinder's
+  current radius;
+* ``plates`` (a cylinder): 2 pi R h, h the current distance between the two plates
+  perpendicular to its axis;
+* by default: a disk pi R^2 of its own radius; a cylinder 2 pi R times the axial extent
+  of the particles touching it; a plane has none (its stress is NaN).
 
-with ``sigma = sum of normal contact forces / A`` [Pa], ``A`` the loaded area (a disk: pi
-R^2; a cylinder: 2 pi R h of its contact height; a plane: ``area`` given), and ``k_sum`` the
-sum of the normal stiffnesses of the wall's contacts [N/m]: with ``relaxation = 1`` one
-step would remove the whole stress error if the packing behaved like those springs.
-``relaxation`` < 1 keeps it stable (0.5 by default), ``max_speed`` [m/s] caps the wall
-speed, and with no contacts the wall advances at ``max_speed``.  A cylinder's radius
-changes instead (``radius_rate = -v``).  Converged: ``|sigma - sigma_target| <= tolerance *
-sigma_target`` (``ServoWall.converged``), and the protocol decides how many consecutive
-checks it wants.
+Servo: proportional-integral on the stress error e = sigma_target - sigma, with the gain
+derived from the wall's contact stiffness as PFC's servo derives its own::
+
+    v_n = clip(G_n e_n + b_n, -max_speed, max_speed),   G_n = relaxation A / (k_n dt)
+    b_{n+1} = b_n + integral G_n e_n    (only while |e_n| <= 5 % of the target, v is not
+                                         clipped and k_n > 0)
+
+v along the wall's inward normal (a cylinder: -dR/dt), k_n the sum of the normal
+stiffnesses of its contacts [N/m].  On a stiffness that the contacts' springs give
+(sigma_{n+1} = sigma_n + k v_n dt / A), the error obeys e_{n+2} - (2 - a) e_{n+1} +
+(1 - a + a b) e_n = 0 with a = ``relaxation``, b = ``integral``: stable for
+0 < a (1 - b) < 2, b < 1, and free of oscillation for b <= a / 4 (real roots, the slow
+one about 1 - b: the integral settles in about 1 / b steps).  From an error e_0 inside
+the band the stress crosses its target once, by at most b / (a - 2 b) e_0 (0.1 % of the
+target at the defaults a = 0.5, b = 0.01), and never oscillates; outside the band the
+servo is proportional (no overshoot on a spring).  A specimen is softer than the springs
+of the wall's contacts alone, which slows the response; its inertia makes a = 1 chatter
+(measured: a 1,000-sphere box did not settle in 3e5 steps), so a = 0.5 is the default.
+The integral term ``b`` is the velocity the wall needs to hold its stress while the
+specimen moves (a side wall under shear dilates outwards): with it the steady error is
+zero, where the proportional servo alone lags by that velocity over G.  With no contacts
+the wall advances at ``max_speed`` and the integral is held.  Converged: ``|sigma - target| <= tolerance x
+target`` (:attr:`ServoWall.converged`).
+
+Time series (``wallN_*``, N the boundary's index in the scenario): ``position`` [m] (the
+wall's point along its normal, the normal taken with its largest component positive; a
+cylinder's ``radius``), ``velocity`` [m/s] (the same axis; a cylinder's dR/dt), ``force``
+[N] (N above), ``stress`` [Pa] and ``area`` [m^2].
 """
 
 from __future__ import annotations
@@ -29,17 +59,38 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dem_core.contract import BoundaryHandleBase, SetupContext
-from dem_core.params import Group
+from dem_core.kernels.walls import CYLINDER, DISK, PLANE
+from dem_core.params import BoundaryRef, Group
+
+Area = float | Literal["box", "cylinder", "plates"]
+#: the servo integrates its error only within this fraction of the target (a large step,
+#: a new target or the first approach would wind it up and overshoot)
+INTEGRAL_BAND = 0.05
 
 
 class Servo(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     target_stress: float = Field(..., gt=0, description="target normal stress [Pa] (compression)")
-    relaxation: float = Field(0.5, gt=0, le=1, description="servo gain factor [-]")
+    relaxation: float = Field(0.5, gt=0, le=1, description="proportional gain factor a [-]")
+    integral: float | None = Field(None, ge=0, lt=1, description="integral gain factor b [-] "
+                                   "per step (0: proportional only; at most a/4; default the "
+                                   "smaller of 0.01 and a/4)")
     max_speed: float = Field(..., gt=0, description="largest wall speed [m/s]")
     tolerance: float = Field(1e-3, gt=0, description="relative stress tolerance for convergence")
-    area: float | None = Field(None, gt=0, description="loaded area [m^2] (needed for a plane)")
+    area: Area | None = Field(None, description="loaded area: [m^2], box, cylinder or plates "
+                                                "(overrides the wall's 'area')")
+
+    @model_validator(mode="after")
+    def _no_oscillation(self):
+        if self.integral is None:
+            self.integral = min(0.01, self.relaxation / 4)
+        if self.integral > self.relaxation / 4 * (1 + 1e-12):
+            raise ValueError(f"integral {self.integral:g} is above relaxation / 4 = "
+                             f"{self.relaxation / 4:g}: the servo would oscillate; use at most that")
+        if isinstance(self.area, float) and not self.area > 0:
+            raise ValueError("area must be > 0 [m^2]")
+        return self
 
 
 class Params(BaseModel):
@@ -57,6 +108,8 @@ class Params(BaseModel):
                                              "particles outside it (e.g. inside a membrane)")
     group: Group = Field(0, description="material group of the wall (its name)")
     velocity: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="[m/s]")
+    area: Area | None = Field(None, description="loaded area for its stress: [m^2], box, "
+                                                "cylinder or plates (see the module)")
     servo: Servo | None = None
 
     @model_validator(mode="after")
@@ -79,16 +132,14 @@ class Params(BaseModel):
             raise ValueError("'radius' is for disks and cylinders: a plane is unbounded")
         if self.shape != "cylinder" and self.half_length is not None:
             raise ValueError(f"'half_length' is for cylinders, not a {self.shape}")
-        if self.shape == "plane" and self.servo is not None and self.servo.area is None:
-            raise ValueError("a servo-controlled plane needs 'servo.area' [m^2]")
-        area = self.servo.area if self.servo is not None else None
-        if self.shape == "cylinder" and area is not None:
-            raise ValueError("'servo.area' is for plates: a cylinder's loaded area follows from "
-                             "its radius and contact height")
-        if self.shape == "disk" and area is not None and area > math.pi * self.radius**2 * (1 + 1e-9):
-            raise ValueError(f"servo.area {area:g} m^2 is larger than the disk itself "
-                             f"(pi R^2 = {math.pi * self.radius**2:.4g} m^2): give the loaded "
-                             "area (the specimen's cross-section) in m^2")
+        for where, area in (("area", self.area),
+                            ("servo.area", self.servo.area if self.servo else None)):
+            msg = area_problem(self.shape, area, self.radius)
+            if msg:
+                raise ValueError(f"{where}: {msg}")
+        if self.shape == "plane" and self.servo is not None and self.loaded_area() is None:
+            raise ValueError("a servo-controlled plane needs its loaded area: 'area' [m^2] or "
+                             "'area: box' (from the walls around it)")
         big = max(abs(x) for x in self.normal)
         if big == 0.0 or math.sqrt(sum((x / big) ** 2 for x in self.normal)) * big < 1e-9:
             raise ValueError(f"'normal' {list(self.normal)} must be a non-zero vector (a "
@@ -100,29 +151,208 @@ class Params(BaseModel):
                              "servo the plates or the container cylinder instead")
         return self
 
+    def loaded_area(self) -> Area | None:
+        """The area spec in force: the servo's, else the wall's."""
+        if self.servo is not None and self.servo.area is not None:
+            return self.servo.area
+        return self.area
+
+
+def area_problem(shape: str, area, radius: float | None) -> str | None:
+    """Why ``area`` does not suit a wall of ``shape`` (None when it does)."""
+    if area is None:
+        return None
+    if isinstance(area, float | int):
+        if shape == "cylinder":
+            return ("a cylinder's loaded area follows from its radius and height: give 'plates' "
+                    "or nothing")
+        if shape == "disk" and area > math.pi * radius**2 * (1 + 1e-9):
+            return (f"{area:g} m^2 is larger than the disk itself (pi R^2 = "
+                    f"{math.pi * radius**2:.4g} m^2): give the loaded area (the specimen's "
+                    "cross-section) in m^2")
+        return None
+    allowed = {"plane": ("box",), "disk": ("box", "cylinder"), "cylinder": ("plates",)}[shape]
+    if area not in allowed:
+        return f"'{area}' is not an area of a {shape}; allowed: a number [m^2] or " + \
+            " or ".join(allowed)
+    return None
+
+
+class Role(BaseModel):
+    """What a stage makes of a wall (``stages[].walls``, keyed by boundary index): exactly
+    one of ``servo``, ``velocity``, ``strain_rate`` (with ``against``) or ``fixed``."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    servo: Servo | None = Field(None, description="hold a normal stress (see the module)")
+    velocity: tuple[float, float, float] | None = Field(None, description="a constant velocity [m/s]")
+    strain_rate: float | None = Field(
+        None, description="true strain rate [1/s] between this wall and 'against' (> 0: they "
+                          "approach); the wall moves along its normal at strain_rate x their "
+                          "distance (drive both plates: give each half the rate)")
+    against: BoundaryRef | None = Field(None, description="the opposite wall of strain_rate")
+    fixed: bool = Field(False, description="true: hold the wall still")
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("servo", "velocity", "strain_rate") if getattr(self, k) is not None]
+        given += ["fixed"] if self.fixed else []
+        if len(given) != 1:
+            raise ValueError("give exactly one of servo, velocity, strain_rate (with against) or "
+                             f"fixed: true{'; got ' + ', '.join(given) if given else ''}")
+        if (self.strain_rate is None) != (self.against is None):
+            raise ValueError("strain_rate and against go together: the rate [1/s] and the "
+                             "boundary index of the opposite wall")
+        if self.strain_rate is not None:
+            from dem_core.limits import SPEED_LIMIT
+
+            if not 0 < abs(self.strain_rate) < SPEED_LIMIT:
+                raise ValueError(f"strain_rate {self.strain_rate:g} 1/s must be non-zero and "
+                                 f"below {SPEED_LIMIT:g} 1/s in size")
+        return self
+
+
+def _unsigned(axis) -> tuple[np.ndarray, float]:
+    """(the axis with its largest component positive, its sign)."""
+    a = np.asarray(axis, dtype=float)
+    s = 1.0 if a[int(np.argmax(np.abs(a)))] >= 0 else -1.0
+    return s * a, s
+
 
 class ServoWall(BoundaryHandleBase):
-    """Handle returned by :func:`setup`: the wall index, stress measure and servo state
-    (a :class:`dem_core.contract.ServoBoundary`)."""
+    """Handle returned by :func:`setup`: the wall index, its role, stress measure and servo
+    state (a :class:`dem_core.contract.ServoBoundary`)."""
 
-    def __init__(self, sim, index: int, params: Params):
+    def __init__(self, sim, index: int, params: Params, number: int, boundaries=()):
         self.sim = sim
         self.index = index
+        self.number = number  # the boundary's index in the scenario (its column names)
         self.params = params
-        self.servo = params.servo
+        self.boundaries = boundaries  # the handles before it, then (set_role) all of them
+        self.servo: Servo | None = None
         self.sigma = 0.0
+        self.bias = 0.0  # the servo's integral term [m/s]
+        self.rate: tuple[float, int] | None = None  # (strain rate [1/s], opposite wall)
         self._height = (0.0, -1)  # (contact height [m], neighbour build it was taken at)
+        self._partners: tuple | None = None  # (key, wall indices) of the area spec
 
+    # ------------------------------------------------------------------ roles
+    def set_velocity(self, velocity) -> None:
+        """Drive the wall at a constant velocity [m/s] (a cylinder: its axial part moves
+        it, its radius stays)."""
+        self._stop()
+        self.sim.wall_velocity[self.index] = np.asarray(velocity, dtype=float).reshape(3)
+
+    def fix(self) -> None:
+        """Hold the wall where it is."""
+        self.set_velocity((0.0, 0.0, 0.0))
+
+    def set_servo(self, servo: Servo) -> None:
+        """Hold a normal stress; the integral term starts from the wall's present speed
+        along its normal, so that a wall that moves on keeps moving."""
+        msg = area_problem(self.params.shape, servo.area, self.params.radius)
+        if msg or (self.params.shape == "plane" and (servo.area or self.params.area) is None):
+            raise ValueError(f"servo of wall {self.number}: {msg or 'a plane needs an area'}")
+        w, sim = self.index, self.sim
+        moving = -sim.wall_radius_rate[w] if self.params.shape == "cylinder" else \
+            float(sim.wall_velocity[w] @ sim.wall_axis[w])
+        self._stop()
+        self.servo = servo
+        self.bias = float(moving)
+        self._partners = None
+        self.sim.add_hook("post_integrate", self.update)
+
+    def set_strain_rate(self, rate: float, against: int) -> None:
+        """Move along the normal at ``rate`` [1/s] x the current distance to wall index
+        ``against`` (a plane or disk facing this one)."""
+        sim, w = self.sim, self.index
+        if self.params.shape == "cylinder":
+            raise ValueError(f"wall {self.number}: a cylinder has no strain-rate role")
+        if against == w or abs(float(sim.wall_axis[w] @ sim.wall_axis[against]) + 1.0) > 1e-6:
+            raise ValueError(f"wall {self.number}: strain_rate needs the opposite wall (normals "
+                             "facing each other)")
+        self._stop()
+        self.rate = (float(rate), int(against))
+        self.sim.add_hook("post_integrate", self.update)
+
+    def set_role(self, sim, role: Role, boundaries) -> None:
+        """Apply a stage's :class:`Role` (``boundaries``: every handle of the run)."""
+        self.boundaries = boundaries
+        if role.servo is not None:
+            self.set_servo(role.servo)
+        elif role.velocity is not None:
+            self.set_velocity(role.velocity)
+        elif role.strain_rate is not None:
+            other = boundaries[role.against]
+            if getattr(other, "index", None) is None or other.removed:
+                raise ValueError(f"wall {self.number}: boundary {role.against} is no wall now")
+            self.set_strain_rate(role.strain_rate, int(other.index))
+        else:
+            self.fix()
+
+    def _stop(self) -> None:
+        self.sim.remove_hooks_of(self)
+        self.servo, self.rate, self.bias = None, None, 0.0
+        self.sim.wall_velocity[self.index] = 0.0
+        self.sim.wall_radius_rate[self.index] = 0.0
+
+    # ------------------------------------------------------------------ area
     def area(self) -> float:
+        """The current loaded area [m^2] (NaN for a plane without one)."""
         sim, w, p = self.sim, self.index, self.params
-        if p.servo is not None and p.servo.area is not None:
-            return p.servo.area
-        if p.shape == "disk":
-            return math.pi * sim.wall_extent[w] ** 2
-        if p.shape == "cylinder":
-            h = 2.0 * p.half_length if p.half_length else self._contact_height()
-            return 2.0 * math.pi * sim.wall_radius[w] * h
-        raise ValueError("plane wall: give an area to measure stress")
+        spec = self.servo.area if self.servo is not None and self.servo.area is not None else p.area
+        if isinstance(spec, float | int):
+            return float(spec)
+        if spec is None:
+            if p.shape == "disk":
+                return math.pi * sim.wall_extent[w] ** 2
+            if p.shape == "cylinder":
+                h = 2.0 * p.half_length if p.half_length else self._contact_height()
+                return 2.0 * math.pi * sim.wall_radius[w] * h
+            return math.nan
+        walls = self._find_partners(spec)
+        pt = sim.wall_point
+        if spec == "cylinder":
+            return math.pi * float(sim.wall_radius[walls[0]]) ** 2
+        if spec == "plates":
+            a, b = walls
+            return 2.0 * math.pi * float(sim.wall_radius[w]) * abs(
+                float((pt[b] - pt[a]) @ sim.wall_axis[w]))
+        (a1, b1), (a2, b2) = walls  # box: two pairs of opposite walls
+        ax = sim.wall_axis
+        d1 = abs(float((pt[b1] - pt[a1]) @ ax[a1]))
+        d2 = abs(float((pt[b2] - pt[a2]) @ ax[a2]))
+        sin = math.sqrt(max(0.0, 1.0 - float(ax[a1] @ ax[a2]) ** 2))
+        return d1 * d2 / sin
+
+    def _find_partners(self, spec: str):
+        """The walls an area spec reads, found once per change of the wall set."""
+        walls = self.sim.walls
+        key = (walls.n, int(np.count_nonzero(walls.kind < 0)))
+        if self._partners is not None and self._partners[0] == key:
+            return self._partners[1]
+        w, ax = self.index, walls.axis
+        live = [j for j in range(walls.n) if j != w and walls.kind[j] >= 0]
+        flat = [j for j in live if walls.kind[j] in (PLANE, DISK)]
+        what = {"box": "two pairs of opposite plane walls perpendicular to it",
+                "cylinder": "one cylinder wall", "plates": "two plates perpendicular to its axis"}
+        found = None
+        if spec == "cylinder":
+            cyl = [j for j in live if walls.kind[j] == CYLINDER and walls.radius[j] > 0]
+            found = cyl[:1] if len(cyl) == 1 else None
+        elif spec == "plates":
+            par = [j for j in flat if abs(abs(float(ax[j] @ ax[w])) - 1.0) < 1e-6]
+            found = par if len(par) == 2 and float(ax[par[0]] @ ax[par[1]]) < 0 else None
+        else:
+            perp = [j for j in flat if walls.kind[j] == PLANE and abs(float(ax[j] @ ax[w])) < 1e-6]
+            pairs = [(a, b) for i, a in enumerate(perp) for b in perp[i + 1:]
+                     if float(ax[a] @ ax[b]) < -1 + 1e-6]
+            found = pairs if len(pairs) == 2 else None
+        if found is None:
+            raise ValueError(f"wall {self.number}: area '{spec}' needs {what[spec]}; the scene "
+                             "has none such now: give the area in m^2")
+        self._partners = (key, found)
+        return found
 
     def _contact_height(self) -> float:
         """Axial extent of the particles near the cylinder [m], taken once per neighbour
@@ -140,14 +370,7 @@ class ServoWall(BoundaryHandleBase):
         self._height = (h, sim.n_rebuilds)
         return h
 
-    def state(self) -> dict:
-        """What a checkpoint keeps (the last stress and the cached contact height)."""
-        return {"sigma": self.sigma, "height": list(self._height)}
-
-    def restore(self, d: dict) -> None:
-        self.sigma = float(d["sigma"])
-        self._height = (float(d["height"][0]), int(d["height"][1]))
-
+    # ------------------------------------------------------------------ measures
     def stress(self) -> float:
         """Normal stress on the wall [Pa] (compression positive)."""
         return float(self.sim.wall_normal_force[self.index]) / self.area()
@@ -157,10 +380,49 @@ class ServoWall(BoundaryHandleBase):
         s = self.servo
         return s is not None and abs(self.sigma - s.target_stress) <= s.tolerance * s.target_stress
 
+    def series(self, sim) -> dict:
+        """Time-series columns of the wall (see the module)."""
+        w, n = self.index, f"wall{self.number}"
+        force = float(sim.wall_normal_force[w])
+        area = self.area()
+        if self.params.shape == "cylinder":
+            pos, vel, what = float(sim.wall_radius[w]), float(sim.wall_radius_rate[w]), "radius"
+        else:
+            axis, _ = _unsigned(sim.wall_axis[w])
+            pos, vel = float(sim.wall_point[w] @ axis), float(sim.wall_velocity[w] @ axis)
+            what = "position"
+        return {f"{n}_{what}": (pos, "m"), f"{n}_velocity": (vel, "m/s"),
+                f"{n}_force": (force, "N"), f"{n}_stress": (force / area, "Pa"),
+                f"{n}_area": (area, "m^2")}
+
+    # ------------------------------------------------------------------ checkpoints
+    def state(self) -> dict:
+        """What a checkpoint keeps: the role, the servo's state, the cached height."""
+        return {"sigma": self.sigma, "height": list(self._height), "bias": self.bias,
+                "servo": None if self.servo is None else self.servo.model_dump(),
+                "rate": None if self.rate is None else list(self.rate)}
+
+    def restore(self, d: dict) -> None:
+        self.sim.remove_hooks_of(self)
+        self.sigma = float(d["sigma"])
+        self._height = (float(d["height"][0]), int(d["height"][1]))
+        self.bias = float(d.get("bias", 0.0))
+        self.servo = None if d.get("servo") is None else Servo(**d["servo"])
+        self.rate = None if d.get("rate") is None else (float(d["rate"][0]), int(d["rate"][1]))
+        if self.servo is not None or self.rate is not None:
+            self.sim.add_hook("post_integrate", self.update)
+
+    # ------------------------------------------------------------------ the hook
     def update(self, sim) -> None:
-        """post_integrate hook: new wall velocity from the stress error."""
-        s = self.servo
+        """post_integrate hook: the wall's next velocity (servo or strain rate)."""
         w = self.index
+        if self.rate is not None:
+            rate, other = self.rate
+            ax = sim.wall_axis[w]
+            gap = float((sim.wall_point[other] - sim.wall_point[w]) @ ax)
+            sim.wall_velocity[w] = (rate * gap) * ax
+            return
+        s = self.servo
         area = self.area()
         self.sigma = float(sim.wall_normal_force[w]) / area
         k = float(sim.wall_stiffness[w])
@@ -173,10 +435,14 @@ class ServoWall(BoundaryHandleBase):
                 "(provides_wall_stiffness, dem_core.contract)")
         err = s.target_stress - self.sigma
         if k > 0.0:
-            v = s.relaxation * area * err / (k * sim.dt)
+            p = s.relaxation * area * err / (k * sim.dt)
+            v = p + self.bias
+            if -s.max_speed < v < s.max_speed and abs(err) <= INTEGRAL_BAND * s.target_stress:
+                self.bias += s.integral * p
+            else:
+                v = max(-s.max_speed, min(s.max_speed, v))
         else:
             v = s.max_speed if err > 0 else 0.0
-        v = max(-s.max_speed, min(s.max_speed, v))
         if self.params.shape == "cylinder":
             sim.wall_radius_rate[w] = -v
         else:
@@ -195,18 +461,24 @@ def setup(sim, params: Params, context: SetupContext | None = None) -> ServoWall
         w = sim.add_wall("cylinder", p.point, n, radius=p.radius,
                          extent=p.half_length if p.half_length else math.inf,
                          group=p.group, velocity=p.velocity, outside=p.outside)
-    handle = ServoWall(sim, w, p)
+    before = tuple(context.boundaries) if context is not None else ()
+    handle = ServoWall(sim, w, p, len(before), before)
     if p.servo is not None:
+        handle.servo = p.servo
         sim.add_hook("post_integrate", handle.update)
     return handle
 
 
 def check_scene(params: Params, scene) -> list[tuple[str, str]]:
     """A servo wall needs the contact stiffness of the laws that touch it."""
-    from dem_core import registry
-
     if params.servo is None:
         return []
+    return [(key, msg) for key, msg in _stiffness_problems(params, scene)]
+
+
+def _stiffness_problems(params: Params, scene) -> list[tuple[tuple, str]]:
+    from dem_core import registry
+
     sc = scene.scenario
     group = sc.groups[params.group] if isinstance(params.group, int) else params.group
     out = []
@@ -222,6 +494,33 @@ def check_scene(params: Params, scene) -> list[tuple[str, str]]:
     return out
 
 
+def check_role(params: Params, role: Role, scene) -> list[tuple]:
+    """Why a stage's ``role`` does not suit this wall, as (field of the role or a
+    scenario key, message) (checked before any run)."""
+    out = []
+    if role.servo is not None:
+        out += _stiffness_problems(params, scene)
+        msg = area_problem(params.shape, role.servo.area, params.radius)
+        if msg:
+            out.append(("servo.area", msg))
+        elif params.shape == "plane" and (role.servo.area or params.area) is None:
+            out.append(("servo", "a servo-controlled plane needs its loaded area: 'servo.area' "
+                                 "or the wall's 'area' ([m^2] or box)"))
+        if params.outside:
+            out.append(("servo", "a solid core (outside: true) cannot be servo-controlled"))
+    if role.strain_rate is not None and params.shape == "cylinder":
+        out.append(("strain_rate", "a cylinder has no strain-rate role (give its plates one)"))
+    elif role.against is not None and role.against < len(scene.boundaries):
+        kind, other = scene.boundaries[role.against]
+        n1, n2 = np.asarray(params.normal, float), np.asarray(getattr(other, "normal", (0, 0, 0)), float)
+        facing = kind == "rigid_wall" and other.shape != "cylinder" and \
+            float(n1 @ n2) < -(1 - 1e-6) * float(np.linalg.norm(n1) * np.linalg.norm(n2))
+        if not facing:
+            out.append(("against", f"boundary {role.against} is not a plane or disk facing this "
+                                   "wall (normals opposite): strain_rate needs the opposite wall"))
+    return out
+
+
 class RigidWall:
     """Plugin object registered as ``rigid_wall`` (group ``dem_core.boundaries``)."""
 
@@ -229,5 +528,7 @@ class RigidWall:
     example = "dem_core.examples:gravity_deposition.yaml"  # the contract test's tiny scene
     removable = True  # a stage may remove it (remove_boundaries)
     Params = Params
+    Role = Role  # what stages[].walls may make of it
     setup = staticmethod(setup)
     check_scene = staticmethod(check_scene)
+    check_role = staticmethod(check_role)
