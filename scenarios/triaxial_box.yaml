@@ -35,11 +35,17 @@ boundaries:  # 0-5: x_low, x_high, y_low, y_high, bottom, top; each servo-held a
                                servo: {target_stress: 5.0e4, max_speed: 0.05, tolerance: 2.0e-3}}}
 contacts:
   - type: linear_elastic
-    between: all
+    between: [[spheres, spheres]]
     params:
       effective_modulus: 1.0e8
       stiffness_ratio: 1.167
-      friction_coefficient: 0.1
+      friction_coefficient: 0.1  # a dense specimen; 0.5 for the shear (stages.1)
+  - type: linear_elastic  # smooth walls (no platen friction), a wall contact as stiff as a
+    between: [[spheres, walls]]  # sphere pair (Eq. 10 gives a wall twice the stiffness)
+    params:
+      effective_modulus: 5.0e7
+      stiffness_ratio: 1.167
+      friction_coefficient: 0.0
 protocol:
   type: triaxial_box
   params: {x_low: 0, x_high: 1, y_low: 2, y_high: 3, bottom: 4, top: 5, shear_stage: shear,

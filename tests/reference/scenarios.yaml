@@ -115,20 +115,20 @@ values:
       tolerance: 0.0
   triaxial_box.yaml:
     contacts:
-      mean: 0.5
+      mean: 1.0
       std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.00023055035191657595
-      std: 4.051268270682583e-11
-      tolerance: 3.2410146165460663e-10
+      mean: 0.00023168795838852838
+      std: 1.809444788215266e-11
+      tolerance: 1.4475558305722127e-10
     members: 10
     time:
       mean: 0.021979762146803517
     wall_force_z:
-      mean: 0.0
-      std: 0.0
-      tolerance: 0.0
+      mean: 0.15482270039379786
+      std: 1.611559834537696e-08
+      tolerance: 1.2892478676301569e-07
   two_sphere_impact.yaml:
     contacts:
       mean: 0.0
