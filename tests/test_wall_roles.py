@@ -350,3 +350,13 @@ def test_roles_from_python_keep_the_wall_where_it_is():
         hi.set_strain_rate(0.5, hi.index)
     with pytest.raises(ValueError, match="area"):
         hi.set_servo(rw.Servo(target_stress=1e3, max_speed=0.1))  # a plane needs an area
+
+
+def test_a_yes_no_value_is_no_boundary_index(tmp_path, capsys):
+    f = _box(tmp_path, {})
+    d = yaml.safe_load(f.read_text())
+    d["stages"][1]["walls"] = {4: {"strain_rate": 0.1, "against": True}}
+    f.write_text(yaml.safe_dump(d))
+    assert main([str(f), "--check"]) == 2
+    err = capsys.readouterr().err
+    assert "stages.1.walls.4.against: must be a boundary index" in err and "Traceback" not in err

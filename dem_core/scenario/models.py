@@ -859,7 +859,10 @@ def _references(model, params: dict, sc: Scenario, base: tuple, n_boundaries: in
             elif isinstance(v, int) and not isinstance(v, bool) and not 0 <= v < len(sc.groups):
                 out.append((key, f"group {v} does not exist: the scenario declares "
                                  f"{len(sc.groups)} ({', '.join(sc.groups)}); give a name"))
-        elif isinstance(v, int) and not isinstance(v, bool):
+        elif isinstance(v, bool):
+            out.append((key, f"must be a boundary index (0..{n_boundaries - 1}), not the yes/no "
+                             f"value {str(v).lower()}"))
+        elif isinstance(v, int):
             if not 0 <= v < n_boundaries:
                 out.append((key, f"there is no boundaries.{v} (the scenario has "
                                  f"{n_boundaries} boundary entries at that point)"))
