@@ -354,6 +354,7 @@ OPTIONS = [
      ["at least one value"]),
     ("set_without_equals", ["--set", "stages.0.steps"], ["--set", "KEY.PATH=VALUE"]),
     ("set_empty_key_part", ["--set", "stages..steps=3"], ["empty key"]),
+    ("set_bracketed_index", ["--set", "stages[0].steps=3"], ["dotted", "stages.0.steps=3"]),
     ("set_bad_index", ["--set", "stages.7.steps=3"], ["stages.7", "not an index"]),
     ("set_into_a_value", ["--set", "name.x=3"], ["is a value"]),
     ("unknown_option", ["--frobnicate"], ["unrecognized arguments"]),

@@ -209,6 +209,10 @@ def parse_override(item: str) -> tuple[list, object]:
     if "=" not in item:
         raise ScenarioError(f"--set {item!r}: write KEY.PATH=VALUE, e.g. stages.0.steps=1000")
     key, value = item.split("=", 1)
+    if "[" in key or "]" in key:
+        dotted = key.replace("[", ".").replace("]", "").strip(".")
+        raise ScenarioError(f"--set {item!r}: list indices are dotted, not bracketed: write "
+                            f"{dotted}={value}")
     parts: list = [int(k) if k.isdigit() else k for k in key.strip().split(".")]
     if any(p == "" for p in parts):
         raise ScenarioError(f"--set {item!r}: empty key in the path; write KEY.PATH=VALUE, "
