@@ -201,6 +201,8 @@ def test_the_box_triaxial_holds_its_side_stress_on_target_through_the_shear(box_
         assert np.quantile(np.abs(e), 0.9) <= 2e-3, s  # nine records in ten within 0.2 %
         assert np.max(np.abs(e)) <= 5e-3, s
     assert res["max_lateral_stress_error"] <= 5e-3
+    # Eq. 19 at the shear's start: 0.1 1/s, mean diameter 10 mm (radii uniform in 4-6 mm)
+    assert res["inertia_number"] == pytest.approx(0.1 * 0.01 / (5e4 / 2650.0) ** 0.5, rel=0.05)
     assert res["final_axial_strain"] >= 0.02
     assert res["peak_stress_ratio"] > 0.3  # the sample carries a deviator
 

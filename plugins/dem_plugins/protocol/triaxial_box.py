@@ -23,7 +23,10 @@ Time series: ``specimen_height`` [m], ``specimen_volume`` [m^3], ``axial_strain`
 ``volumetric_strain`` [1], ``sigma_1``, ``sigma_2``, ``sigma_3``, ``p``, ``q`` [Pa],
 ``stress_ratio`` q/p [1], ``lateral_stress_error`` [1] (the larger relative deviation of
 sigma_2 and sigma_3 from their walls' servo target; 0 when they are not servo-held).
-Results: the consolidation's ``steps_to_consolidate``; of the shear ``peak_stress_ratio``,
+Results: the consolidation's ``steps_to_consolidate``; the shear's ``inertia_number`` (Eq.
+19, with the end walls' total strain rate, the mean diameter, the side walls' target and
+the particles' density; above 1e-3 the run says so when the shear starts, naming the rate
+that would bring it below); of the shear ``peak_stress_ratio``,
 ``axial_strain_at_peak``, ``final_axial_strain``, ``final_volumetric_strain``,
 ``max_lateral_stress_error`` and ``max_side_wall_stress_error`` (the largest deviation of
 one side wall's own stress), sampled every ``check_every`` steps of the shear.
@@ -83,6 +86,7 @@ class Handle:
         self.h0, self.v0 = self._geometry(sim)
         self.peak = (-math.inf, 0.0)  # (stress ratio, eps_1)
         self.max_error = self.max_wall_error = 0.0
+        self.inertia, self.rate = math.nan, 0.0
 
     def _gap(self, sim, a, b) -> float:
         w1, w2 = a.index, b.index
@@ -98,6 +102,25 @@ class Handle:
             self.shearing = True
             self.h0, self.v0 = self._geometry(sim)
             self.start_step = sim.step_count
+            self.inertia = self.inertia_number(sim)
+            if self.inertia > 1e-3:
+                import sys
+
+                print(f"{NAME}: the shear's inertia number is {self.inertia:.3g} (Eq. 19), above "
+                      "1e-3: the test is not quasi-static; lower the end walls' strain_rate "
+                      f"below {self.rate / self.inertia * 1e-3:.3g} 1/s in total", file=sys.stderr)
+
+    def inertia_number(self, sim) -> float:
+        """Eq. 19, I = rate d / sqrt(sigma_3 / rho): rate the end walls' total true strain
+        rate [1/s], d the mean particle diameter [m], sigma_3 the side walls' target (or
+        measured) stress [Pa], rho the particles' density [kg/m^3]."""
+        st = sim.state
+        self.rate = sum(w.rate[0] for w in self.walls[4:] if w.rate is not None)
+        side = [w.servo.target_stress for w in self.walls[:4] if w.servo is not None]
+        sigma = sum(side) / len(side) if side else max(self.measures(sim)["s3"], 1e-300)
+        vol = 4.0 / 3.0 * math.pi * st.radius**3
+        rho = float(st.body_mass.sum() / vol.sum())
+        return abs(self.rate) * float(2.0 * st.radius.mean()) / math.sqrt(sigma / rho)
 
     def measures(self, sim) -> dict:
         xl, xh, yl, yh, bo, to = self.walls
@@ -158,6 +181,7 @@ class Handle:
     def results(self, sim) -> dict:
         m = self.measures(sim)
         return {"steps_to_consolidate": (self.consolidated_at, "1"),
+                "inertia_number": (self.inertia, "1"),
                 "peak_stress_ratio": (self.peak[0] if self.shearing else math.nan, "1"),
                 "axial_strain_at_peak": (self.peak[1] if self.shearing else math.nan, "1"),
                 "final_axial_strain": (m["eps1"], "1"),
@@ -169,7 +193,7 @@ class Handle:
         return {"shearing": self.shearing, "held": self.held, "start_step": self.start_step,
                 "consolidated_at": self.consolidated_at, "h0": self.h0, "v0": self.v0,
                 "peak": list(self.peak), "max_error": self.max_error,
-                "max_wall_error": self.max_wall_error}
+                "max_wall_error": self.max_wall_error, "inertia": self.inertia, "rate": self.rate}
 
     def restore(self, d: dict) -> None:
         self.shearing, self.held = bool(d["shearing"]), int(d["held"])
@@ -177,6 +201,7 @@ class Handle:
         self.h0, self.v0 = float(d["h0"]), float(d["v0"])
         self.peak, self.max_error = (float(d["peak"][0]), float(d["peak"][1])), float(d["max_error"])
         self.max_wall_error = float(d["max_wall_error"])
+        self.inertia, self.rate = float(d["inertia"]), float(d["rate"])
 
 
 def check_scene(params: Params, scene) -> list:
@@ -211,7 +236,7 @@ class TriaxialBox:
     Params = Params
     attach = staticmethod(attach)
     check_scene = staticmethod(check_scene)
-    results_units = {"steps_to_consolidate": "1", "peak_stress_ratio": "1",
+    results_units = {"steps_to_consolidate": "1", "inertia_number": "1", "peak_stress_ratio": "1",
                      "axial_strain_at_peak": "1", "final_axial_strain": "1",
                      "final_volumetric_strain": "1", "max_lateral_stress_error": "1",
                      "max_side_wall_stress_error": "1"}
