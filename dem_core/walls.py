@@ -41,17 +41,14 @@ class WallSet:
         self.velocity = np.zeros((0, 3))
         self.radius_rate = np.zeros(0)
         self.group = np.zeros(0, dtype=np.int32)
+        #: counts additions and removals: what reads the set of walls caches on it
+        self.revision = 0
         self.allocate()
 
     @property
     def n(self) -> int:
         """Number of wall rows (removed walls included)."""
         return int(self.kind.shape[0])
-
-    @property
-    def active(self) -> np.ndarray:
-        """Mask of the walls not removed."""
-        return self.kind >= 0
 
     def add(self, kind: str, point, axis, radius: float = 0.0, extent: float = math.inf,
             group: int = 0, velocity=(0.0, 0.0, 0.0), radius_rate: float = 0.0,
@@ -88,6 +85,7 @@ class WallSet:
             new = np.asarray(row[name], dtype=arr.dtype).reshape((1,) + arr.shape[1:])
             setattr(self, name, np.concatenate([arr, new]))
         self.allocate()
+        self.revision += 1
         return self.n - 1
 
     def remove(self, index: int) -> None:
@@ -95,6 +93,7 @@ class WallSet:
         self.kind[index] = -1
         self.velocity[index] = 0.0
         self.radius_rate[index] = 0.0
+        self.revision += 1
 
     def allocate(self) -> None:
         """Zeroed resultants and per-thread buffers for the current walls."""

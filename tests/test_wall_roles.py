@@ -234,11 +234,16 @@ def test_the_specimen_measures_follow_from_the_wall_series(box_run):
     s2 = 0.5 * (ts["wall2_force"] + ts["wall3_force"]) / (lx * h)
     s3 = 0.5 * (ts["wall0_force"] + ts["wall1_force"]) / (ly * h)
     p, q = (s1 + s2 + s3) / 3, s1 - 0.5 * (s2 + s3)
-    with np.errstate(invalid="ignore", divide="ignore"):  # p = 0 before the walls touch
-        ratio = q / p
-    for name, v in (("sigma_1", s1), ("sigma_2", s2), ("sigma_3", s3), ("p", p), ("q", q),
-                    ("stress_ratio", ratio), ("specimen_volume", lx * ly * h)):
-        np.testing.assert_allclose(ts[name], v, rtol=1e-12, err_msg=name)
+    # round-off tolerances from the magnitudes: q = sigma_1 - (sigma_2 + sigma_3) / 2 nearly
+    # cancels while the box is isotropic, so its error is relative to the stresses, not to q
+    scale = float(np.max(np.abs(s1)))
+    for name, v in (("sigma_1", s1), ("sigma_2", s2), ("sigma_3", s3), ("p", p), ("q", q)):
+        np.testing.assert_allclose(ts[name], v, rtol=0, atol=1e-12 * scale, err_msg=name)
+    loaded = p > 1e-6 * scale  # q/p: where p is not round-off itself
+    np.testing.assert_allclose(ts["stress_ratio"][loaded], (q / np.where(loaded, p, 1.0))[loaded],
+                               rtol=0, atol=1e-9)
+    assert np.all(np.isnan(ts["stress_ratio"][p == 0.0]))
+    np.testing.assert_allclose(ts["specimen_volume"], lx * ly * h, rtol=1e-12)
     shear = np.flatnonzero(ts["step"] > res["steps_to_consolidate"])
     h0 = ts["specimen_height"][shear[0] - 1]  # the last record of the consolidation
     v0 = ts["specimen_volume"][shear[0] - 1]

@@ -212,23 +212,27 @@ class Role(BaseModel):
         return self
 
 
-def _unsigned(axis) -> tuple[np.ndarray, float]:
-    """(the axis with its largest component positive, its sign)."""
+def _unsigned(axis) -> np.ndarray:
+    """The axis with its largest component positive."""
     a = np.asarray(axis, dtype=float)
-    s = 1.0 if a[int(np.argmax(np.abs(a)))] >= 0 else -1.0
-    return s * a, s
+    return a if a[int(np.argmax(np.abs(a)))] >= 0 else -a
+
+
+def _gap(point, axis, a: int, b: int) -> float:
+    """(point[b] - point[a]) . axis[a] [m], in scalars (the servo hook runs every step)."""
+    return ((point[b, 0] - point[a, 0]) * axis[a, 0] + (point[b, 1] - point[a, 1]) * axis[a, 1]
+            + (point[b, 2] - point[a, 2]) * axis[a, 2])
 
 
 class ServoWall(BoundaryHandleBase):
     """Handle returned by :func:`setup`: the wall index, its role, stress measure and servo
     state (a :class:`dem_core.contract.ServoBoundary`)."""
 
-    def __init__(self, sim, index: int, params: Params, number: int, boundaries=()):
+    def __init__(self, sim, index: int, params: Params, number: int):
         self.sim = sim
         self.index = index
         self.number = number  # the boundary's index in the scenario (its column names)
         self.params = params
-        self.boundaries = boundaries  # the handles before it, then (set_role) all of them
         self.servo: Servo | None = None
         self.sigma = 0.0
         self.bias = 0.0  # the servo's integral term [m/s]
@@ -277,7 +281,6 @@ class ServoWall(BoundaryHandleBase):
 
     def set_role(self, sim, role: Role, boundaries) -> None:
         """Apply a stage's :class:`Role` (``boundaries``: every handle of the run)."""
-        self.boundaries = boundaries
         if role.servo is not None:
             self.set_servo(role.servo)
         elif role.velocity is not None:
@@ -311,24 +314,19 @@ class ServoWall(BoundaryHandleBase):
                 return 2.0 * math.pi * sim.wall_radius[w] * h
             return math.nan
         walls = self._find_partners(spec)
-        pt = sim.wall_point
+        pt, ax = sim.wall_point, sim.wall_axis
         if spec == "cylinder":
             return math.pi * float(sim.wall_radius[walls[0]]) ** 2
         if spec == "plates":
             a, b = walls
-            return 2.0 * math.pi * float(sim.wall_radius[w]) * abs(
-                float((pt[b] - pt[a]) @ sim.wall_axis[w]))
-        (a1, b1), (a2, b2) = walls  # box: two pairs of opposite walls
-        ax = sim.wall_axis
-        d1 = abs(float((pt[b1] - pt[a1]) @ ax[a1]))
-        d2 = abs(float((pt[b2] - pt[a2]) @ ax[a2]))
-        sin = math.sqrt(max(0.0, 1.0 - float(ax[a1] @ ax[a2]) ** 2))
-        return d1 * d2 / sin
+            return 2.0 * math.pi * float(sim.wall_radius[w]) * abs(_gap(pt, ax, w, b) - _gap(pt, ax, w, a))
+        (a1, b1), (a2, b2), sin = walls  # box: two pairs of opposite walls, their angle
+        return abs(_gap(pt, ax, a1, b1)) * abs(_gap(pt, ax, a2, b2)) / sin
 
     def _find_partners(self, spec: str):
         """The walls an area spec reads, found once per change of the wall set."""
         walls = self.sim.walls
-        key = (walls.n, int(np.count_nonzero(walls.kind < 0)))
+        key = walls.revision
         if self._partners is not None and self._partners[0] == key:
             return self._partners[1]
         w, ax = self.index, walls.axis
@@ -347,7 +345,9 @@ class ServoWall(BoundaryHandleBase):
             perp = [j for j in flat if walls.kind[j] == PLANE and abs(float(ax[j] @ ax[w])) < 1e-6]
             pairs = [(a, b) for i, a in enumerate(perp) for b in perp[i + 1:]
                      if float(ax[a] @ ax[b]) < -1 + 1e-6]
-            found = pairs if len(pairs) == 2 else None
+            if len(pairs) == 2:
+                c = float(ax[pairs[0][0]] @ ax[pairs[1][0]])
+                found = (*pairs, math.sqrt(max(0.0, 1.0 - c * c)))
         if found is None:
             raise ValueError(f"wall {self.number}: area '{spec}' needs {what[spec]}; the scene "
                              "has none such now: give the area in m^2")
@@ -388,7 +388,7 @@ class ServoWall(BoundaryHandleBase):
         if self.params.shape == "cylinder":
             pos, vel, what = float(sim.wall_radius[w]), float(sim.wall_radius_rate[w]), "radius"
         else:
-            axis, _ = _unsigned(sim.wall_axis[w])
+            axis = _unsigned(sim.wall_axis[w])
             pos, vel = float(sim.wall_point[w] @ axis), float(sim.wall_velocity[w] @ axis)
             what = "position"
         return {f"{n}_{what}": (pos, "m"), f"{n}_velocity": (vel, "m/s"),
@@ -418,9 +418,9 @@ class ServoWall(BoundaryHandleBase):
         w = self.index
         if self.rate is not None:
             rate, other = self.rate
-            ax = sim.wall_axis[w]
-            gap = float((sim.wall_point[other] - sim.wall_point[w]) @ ax)
-            sim.wall_velocity[w] = (rate * gap) * ax
+            ax, v = sim.wall_axis, rate * _gap(sim.wall_point, sim.wall_axis, w, other)
+            sim.wall_velocity[w, 0], sim.wall_velocity[w, 1], sim.wall_velocity[w, 2] = \
+                v * ax[w, 0], v * ax[w, 1], v * ax[w, 2]
             return
         s = self.servo
         area = self.area()
@@ -446,7 +446,9 @@ class ServoWall(BoundaryHandleBase):
         if self.params.shape == "cylinder":
             sim.wall_radius_rate[w] = -v
         else:
-            sim.wall_velocity[w] = v * sim.wall_axis[w]
+            ax = sim.wall_axis
+            sim.wall_velocity[w, 0], sim.wall_velocity[w, 1], sim.wall_velocity[w, 2] = \
+                v * ax[w, 0], v * ax[w, 1], v * ax[w, 2]
 
 
 def setup(sim, params: Params, context: SetupContext | None = None) -> ServoWall:
@@ -461,8 +463,7 @@ def setup(sim, params: Params, context: SetupContext | None = None) -> ServoWall
         w = sim.add_wall("cylinder", p.point, n, radius=p.radius,
                          extent=p.half_length if p.half_length else math.inf,
                          group=p.group, velocity=p.velocity, outside=p.outside)
-    before = tuple(context.boundaries) if context is not None else ()
-    handle = ServoWall(sim, w, p, len(before), before)
+    handle = ServoWall(sim, w, p, len(context.boundaries) if context is not None else 0)
     if p.servo is not None:
         handle.servo = p.servo
         sim.add_hook("post_integrate", handle.update)

@@ -73,7 +73,6 @@ class Handle:
     def __init__(self, sim, params: Params, boundaries):
         self.params = params
         self.check_every = params.check_every
-        self.boundaries = boundaries
         self.walls = [boundaries[getattr(params, w)] for w in WALLS]
         for name, h in zip(WALLS, self.walls, strict=True):
             if getattr(h, "index", None) is None or not hasattr(h, "area"):
