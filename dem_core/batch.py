@@ -35,11 +35,15 @@ from dem_core.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, InputError
 
 @dataclass(frozen=True)
 class RunJob:
-    """One run: ``scenario`` file, ``out`` folder, ``KEY.PATH=VALUE`` ``overrides``."""
+    """One run: ``scenario`` file, ``out`` folder, ``KEY.PATH=VALUE`` ``overrides``;
+    ``stop_before``: end before that stage; ``fork``: start from that checkpoint of the
+    earlier stages (see :func:`dem_core.runner.run_scenario`)."""
 
     scenario: str
     out: str
     overrides: tuple[str, ...] = ()
+    stop_before: str | None = None
+    fork: str | None = None
 
 
 @dataclass(frozen=True)
@@ -141,7 +145,7 @@ def _run_job(job: RunJob, out: Path) -> JobOutcome:
             r = run_scenario(restart=checkpoint, out=out, progress=False)
             return JobOutcome(str(out), r.status, r.exit_code, r.message, continued_from=info.step)
     r = run_scenario(job.scenario, out=out, overrides=list(job.overrides), overwrite=True,
-                     progress=False)
+                     progress=False, fork=job.fork, stop_before=job.stop_before)
     return JobOutcome(str(out), r.status, r.exit_code, r.message)
 
 

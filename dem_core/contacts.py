@@ -119,6 +119,30 @@ class ContactTables:
                 rs = np.r_[rs, np.full(n - n_old, rs[-1], dtype=np.int64)]
                 self.tables[k] = tab._replace(row_start=rs)
 
+    def shrink(self, n: int) -> None:
+        """Keep only particles ``0..n-1`` (the last ones were taken out): their pairs and
+        history stay, every pair with a dropped particle goes; per-particle buffers are
+        cut to ``n`` (:meth:`grow` follows when new particles come after them)."""
+        t = self.pairs
+        m = self.n_pairs
+        keep = np.flatnonzero((t.pair_i[:m] < n) & (t.pair_j[:m] < n))
+        i, j, h = t.pair_i[keep], t.pair_j[keep], t.hist[keep]
+        t.pair_i[:len(keep)], t.pair_j[:len(keep)], t.hist[:len(keep)] = i, j, h
+        rs = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(i, minlength=n)[:n], out=rs[1:])
+        self.tables[self.cur] = t._replace(row_start=rs)
+        self.n_pairs = len(keep)
+        w = self.wall_pairs
+        c = self.n_wall_pairs
+        keep = np.flatnonzero(w.particle[:c] < n)
+        w.wall[:len(keep)], w.particle[:len(keep)], w.hist[:len(keep)] = \
+            w.wall[keep], w.particle[keep], w.hist[keep]
+        self.n_wall_pairs = len(keep)
+        self.row_count, self.row_touch = self.row_count[:n].copy(), self.row_touch[:n].copy()
+        self.scratch = self.scratch[:n].copy()
+        other = self.tables[1 - self.cur]
+        self.tables[1 - self.cur] = other._replace(row_start=np.zeros(1, dtype=np.int64))
+
     # ------------------------------------------------------------------ building
     def rebuild(self, state, walls, bond_start: np.ndarray, bond_partner: np.ndarray) -> None:
         """New tables from the current positions (history carried over)."""

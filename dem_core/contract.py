@@ -114,6 +114,12 @@ MEMBERS: dict[str, tuple[Member, ...]] = {
         Member("check_scene", False, "callable",
                "(params, scenario) -> [(key, message)], as for boundaries"),
         Member("example", False, "value", "a scenario that uses it, as for boundaries"),
+        Member("particles", False, "callable",
+               "(params, builder: SceneBuilder, scenario folder) -> pebbles added: particles "
+               "the protocol makes before the scene is built (a sample's first layer)"),
+        Member("adds_particles", False, "value",
+               "True: the handle adds or removes bodies while the scene runs, so a checkpoint "
+               "restores whatever number of them it holds"),
     ),
     "executor": (
         Member("name", True, "value", "str, the keyword of --executor"),

@@ -141,7 +141,8 @@ def check_energy(sim) -> None:
     velocities, which may exceed the conserved (shadow) energy by as much as the
     elastic energy stored at the moment, so that is allowed too (it is 0 in free flight,
     where a gain is plain).  The reference is taken again whenever the scene stops
-    being passive, gravity changes, or contact parameters change."""
+    being passive, gravity changes, contact parameters change, or bodies or walls are
+    added or taken out."""
     if not passive(sim):
         sim.monitor.reference = None
         return
@@ -149,7 +150,8 @@ def check_energy(sim) -> None:
     ke = sim.state.kinetic_energy()
     ref = sim.monitor.reference
     key = (tuple(sim.gravity), len(sim.interactions.bindings),
-           sum(len(b.pairs) for b in sim.interactions.bindings), len(sim.interactions.bonds))
+           sum(len(b.pairs) for b in sim.interactions.bindings), len(sim.interactions.bonds),
+           sim.state.n_bodies, sim.walls.revision)
     if ref is None or ref[0] != key:
         sim.monitor.reference = (key, e, elastic_bound(sim), ke, sim.step_count)
         return

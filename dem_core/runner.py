@@ -177,13 +177,17 @@ def results_status(path: str | Path) -> str | None:
 
 def run_scenario(scenario: str | Path | None = None, out: str | Path | None = None,
                  overrides=(), restart: str | Path | None = None, overwrite: bool = False,
-                 progress: bool = True, echo=print, handle_signals: bool = True) -> RunResult:
+                 progress: bool = True, echo=print, handle_signals: bool = True,
+                 fork: str | Path | None = None, stop_before: str | None = None) -> RunResult:
     """Run a scenario file (or continue a run from its ``restart`` checkpoint).
 
     ``out``: the output folder (default ``runs/NAME``, or the checkpoint's folder);
     ``overrides``: ``KEY.PATH=VALUE`` edits applied before validation; ``echo``: where
     the run's lines go (``None``: nowhere); ``handle_signals``: stop cleanly on Ctrl-C
-    and SIGTERM (only honoured in the main thread).  Raises
+    and SIGTERM (only honoured in the main thread); ``stop_before``: end before the stage
+    of that name, leaving a checkpoint that starts it; ``fork``: such a checkpoint of
+    this scenario's earlier stages (a sweep's shared stages): the run starts there, with
+    its own parameters for the stages that follow.  Raises
     :class:`~dem_core.errors.InputError` for input that cannot be used (nothing is
     written then); every other outcome is a :class:`RunResult`.
     """
@@ -219,14 +223,20 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
             raise InputError(f"{out_dir / 'results.h5'} {what}: the time series before the "
                              f"checkpoint (step {info.step}) is gone; pass --overwrite to "
                              "continue with a series that starts there")
+        # stage_done 0: a checkpoint written before its stage started (stop_before)
+        begun = info.stage_index if info.stage_done else info.stage_index - 1
         try:
             run = build(sc, params, info.source)
-            apply_changes_until(run, info.stage_index)
+            first = 0
+            if info.fork is not None:  # replay the scene the run started from first
+                _fork_into(run, info.fork[0])
+                first = info.fork[1]
+            apply_changes_until(run, begun, first)
             ckpt.restore(restart, run)
         except TimeStepTooLarge as exc:
             raise ScenarioError(f"{restart}: time_step: {exc}") from None
         text, source = info.scenario, info.source
-        resume = (info.stage_index, info.stage_done)
+        resume = (info.stage_index, info.stage_done, info.stage_done == 0)
     else:
         if scenario is None:
             raise InputError("give a scenario file (or a checkpoint to restart from)")
@@ -238,13 +248,15 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
         run = build(sc, params, str(scenario))  # every check before any file is written
         text = scenario_text(sc)
         source = str(Path(scenario).resolve())
+        if fork is not None:
+            resume = (_fork_into(run, fork), 0, True)
     try:
         lock = OutputLock(out_dir).acquire()
     except OSError as exc:
         raise InputError(f"{out_dir}: cannot be written ({exc.strerror or exc}); choose another "
                          "--out") from None
     try:
-        if resume is None:
+        if resume is None or fork is not None:  # a fork's series starts at its first stage
             writer = ResultsWriter(out_dir, text, overwrite=overwrite,
                                    flush_seconds=sc.outputs.flush_seconds)
         elif status in (None, "unreadable"):
@@ -256,14 +268,47 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
                                           stages_before=resume[0])
         for w in run.warnings:
             say(f"warning: {w}", file=sys.stderr)
+        stop = None
+        if stop_before is not None:
+            names = [st.name for st in sc.stages]
+            if stop_before not in names:
+                raise InputError(f"stop_before: no stage is named {stop_before!r}; stages: "
+                                 f"{', '.join(names)}")
+            stop = names.index(stop_before)
         return _execute(run, writer, out_dir, text, source, resume, progress, say,
-                        handle_signals)
+                        handle_signals, stop)
     finally:
         lock.release()
 
 
+def _fork_into(run, path) -> int:
+    """Put the scene of checkpoint ``path`` (written before a stage started, by a run of
+    the same scenario's earlier stages) into the freshly built ``run``; returns that
+    stage's index."""
+    from dem_core.io import checkpoint as ckpt
+    from dem_core.scenario import load_text, validate
+    from dem_core.scenario.run import apply_changes_until
+
+    info = ckpt.inspect(path)
+    if info.stage_done != 0:
+        raise InputError(f"{path}: not written at a stage boundary (stage {info.stage_index}, "
+                         f"{info.stage_done} steps into it): a run starts only from the end of "
+                         "shared stages (stop_before)")
+    shared, _ = validate(*load_text(info.scenario, f"{path} (stored scenario)"),
+                         f"{path} (stored scenario)")
+    k = info.stage_index
+    names = [st.name for st in run.scenario.stages]
+    if [st.name for st in shared.stages[:k]] != names[:k]:
+        raise InputError(f"{path}: its run had stages {[st.name for st in shared.stages[:k]]} "
+                         f"before it, this scenario {names[:k]}: not the same scene")
+    apply_changes_until(run, k - 1)
+    ckpt.restore(path, run)
+    run.fork = (str(Path(path).resolve()), k)
+    return k
+
+
 def _execute(run, writer, out_dir: Path, text: str, source: str, resume, progress: bool,
-             say, handle_signals: bool) -> RunResult:
+             say, handle_signals: bool, stop_before: int | None = None) -> RunResult:
     from dem_core import NumericalBlowUp
     from dem_core.io import checkpoint as ckpt
     from dem_core.io.results import ResultsWriteError
@@ -294,7 +339,7 @@ def _execute(run, writer, out_dir: Path, text: str, source: str, resume, progres
     try:
         try:
             stages = run_stages(run, progress=progress, writer=writer, resume=resume,
-                                checkpoint=save_checkpoint)
+                                checkpoint=save_checkpoint, stop_before=stop_before)
         finally:
             for sig, h in previous.items():
                 signal.signal(sig, h)

@@ -193,16 +193,26 @@ class Simulation:
 
     def add_spheres(self, position, radius, density: float, group: int = 0,
                     velocity=None) -> range:
-        """Add free spheres to the scene, also while it runs (the membrane replacing a
-        rigid cylinder, a new layer of a sample).  The new particles and bodies come after
-        the existing ones, whose indices, state, contacts and history are unchanged.
-        Returns the new particles' index range."""
+        """Add free spheres, also while the scene runs (:meth:`add_state`)."""
         from dem_core.state import SceneBuilder
 
-        b = SceneBuilder()
-        b.add_spheres(position, radius, density=density, group=group, velocity=velocity)
+        (b := SceneBuilder()).add_spheres(position, radius, density=density, group=group,
+                                          velocity=velocity)
+        return self.add_state(b.build())
+
+    def add_state(self, new: State, keep_bodies: int | None = None) -> range:
+        """Append the bodies of ``new`` (a :class:`State`, e.g. ``SceneBuilder().build()``),
+        also while the scene runs (the membrane replacing a rigid cylinder, a new layer of
+        a sample), after the first ``keep_bodies`` bodies (default: all; fewer drops the
+        last ones, e.g. a layer made again).  The kept bodies keep their indices, state,
+        contacts and history; contacts with dropped particles go.  Returns the new
+        particles' index range."""
         old = self.state
-        self.state = State.concatenate(old, b.build())
+        if keep_bodies is not None and keep_bodies < old.n_bodies:
+            old = old.head(keep_bodies)
+            if self.prepared:
+                self.contacts.shrink(old.n_particles)
+        self.state = State.concatenate(old, new)
         if self.prepared:
             st = self.state
             st.reference_position[old.n_particles:] = st.position[old.n_particles:]
@@ -211,6 +221,14 @@ class Simulation:
             self._scene_changed(exclusion=True)
             self.recheck_time_step()
         return range(old.n_particles, self.state.n_particles)
+
+    def replace_state(self, state: State) -> None:
+        """Take ``state`` (a checkpoint of a scene that grew); empty contact tables."""
+        self.state = state
+        self._allocate_forces()
+        self.contacts = ContactTables(state, self.threads, self.skin, self.interactions.history_width)
+        self.interactions.build_exclusion(state.n_particles)
+        self.refresh_views()
 
     def recheck_time_step(self) -> None:
         """After the scene changed: see :func:`dem_core.timestep.recheck_time_step`."""

@@ -168,6 +168,11 @@ class SceneBuilder:
         return State.from_arrays(**cat)
 
 
+#: the per-particle arrays of :class:`State` (the others are per body, and ``body_start``)
+_PARTICLE_FIELDS = ("position", "velocity", "angular_velocity", "radius", "group", "body",
+                    "offset", "inv_mass", "reference_position")
+
+
 @dataclass
 class State:
     """All per-particle and per-body arrays of a scene (see module docstring)."""
@@ -287,6 +292,21 @@ class State:
             st.velocity = st.body_velocity
             st.angular_velocity = st.body_angular_velocity
         assert st.n_particles == n_a + b.n_particles
+        return st
+
+    def head(self, n_bodies: int) -> State:
+        """The first ``n_bodies`` bodies and their particles (copies)."""
+        from dataclasses import fields
+
+        nb, n = int(n_bodies), int(self.body_start[n_bodies])
+        out = {}
+        for f in fields(type(self)):
+            k = nb + 1 if f.name == "body_start" else n if f.name in _PARTICLE_FIELDS else nb
+            out[f.name] = getattr(self, f.name)[:k].copy()
+        st = type(self)(**out)
+        if self.spheres_only:
+            st.position, st.velocity = st.body_position, st.body_velocity
+            st.angular_velocity = st.body_angular_velocity
         return st
 
     @property

@@ -68,6 +68,8 @@ def save(path: str | Path, run, stage_index: int, stage_done: int, scenario_text
         f.attrs["threads"] = sim.threads
         write_simulation(f, sim)
         f.attrs["handles"] = json.dumps(run.handle_states())
+        if getattr(run, "fork", None) is not None:
+            f.attrs["fork"] = json.dumps([str(run.fork[0]), int(run.fork[1])])
 
     atomic_h5(path, fill)
     return path
@@ -115,6 +117,9 @@ class CheckpointInfo(NamedTuple):
     threads: int
     source: str  # the scenario file it came from (particle files are relative to it)
     step: int  # the simulation's step count
+    #: a run that started from another run's checkpoint at a stage boundary (a sweep's
+    #: shared stages): that checkpoint's path and the first stage run after it
+    fork: tuple[str, int] | None = None
 
 
 def inspect(path: str | Path) -> CheckpointInfo:
@@ -167,7 +172,8 @@ def inspect(path: str | Path) -> CheckpointInfo:
                                  f"it is damaged (a run never checkpoints a blown-up state); {redo}")
             info = CheckpointInfo(str(f.attrs["scenario"]), int(f.attrs["stage_index"]),
                                   int(f.attrs["stage_done"]), int(f.attrs["threads"]),
-                                  str(f.attrs["source"]), int(f.attrs["step_count"]))
+                                  str(f.attrs["source"]), int(f.attrs["step_count"]),
+                                  _fork(f.attrs.get("fork", "")))
             if min(info.stage_index, info.stage_done, info.step) < 0 or info.threads < 1:
                 raise InputError(f"{p}: the checkpoint's position in the run (stage "
                                  f"{info.stage_index}, {info.stage_done} steps into it, step "
@@ -180,6 +186,15 @@ def inspect(path: str | Path) -> CheckpointInfo:
         reason = str(exc).split("(")[0].strip() or type(exc).__name__
         raise InputError(f"{p}: the checkpoint cannot be read (damaged or cut short: {reason}); "
                          f"{redo}") from None
+
+
+def _fork(text) -> tuple[str, int] | None:
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", "replace")
+    if not text:
+        return None
+    path, stage = json.loads(text)
+    return str(path), int(stage)
 
 
 def read_scenario(path: str | Path) -> tuple[str, int, int, int]:
@@ -196,16 +211,30 @@ def read_source(path: str | Path) -> str:
         return str(f.attrs.get("source", ""))
 
 
-def read_simulation(f, sim, path: str = "") -> None:
+def read_simulation(f, sim, path: str = "", resize: bool = False) -> None:
     """Copy what :func:`write_simulation` stored into ``sim``, a scene built from the same
-    scenario (particle arrays in place, so arrays that share memory keep sharing it)."""
+    scenario (particle arrays in place, so arrays that share memory keep sharing it).
+    ``resize``: the scene may have gained or lost bodies since it was built (a protocol
+    that adds particles, ``adds_particles``): the stored particles and bodies replace
+    the scene's whatever their number."""
     if not sim.prepared:
         sim.prepare()
     for name in SIM_SCALARS:
         setattr(sim, name, type(getattr(sim, name))(f.attrs[name]))
+    stored = f["state"]
+    if resize and stored["body_mass"].shape != sim.state.body_mass.shape:
+        from dataclasses import fields
+
+        from dem_core.state import State
+
+        st = State(**{k.name: stored[k.name][()] for k in fields(State)})
+        if st.n_particles == st.n_bodies and not np.any(st.offset):
+            st.position, st.velocity = st.body_position, st.body_velocity
+            st.angular_velocity = st.body_angular_velocity
+        sim.replace_state(st)
     for name, arr in vars(sim.state).items():
         if isinstance(arr, np.ndarray):
-            data = f["state"][name][()]
+            data = stored[name][()]
             if data.shape != arr.shape:
                 raise ValueError(f"{path}: state.{name} has shape {data.shape}, the scene "
                                  f"{arr.shape}: the checkpoint belongs to another scene")
@@ -222,6 +251,16 @@ def read_simulation(f, sim, path: str = "") -> None:
     sim.refresh_views()
 
 
+def _adds_particles(run) -> bool:
+    """Whether the run's protocol plugin declares ``adds_particles``."""
+    spec = getattr(run.scenario, "protocol", None)
+    if spec is None:
+        return False
+    from dem_core import registry
+
+    return bool(getattr(registry.load("protocol", spec.type), "adds_particles", False))
+
+
 def restore(path: str | Path, run) -> None:
     """Copy a checkpoint into a freshly built scene of the same scenario (in place, so
     arrays that share memory keep sharing it)."""
@@ -229,7 +268,7 @@ def restore(path: str | Path, run) -> None:
 
     try:
         with h5py.File(path, "r") as f:
-            read_simulation(f, run.sim, str(path))
+            read_simulation(f, run.sim, str(path), resize=_adds_particles(run))
             run.restore_handle_states(json.loads(f.attrs.get("handles", "{}")))
     except InputError:
         raise

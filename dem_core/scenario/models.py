@@ -563,6 +563,10 @@ class SweepSpec(_Strict):
     key: str = Field(..., min_length=1, description="dotted key path, as for --set, e.g. "
                                                    "protocol.params.slope_angle")
     values: list[float | int | str] = Field(..., min_length=1, description="one run each")
+    from_stage: str | None = Field(
+        None, min_length=1, description="the stages before this one run once, in OUT/shared, "
+        "and every run starts from their end (a triaxial's specimen, prepared once for every "
+        "confining pressure); the key must not change them")
 
     @field_validator("key")
     @classmethod
@@ -611,6 +615,10 @@ class Scenario(_Strict):
     _g = field_validator("gravity")(lambda cls, v: _gravity(v))
     local_damping: float = Field(0.0, ge=0, lt=1, description="Cundall alpha [-]")
     threads: int = Field(1, ge=1)
+    max_overlap_ratio: float = Field(0.5, gt=0, le=2, description="the monitor stops a run "
+                                     "whose deepest overlap exceeds this fraction of the "
+                                     "smaller radius (soft contacts, e.g. a rubber membrane's, "
+                                     "may need more) [-]")
     skin: float | None = Field(None, gt=0, description="Verlet skin [m]")
     _skin = field_validator("skin")(lambda cls, v: v if v is None else _radius_scale(v, "skin"))
     particles: list[ParticleSpec] = Field(default_factory=list, description="may be empty "

@@ -36,6 +36,7 @@ class Run:
     boundaries: list = field(default_factory=list)
     stages: list = field(default_factory=list)
     protocol: object = None  # the protocol's handle (see dem_core.contract.HANDLE_MEMBERS)
+    fork: tuple | None = None  # (checkpoint, first stage) a run started from (a sweep's shared stages)
     warnings: list = field(default_factory=list)  # what a run should print before it starts
 
     def _sources(self):
@@ -230,6 +231,15 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
             raise
         except (InputError, ValueError) as exc:
             raise ScenarioError(f"{source}: particles.{k} ({spec.kind}): {exc}") from None
+    if sc.protocol is not None:  # a protocol that makes its own particles (a sample's first layer)
+        plugin = registry.load("protocol", sc.protocol.type)
+        if hasattr(plugin, "particles"):
+            first = sum(len(r) for r in ranges)
+            try:
+                n = plugin.particles(plugin_params[("protocol",)], b, base_dir)
+            except (InputError, ValueError) as exc:
+                raise ScenarioError(f"{source}: protocol ({sc.protocol.type}): {exc}") from None
+            ranges.append(range(first, first + n))
     # boundaries made of particles (the membrane) add them before the scene is built
     boundary_particles = {}
     for k, spec in enumerate(sc.boundaries):
@@ -253,6 +263,7 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
         sim = Simulation(b.build(), dt=None if sc.time_step == "auto" else float(sc.time_step),
                          gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
                          skin=sc.skin, safety_factor=sc.safety_factor,
+                         max_overlap_ratio=sc.max_overlap_ratio,
                          force_time_step=sc.force_time_step)
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
@@ -559,32 +570,46 @@ class StopRequested(Exception):
 STOP: dict = {"requested": None}
 
 
-def apply_changes_until(run: Run, stage_index: int) -> None:
-    """Re-apply what stages 0..stage_index changed (for a restart, before restoring)."""
-    for k in range(stage_index + 1):
-        _apply_stage_changes(run, k, run.scenario.stages[k])
+def apply_changes_until(run: Run, stage_index: int, first: int = 0) -> None:
+    """Re-apply what stages ``first``..``stage_index`` changed, the protocol's
+    ``on_stage`` included (for a restart, before restoring)."""
+    for k in range(first, stage_index + 1):
+        _start_stage(run, k)
+
+
+def _start_stage(run: Run, k: int) -> None:
+    stage = run.scenario.stages[k]
+    _apply_stage_changes(run, k, stage)
+    if run.protocol is not None and hasattr(run.protocol, "on_stage"):
+        run.protocol.on_stage(run.sim, k, stage.name)
 
 
 def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
-               resume: tuple[int, int] | None = None, checkpoint=None) -> list[dict]:
+               resume: tuple | None = None, checkpoint=None,
+               stop_before: int | None = None) -> list[dict]:
     """Run every stage to its limit; returns one summary dict per stage.  With a
     :class:`~dem_core.io.results.ResultsWriter`, the time series is recorded every
     ``outputs.record_every`` steps and a snapshot written every ``outputs.snapshot_every``
-    steps and at the end of each stage."""
+    steps and at the end of each stage.  ``resume``: (stage index, steps done in it[,
+    True: the stage has not started, apply its changes]); ``stop_before``: end before
+    that stage, with a checkpoint that starts it (a sweep's shared stages)."""
     from dem_core.progress import progress_bar
 
     sim = run.sim
     o = run.scenario.outputs
     results = []
     sc = run.scenario
-    first, first_done = resume if resume else (0, 0)
+    first, first_done = resume[:2] if resume else (0, 0)
+    started = bool(resume) and not (len(resume) > 2 and resume[2])
     for k_stage, stage in enumerate(sc.stages):
         if k_stage < first:
             continue
-        if not (resume and k_stage == first):
-            _apply_stage_changes(run, k_stage, stage)
-            if run.protocol is not None and hasattr(run.protocol, "on_stage"):
-                run.protocol.on_stage(sim, k_stage, stage.name)
+        if k_stage == stop_before:
+            if checkpoint is not None:
+                checkpoint(k_stage, 0)
+            break
+        if not (started and k_stage == first):
+            _start_stage(run, k_stage)
         if stage.steps is not None:
             total = stage.steps
         else:
@@ -595,7 +620,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
         if stage.until_protocol:
             criterion = run.protocol.criterion
             check = int(getattr(run.protocol, "check_every", chunk))
-        done = first_done if (resume and k_stage == first) else 0
+        done = first_done if (started and k_stage == first) else 0
         reason = "steps" if stage.steps is not None else "time"
         t0 = time.perf_counter()
         bar = progress_bar(total, stage.name, "step", progress, out, done)

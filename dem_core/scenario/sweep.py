@@ -7,6 +7,14 @@ an executor (:mod:`dem_core.executor`: a local process pool by default, or a Das
 cluster), so the 20 slip angles of a sliding test or four confining pressures share the
 cores.  An interrupted sweep run again without ``--overwrite`` goes on where it stopped.
 
+With ``sweep.from_stage``, the stages before that one run once, in ``OUT/shared/``, and
+end with a checkpoint written before that stage starts; every run starts from it (the
+scene rebuilt from its own scenario, the shared stages' changes replayed, the checkpoint
+restored) and runs the later stages with its own value.  A triaxial series prepares its
+specimen once so; the key may not change what the shared stages build (checked for the
+scene's keys and the earlier stages).  A run's checkpoint remembers where it started, so
+a restart replays that first.
+
 ``OUT/results.h5`` is the summary (same conventions as a single run's file):
 
 * attributes ``scenario`` (the scenario as given), ``status`` (``completed`` when every
@@ -38,26 +46,54 @@ def variant_dir(index: int, key: str, value) -> str:
     return f"{index:02d}_{text}"
 
 
-def sweep_jobs(scenario: str | Path, key: str, values: list, overrides, out: Path) -> list:
+#: the folder of a sweep's shared stages (``sweep.from_stage``)
+SHARED = "shared"
+
+
+def sweep_jobs(scenario: str | Path, key: str, values: list, overrides, out: Path,
+               from_stage: str | None = None) -> list:
     """One :class:`dem_core.batch.RunJob` per value, each checked before any runs
-    (raises :class:`~dem_core.scenario.ScenarioError` naming the value)."""
+    (raises :class:`~dem_core.scenario.ScenarioError` naming the value); with
+    ``from_stage``, each starts from ``OUT/shared/checkpoint.h5``."""
     from dem_core.batch import RunJob
     from dem_core.scenario import ScenarioError, check_file
 
+    fork = str(out / SHARED / "checkpoint.h5") if from_stage else None
     jobs = []
     for i, v in enumerate(values):
         variant = tuple(overrides) + ("sweep=null", f"{key}={v}")
         try:
-            check_file(scenario, list(variant))
+            sc, _ = check_file(scenario, list(variant))
         except ScenarioError as exc:
             raise ScenarioError(f"sweep value {key}={v} (run {i}):\n{exc}") from None
-        jobs.append(RunJob(str(scenario), str(out / variant_dir(i, key, v)), variant))
+        if from_stage:
+            _check_shared(sc, key, from_stage)
+        jobs.append(RunJob(str(scenario), str(out / variant_dir(i, key, v)), variant, fork=fork))
     return jobs
+
+
+def _check_shared(sc, key: str, from_stage: str) -> None:
+    """The key of a sweep with shared stages may not change the scene they build."""
+    from dem_core.errors import InputError
+
+    names = [st.name for st in sc.stages]
+    if from_stage not in names or names.index(from_stage) == 0:
+        raise InputError(f"sweep.from_stage: {from_stage!r} is not a stage after the first; "
+                         f"stages: {', '.join(names)}")
+    k = names.index(from_stage)
+    parts = key.split(".")
+    if parts[0] in ("particles", "boundaries", "groups", "contacts", "gravity", "time_step",
+                    "safety_factor", "local_damping", "threads", "skin") or (
+            parts[0] == "stages" and len(parts) > 1 and parts[1].isdigit() and int(parts[1]) < k):
+        raise InputError(f"sweep.key {key!r} changes the shared stages before {from_stage!r} "
+                         "(they run once for every value): sweep a key of a later stage or of "
+                         "the protocol, or drop sweep.from_stage")
 
 
 def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: Path,
               workers: int | None = None, overwrite: bool = False,
-              progress: bool = True, executor=None, scheduler: str | None = None) -> int:
+              progress: bool = True, executor=None, scheduler: str | None = None,
+              sweep_from: str | None = None) -> int:
     """Validate every variant, run them through the executor, write the summary.
     Returns the exit status (0: every run completed).
 
@@ -74,29 +110,51 @@ def run_sweep(scenario: str, key: str, values: list, overrides: list[str], out: 
     if (out / "results.h5").exists() and not overwrite:
         raise InputError(f"{out / 'results.h5'} exists: choose another --out directory, or pass "
                          "--overwrite to replace it")
-    jobs = sweep_jobs(scenario, key, values, overrides, out)
+    sc0, _ = check_file(scenario, list(overrides))
+    from_stage = sc0.sweep.from_stage if sc0.sweep is not None else sweep_from
+    jobs = sweep_jobs(scenario, key, values, overrides, out, from_stage)
+    shared = None
+    if from_stage:
+        from dem_core.batch import RunJob
+
+        shared = RunJob(str(scenario), str(out / SHARED), tuple(overrides) + ("sweep=null",),
+                        stop_before=from_stage)
     if overwrite:
-        for job in jobs:
+        for job in jobs + ([shared] if shared else []):
             clear_run_folder(job.out)
     own = executor is None or isinstance(executor, str)
     ex = get_executor(executor, workers, scheduler) if own else executor
     out.mkdir(parents=True, exist_ok=True)
-    print(f"sweep over {key}: {len(values)} independent runs in {out} ({ex.name} executor)")
     try:
+        if shared is not None:
+            print(f"shared stages before {from_stage!r}: one run in {shared.out}")
+            first = run_batch([shared], ex, "shared", progress)[0]
+            print(f"  {first.describe()} -> {shared.out}")
+            if not first.ok:
+                return 1
+        print(f"sweep over {key}: {len(values)} independent runs in {out} ({ex.name} executor)")
         outcomes = run_batch(jobs, ex, "runs", progress)
     finally:
         if own:
             ex.close()
     text = Path(scenario).read_text(encoding="utf-8")
-    sc, _ = check_file(scenario, list(overrides) + ["sweep=null"])
+    sc = sc0
     summarise = None
+    from dem_core import registry
+
     if sc.protocol is not None:
-        from dem_core import registry
 
         summarise = getattr(registry.load("protocol", sc.protocol.type), "summary", None)
     notes = [f"run {i} ({key}={v}) continued from its checkpoint at step {o.continued_from}"
              for i, (v, o) in enumerate(zip(values, outcomes, strict=True)) if o.continued_from is not None]
     summary = write_summary(out, key, values, text, summarise, notes=notes)
+    report = getattr(registry.load("protocol", sc.protocol.type), "sweep_report", None) \
+        if sc.protocol is not None else None
+    if report is not None:  # the protocol's own figures and results over the runs
+        extra = report(out, key, [(v, Path(job.out) / "results.h5")
+                                  for v, job in zip(values, jobs, strict=True)])
+        add_results(out / "results.h5", extra)
+        summary.update(extra)
     for v, job, o in zip(values, jobs, outcomes, strict=True):
         print(f"  {key}={v}: {o.describe()} -> {job.out}")
     from dem_core.io.results import format_value
@@ -185,3 +243,15 @@ def write_summary(out: Path, key: str, values: list, scenario_text: str,
 
     atomic_h5(out / "results.h5", fill)
     return summary
+
+
+def add_results(path: Path, results: dict) -> None:
+    """Add {name: (value, units)} to ``/results`` of the summary file."""
+    import h5py
+
+    with h5py.File(path, "a") as f:
+        g = f.require_group("results")
+        for name, (value, units) in results.items():
+            if name in g:
+                del g[name]
+            g.create_dataset(name, data=value).attrs["units"] = units

@@ -113,6 +113,22 @@ values:
       mean: 0.0
       std: 0.0
       tolerance: 0.0
+  triaxial.yaml:
+    contacts:
+      mean: 30153.25
+      std: 0.0
+      tolerance: 2.0
+    kinetic_energy:
+      mean: 0.03432587822783987
+      std: 2.108427106517894e-09
+      tolerance: 1.686741685214315e-08
+    members: 10
+    time:
+      mean: 0.07596944753655759
+    wall_force_z:
+      mean: -52.379865887353915
+      std: 7.489778066296963e-15
+      tolerance: 1.0509679140541235e-07
   triaxial_box.yaml:
     contacts:
       mean: 1.0

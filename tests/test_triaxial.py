@@ -1,0 +1,181 @@
+"""The triaxial protocol: layered preparation, consolidation and shear from one YAML, the
+series of pressures from one specimen (sweep.from_stage), Eq. 22's deviator load, bad
+input refused before anything runs, and scenes that lose and gain bodies."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from dem_core.runner import run_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCEN = ROOT / "scenarios" / "triaxial.yaml"
+
+
+def _tiny(tmp_path: Path, edits: dict | None = None, name: str = "tiny.yaml") -> Path:
+    """scenarios/triaxial.yaml made small: about 26 clasts in one layer in a 60 mm
+    cylinder, the rigid servo cylinder, 1 % of shear at 0.5 1/s."""
+    d = yaml.safe_load(SCEN.read_text())
+    d.pop("sweep")
+    p = d["protocol"]["params"]
+    p["boundary"] = "rigid"
+    p["clasts"]["templates"] = [str(ROOT / "scenarios" / t) for t in p["clasts"]["templates"]]
+    p["clasts"]["size"] = 0.02
+    p["preparation"].update(radius=0.03, height=0.06, layers=1, rebound_tolerance=0.01)
+    p.update(strain_rate=0.5, axial_strain=0.01, unbalanced_ratio=1e-2, hold_checks=1,
+             pressure_tolerance=5e-3)
+    d["boundaries"][1]["params"]["radius"] = 0.03
+    d["outputs"] = {"record_every": 100, "checkpoint_every": 0}
+    for key, value in (edits or {}).items():
+        node = d
+        *path, last = key.split(".")
+        for k in path:
+            node = node[int(k)] if isinstance(node, list) else node[k]
+        node[last] = value
+    f = tmp_path / name
+    f.write_text(yaml.safe_dump(d))
+    return f
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("triaxial")
+    f = _tiny(tmp)
+    r = run_scenario(f, out=tmp / "run", progress=False, echo=None)
+    return tmp, f, r
+
+
+def test_the_tiny_triaxial_prepares_consolidates_and_shears(tiny_run):
+    """The layer reaches its design void ratio (the loading plate on the highest clast, so
+    within the rebound tolerance above it), the confining and axial stresses meet
+    sigma_c within 0.5 % at the end of consolidation, the shear reaches its strain."""
+    tmp, f, r = tiny_run
+    assert r.status == "completed", r.message
+    res = {k: v[0] for k, v in r.results.items()}
+    assert res["layers_made"] == 1 and res["layer_attempts"] >= 1 and res["compactions"] >= 1
+    h = 0.06
+    e_design, tol = 0.56, 0.01
+    # solid volume: pi R^2 h / (1 + e) of the design
+    assert res["solid_volume"] == pytest.approx(np.pi * 0.03**2 * h / (1 + e_design), rel=1e-9)
+    sc = res["confining_pressure"]
+    assert abs(res["consolidated_confining_pressure"] / sc - 1) <= 5e-3
+    assert abs(res["consolidated_axial_stress"] / sc - 1) <= 5e-3
+    assert res["final_axial_strain"] >= 0.01
+    # consolidation only compacts the specimen made at most a rebound above its design
+    e_max = (1 + e_design) * (h + tol) / h - 1
+    assert 0.35 < res["pre_shear_void_ratio"] <= e_max
+    assert res["inertia_number"] > 1e-3  # 0.5 1/s: the run warns (checked by its value)
+    assert res["peak_friction_angle"] == pytest.approx(
+        np.degrees(np.arcsin(3 * res["peak_stress_ratio"] / (6 + res["peak_stress_ratio"]))))
+
+
+def test_q_is_the_plates_deviator_load_over_the_mean_area(tiny_run):
+    """Eq. 22 recomputed from the wall columns alone: q = h (F_top - sigma_c pi r^2) / V
+    with V = pi r^2 h of the servo cylinder (round-off of the stress scale)."""
+    tmp, f, r = tiny_run
+    with h5py.File(r.path) as h:
+        ts = h["time_series"]
+        shear = np.isfinite(ts["axial_strain"][()])
+        force, radius = ts["wall3_force"][()][shear], ts["wall1_radius"][()][shear]
+        z_top, z_base = ts["wall3_position"][()][shear], ts["wall0_position"][()][shear]
+        q = ts["q"][()][shear]
+        sc = float(h["results/confining_pressure"][()])
+    height = -z_top - z_base  # the top plate's normal points down: position along -z
+    area = np.pi * radius**2
+    q_indep = height * (force - sc * area) / (area * height)
+    assert shear.sum() > 3
+    np.testing.assert_allclose(q, q_indep, rtol=0, atol=1e-9 * (sc + np.abs(q).max()))
+
+
+def test_pressures_share_one_specimen_and_match_a_straight_run(tiny_run, tmp_path):
+    """sweep.from_stage: the preparation runs once (OUT/shared), each pressure starts from
+    its checkpoint; a pressure's run equals the same scenario run straight through, bit
+    for bit (same machine); the summary has the envelope and the figure."""
+    from dem_core.scenario.sweep import run_sweep
+
+    tmp, f, r = tiny_run
+    g = _tiny(tmp_path, {"sweep": {"key": "protocol.params.confining_pressure",
+                                   "values": [2.5e4, 5.0e4], "from_stage": "consolidate"}})
+    code = run_sweep(str(g), "protocol.params.confining_pressure", [2.5e4, 5.0e4], [],
+                     tmp_path / "series", executor="serial", progress=False)
+    assert code == 0
+    out = tmp_path / "series"
+    assert (out / "shared" / "checkpoint.h5").exists() and (out / "triaxial.png").stat().st_size > 0
+    with h5py.File(out / "01_protocol.params.confining_pressure=50000.0" / "results.h5") as b, \
+            h5py.File(r.path) as a:
+        for k in a["results"]:
+            if k in ("steps_to_prepare", "compactions", "layers_made", "layer_attempts"):
+                continue  # the straight run's preparation results; the fork starts after it
+            np.testing.assert_array_equal(a["results"][k][()], b["results"][k][()], err_msg=k)
+    with h5py.File(out / "shared" / "results.h5") as s:  # the specimen as made
+        e = float(s["results/specimen_void_ratio"][()])
+        assert 0.56 - 0.01 <= e <= (1 + 0.56) * (0.06 + 0.01) / 0.06 - 1
+    with h5py.File(out / "results.h5") as s:
+        assert s["results/peak_stress_ratio"].shape == (2,)
+        assert np.isfinite(s["results/envelope_friction_angle"][()])
+        # every run prepared nothing: the specimen came from the shared stages
+        assert list(s["results/layers_made"][()]) == [1, 1]
+
+
+@pytest.mark.parametrize("edit, key", [
+    ({"protocol.params.preparation.void_ratio": 0.2}, "void_ratio"),
+    ({"protocol.params.strain_rate": 0.0}, "strain_rate"),
+    ({"protocol.params.confining_pressure": -1.0e4}, "confining_pressure"),
+    ({"protocol.params.preparation.height": 0.8}, "compaction_plate"),
+    ({"protocol.params.preparation.layers": 3}, "layers"),
+    ({"protocol.params.membrane": {"group": "membrane"}}, "membrane"),
+    ({"stages.1.gravity": None}, "gravity"),
+])
+def test_bad_triaxial_input_is_refused_before_anything_runs(tmp_path, edit, key):
+    from dem_core.errors import InputError
+
+    f = _tiny(tmp_path, edit)
+    with pytest.raises(InputError) as err:
+        run_scenario(f, out=tmp_path / "out", progress=False, echo=None)
+    assert key in str(err.value)
+    assert not (tmp_path / "out" / "results.h5").exists()
+
+
+def test_a_sweep_value_that_changes_the_shared_stages_is_refused(tmp_path):
+    from dem_core.errors import InputError
+    from dem_core.scenario.sweep import sweep_jobs
+
+    f = _tiny(tmp_path)
+    with pytest.raises(InputError, match="shared stages"):
+        sweep_jobs(f, "contacts.0.params.friction_coefficient", [0.3], [], tmp_path / "s",
+                   from_stage="consolidate")
+
+
+def test_dropping_the_last_bodies_keeps_the_others_contacts():
+    """Simulation.add_state(keep_bodies=k): the kept bodies' contacts and history stay,
+    no pair refers to a dropped particle, the new bodies come after."""
+    from dem_core import Simulation
+    from dem_core.state import SceneBuilder
+
+    def column(z):
+        b = SceneBuilder()
+        b.add_spheres([[0.0, 0.0, zz] for zz in z], 0.005, density=2500.0)
+        return b.build()
+
+    sim = Simulation(column([0.0051, 0.0153, 0.0255, 0.0357]), gravity=(0, 0, -9.81),
+                     local_damping=0.5)
+    sim.add_contact_model("linear_elastic", dict(effective_modulus=1e7, stiffness_ratio=1.0,
+                                                 friction_coefficient=0.5))
+    sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    sim.prepare()
+    sim.step(20000)
+    i, j, hist = (a.copy() for a in sim.particle_pairs())
+    kept = (i < 2) & (j < 2)
+    assert kept.any() and (~kept).any()
+    new = sim.add_state(column([0.06]), keep_bodies=2)
+    assert list(new) == [2] and sim.state.n_bodies == 3
+    i2, j2, h2 = sim.particle_pairs()
+    assert np.all(i2 < 2) and np.all(j2 < 2)
+    np.testing.assert_array_equal(h2, hist[kept])
+    sim.step(20000)  # the new sphere lands on the kept two
+    assert sim.state.position[2, 2] < 0.03
