@@ -122,7 +122,7 @@ def _add_clumps(b, spec: ClumpParticles, k: int, group: int, base_dir: Path, sou
     """Load the templates, draw the sizes, place the clumps; returns the pebbles added."""
     from dem_core.shapes.clump import load_template
     from dem_core.shapes.gradation import Gradation, arema_no3, sample_sizes
-    from dem_core.shapes.placement import place_clumps
+    from dem_core.shapes.placement import add_placement, place_clumps
 
     templates = []
     for m, name in enumerate(spec.templates):
@@ -158,15 +158,7 @@ def _add_clumps(b, spec: ClumpParticles, k: int, group: int, base_dir: Path, sou
             f"room ({spec.attempts} tries each; {vol:.4g} m^3 of clast placed); a random "
             "placement reaches ~25-35 % solid fraction: lower solid_volume/count, enlarge the "
             "container, or place the sample in layers")
-    n_peb = 0
-    for t_idx, s, x, q in zip(pl.template, pl.scale, pl.position, pl.orientation):
-        t = templates[t_idx]
-        b.add_bodies(x[None], q[None], t.position * s, t.radius * s,
-                     mass=spec.density * t.volume * s**3,
-                     principal_inertia=spec.density * np.asarray(t.principal_inertia_per_density) * s**5,
-                     group=group, velocity=np.asarray(spec.velocity)[None])
-        n_peb += t.n_pebbles
-    return n_peb
+    return add_placement(b, templates, pl, spec.density, group, spec.velocity)
 
 
 def _add_single_clump(b, spec: SingleClump, k: int, group: int, base_dir: Path, source: str) -> int:

@@ -223,3 +223,21 @@ def _place(start, offset, radius, choice, scale, kind, lo, hi, cx, cy, rc, seed,
         if not ok:
             return out_pos, out_q, k
     return out_pos, out_q, nc
+
+
+def add_placement(builder, templates, placement: Placement, density: float, group: int = 0,
+                  velocity=(0.0, 0.0, 0.0)) -> int:
+    """Add the placed clumps to a :class:`dem_core.state.SceneBuilder`: each its template
+    scaled, mass and inertia from ``density`` [kg/m^3] over the template's mesh volume;
+    returns the pebbles added."""
+    n = 0
+    v = np.asarray(velocity, dtype=float)[None]
+    for t_idx, s, x, q in zip(placement.template, placement.scale, placement.position,
+                              placement.orientation, strict=True):
+        t = templates[t_idx]
+        builder.add_bodies(x[None], q[None], t.position * s, t.radius * s,
+                           mass=density * t.volume * s**3,
+                           principal_inertia=density * np.asarray(t.principal_inertia_per_density) * s**5,
+                           group=group, velocity=v)
+        n += t.n_pebbles
+    return n

@@ -70,6 +70,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, model_validator
 
 from dem_core.params import BoundaryRef, Group
+from dem_core.scenario.models import GradationSpec
 
 NAME = "triaxial"
 PREPARE, FALL, PRESS, LIFT, REBOUND, DONE = range(6)
@@ -80,13 +81,6 @@ PLACEMENT_FRACTION = 0.28
 MIN_VOID_RATIO = 0.35
 
 
-class GradationCurve(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-    sizes: list[float] = Field(..., min_length=2, description="sieve sizes [m], ascending")
-    passing: list[float] = Field(..., min_length=2, description="fraction passing [0-1]")
-
-
 class Clasts(BaseModel):
     """The clasts of every layer."""
 
@@ -95,7 +89,7 @@ class Clasts(BaseModel):
     templates: list[str] = Field(..., min_length=1, description="clump template files "
                                  "(*.clump.h5, `demrun clump`), relative to the scenario")
     density: float = Field(..., gt=0, description="clast density [kg/m^3] (of the mesh volume)")
-    gradation: Literal["arema_no3"] | GradationCurve | None = Field(
+    gradation: Literal["arema_no3"] | GradationSpec | None = Field(
         None, description="sieve curve of the sizes (equivalent diameters), or arema_no3")
     max_size: float | None = Field(None, gt=0, description="arema_no3 scaled to this largest "
                                                            "size [m] (default 50 mm)")
@@ -267,7 +261,7 @@ def layer_bodies(params: Params, layer: int, attempt: int, z_low: float, templat
     """The clasts of one layer placed above ``z_low`` (added to the
     :class:`dem_core.state.SceneBuilder` ``builder``); returns their solid volume [m^3]
     and the number of pebbles."""
-    from dem_core.shapes.placement import place_clumps
+    from dem_core.shapes.placement import add_placement, place_clumps
 
     p = params.preparation
     h = p.height / p.layers
@@ -290,16 +284,7 @@ def layer_bodies(params: Params, layer: int, attempt: int, z_low: float, templat
                          f"between z = {z_low:.4g} m and the plates parked at z = {ceiling:.4g} m: "
                          "park compaction_plate and loading_plate higher (at least "
                          f"{z_low + 2.5 * tall:.3g} m)")
-    c = params.clasts
-    n = 0
-    for t_idx, s, x, q in zip(pl.template, pl.scale, pl.position, pl.orientation, strict=True):
-        t = templates[t_idx]
-        builder.add_bodies(
-            x[None], q[None], t.position * s, t.radius * s, mass=c.density * t.volume * s**3,
-            principal_inertia=c.density * np.asarray(t.principal_inertia_per_density) * s**5,
-            group=int(params.clast_group))
-        n += t.n_pebbles
-    return vs, n
+    return vs, add_placement(builder, templates, pl, params.clasts.density, int(params.clast_group))
 
 
 def particles(params: Params, builder, base_dir) -> int:
