@@ -17,9 +17,11 @@ Order of a run (the step order itself is :class:`dem_core.Simulation`'s docstrin
    contact re-checks the time step), then runs in chunks of steps; after each chunk:
    a stop request (Ctrl-C, SIGTERM) ends the run on that step boundary, a time-series
    record is made every ``outputs.record_every`` steps, a snapshot every
-   ``outputs.snapshot_every``, a checkpoint every ``outputs.checkpoint_every``, then
-   the stage's stop criteria are checked (``unbalanced_force_ratio``, the protocol's
-   criterion every ``check_every`` steps);
+   ``outputs.snapshot_every``, then the stage's stop criteria are checked
+   (``unbalanced_force_ratio``, the protocol's criterion every ``check_every`` steps,
+   which may change the scene: a servo's correction), then a checkpoint is written
+   every ``outputs.checkpoint_every`` (after the criterion, so that a restart calls it
+   next where the run would have);
 4. a checkpoint is written only after every record up to its step is in ``results.h5``
    (the results file is flushed first), so a run killed at any moment continues from
    the checkpoint with a complete time series;
@@ -231,6 +233,7 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
             if info.fork is not None:  # replay the scene the run started from first
                 _fork_into(run, info.fork[0])
                 first = info.fork[1]
+            ckpt.grow_to(restart, run)
             apply_changes_until(run, begun, first)
             ckpt.restore(restart, run)
         except TimeStepTooLarge as exc:
@@ -301,6 +304,7 @@ def _fork_into(run, path) -> int:
     if [st.name for st in shared.stages[:k]] != names[:k]:
         raise InputError(f"{path}: its run had stages {[st.name for st in shared.stages[:k]]} "
                          f"before it, this scenario {names[:k]}: not the same scene")
+    ckpt.grow_to(path, run)
     apply_changes_until(run, k - 1)
     ckpt.restore(path, run)
     run.fork = (str(Path(path).resolve()), k)

@@ -167,3 +167,65 @@ def test_bad_calibration_files_are_refused_before_any_run(tmp_path, change, word
         assert w in str(err.value), (w, str(err.value))
     assert main(["calibrate", str(f), "--out", str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()
+
+
+def test_a_target_curve_can_come_from_a_csv_column(tmp_path):
+    """targets[].csv + column: the measured values of a laboratory file (a spreadsheet's
+    BOM and spaces in the header are fine); the same as listing them; a bad file or
+    column is refused naming the key, the file and what it has."""
+    values = [1.0e-4, 2.5e-4, 4.0e-4, 6.0e-4, 8.0e-4]
+    (tmp_path / "lab.csv").write_text("\ufeffposition , displacement\n" + "".join(
+        f"{k}, {v}\n" for k, v in enumerate(values[:4])), encoding="utf-8")
+    cal = _calibration({"tensile": {"youngs_modulus": 1e6},
+                        "suspension": {"displacement": np.zeros(5)}}, TRUE, 0.02)
+    target = cal["tests"][1]["targets"][0]
+    del target["value"]
+    target.update(csv="lab.csv", column="displacement")
+    f = tmp_path / "cal.yaml"
+    f.write_text(yaml.safe_dump(cal))
+    with pytest.raises(CalibrationError) as err:  # 4 values, the suspension writes 5
+        load(f)
+    assert "tests.1.targets.0.csv" in str(err.value) and "the target 4" in str(err.value)
+    (tmp_path / "lab.csv").write_text("\ufeffposition , displacement\n" + "".join(
+        f"{k}, {v}\n" for k, v in enumerate(values)), encoding="utf-8")
+    got = load(f).tests[1].targets[0].value
+    assert got == values
+    for text, words in (("d\n1\n", ["tests.1.targets.0.csv", "no column 'displacement'", "d"]),
+                        ("displacement\n1\nabc\n", ["line 3", "'abc'", "not a number"]),
+                        ("displacement\n1\nnan\n", ["line 3", "not finite"])):
+        (tmp_path / "lab.csv").write_text(text)
+        with pytest.raises(CalibrationError) as err:
+            load(f)
+        for w in words:
+            assert w in str(err.value), (w, str(err.value))
+    target["value"] = values
+    f.write_text(yaml.safe_dump(cal))
+    with pytest.raises(CalibrationError, match="exactly one of 'value'"):
+        load(f)
+
+
+def test_a_triaxial_is_calibrated_on_its_laboratory_curve(tmp_path):
+    """The paper's Fig. 20 loop: E_c fitted to a laboratory stress-ratio curve, the target
+    the run's q/p at the laboratory's strains (at_lab_stress_ratio, a declared curve),
+    checked before any run."""
+    src = ROOT / "scenarios" / "triaxial.yaml"
+    d = yaml.safe_load(src.read_text())
+    d.pop("sweep")
+    d["protocol"]["params"]["clasts"]["templates"] = [
+        str(ROOT / "scenarios" / t) for t in d["protocol"]["params"]["clasts"]["templates"]]
+    d["protocol"]["params"]["lab_curves"] = [str(tmp_path / "lab.csv")]
+    (tmp_path / "triaxial.yaml").write_text(yaml.safe_dump(d))
+    (tmp_path / "lab.csv").write_text("axial_strain,stress_ratio\n0.01,0.8\n0.05,1.4\n0.1,1.5\n")
+    cal = {"name": "clast_modulus",
+           "parameters": [{"name": "E_c", "start": 1e8, "min": 1e7, "max": 1e10, "units": "Pa"}],
+           "tests": [{"name": "triaxial", "scenario": "triaxial.yaml",
+                      "parameters": {"E_c": "contacts.0.params.effective_modulus"},
+                      "targets": [{"result": "at_lab_stress_ratio", "csv": "lab.csv",
+                                   "column": "stress_ratio"}]}]}
+    f = tmp_path / "cal.yaml"
+    f.write_text(yaml.safe_dump(cal))
+    assert load(f).tests[0].targets[0].value == [0.8, 1.4, 1.5]
+    cal["tests"][0]["targets"][0]["result"] = "at_lab_stress"
+    f.write_text(yaml.safe_dump(cal))
+    with pytest.raises(CalibrationError, match="did you mean 'at_lab_stress_ratio'"):
+        load(f)

@@ -61,7 +61,7 @@ def _assert_same(reference: dict, got: dict) -> None:
     for key, value in reference.items():
         if key.endswith("stages/wall_s"):
             continue  # wall time of a stage: the one number that differs between runs
-        if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+        if np.asarray(value).dtype.kind == "f":  # arrays and scalars: NaN equals NaN
             assert np.array_equal(got[key], value, equal_nan=True), key
         else:
             assert np.array_equal(got[key], value), key

@@ -17,6 +17,9 @@ from dem_core.scenario import ScenarioError, apply_overrides, check_file, load_t
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
+#: shipped scenarios whose short run takes more than a minute (the paper-scale specimen):
+#: their reference statistics are checked under ``-m slow``
+SLOW_SCENARIOS = {"triaxial_paper.yaml"}
 BASE = yaml.safe_load((ROOT / "scenarios" / "two_sphere_impact.yaml").read_text())
 
 
@@ -179,7 +182,8 @@ def _later_stages_short(path, steps: int = 200) -> dict:
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_shipped_scenarios_run_a_short_version(path, dem_run):
     """Through the package's pytest fixture (dem_core.pytest_plugin), as a user would."""
-    r = dem_run(path, {"stages.0.steps": 200, "sweep": None, **_later_stages_short(path)})
+    later = _later_stages_short(path, 5 if path.name in SLOW_SCENARIOS else 200)
+    r = dem_run(path, {"stages.0.steps": 200, "sweep": None, **later})
     assert r.ok and r.stages[0]["steps"] == 200
     assert len(r.series("step")) >= 1 and r.value("final_time") > 0.0
 
@@ -294,7 +298,9 @@ def _statistics(members: list[dict]) -> dict:
     return out
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow)
+                                  if p.name in SLOW_SCENARIOS else p for p in SCENARIOS],
+                         ids=lambda p: p.name)
 def test_shipped_scenarios_match_reference_statistics(path, tmp_path):
     """A short run (3000 steps, any later stage 200, 1 thread) of each shipped scenario
     against the statistics in tests/reference/scenarios.yaml (kinetic energy, vertical wall force and contacts

@@ -179,3 +179,195 @@ def test_dropping_the_last_bodies_keeps_the_others_contacts():
     np.testing.assert_array_equal(h2, hist[kept])
     sim.step(20000)  # the new sphere lands on the kept two
     assert sim.state.position[2, 2] < 0.03
+
+
+# ---------------------------------------------------------------------------- membrane
+#: the laboratory curve of the membrane run (a made-up one: only the comparison is tested)
+LAB = "axial_strain,stress_ratio,volumetric_strain,confining_pressure\n" + "".join(
+    f"{e:.4f},{0.3 + 40 * e:.4f},{0.2 * e:.5f},5.0e4\n" for e in (0.0005, 0.004, 0.008, 0.012,
+                                                                   0.05))
+
+
+def _membrane_edits(**more) -> dict:
+    """The tiny scene inside the membrane, shear to 1.5 %, a snapshot every 400 steps (a
+    record and a criterion check every 100), a checkpoint every 400."""
+    return {"protocol.params.boundary": "membrane", "protocol.params.axial_strain": 0.015,
+            "protocol.params.check_every": 100, "protocol.params.lab_curves": ["lab.csv"],
+            "outputs": {"record_every": 100, "snapshot_every": 400, "checkpoint_every": 400},
+            **more}
+
+
+@pytest.fixture(scope="module")
+def membrane_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("triaxial_membrane")
+    (tmp / "lab.csv").write_text(LAB)
+    f = _tiny(tmp, _membrane_edits())
+    r = run_scenario(f, out=tmp / "run", progress=False, echo=None)
+    assert r.status == "completed", r.message
+    return tmp, f, r
+
+
+def _snapshots(run_dir: Path) -> list[dict]:
+    out = []
+    for p in sorted((run_dir / "snapshots").glob("*.h5")):
+        with h5py.File(p) as f:
+            out.append({"step": int(f.attrs["step"]), **{k: f[k][()] for k in
+                                                          ("position", "radius", "group")}})
+    return out
+
+
+def _lattice_of(snap: dict, params):
+    """The membrane's lattice (its triangles) for the membrane particles of a snapshot:
+    the last particles of the membrane group, as many rings as the snapshot holds."""
+    from dem_plugins.boundary import membrane_lattice as ml
+
+    g = snap["group"]
+    mem = np.flatnonzero(g == 1)  # groups: clasts, membrane, steel
+    t, radius = params["membrane"]["thickness"], params["preparation"]["radius"]
+    z = snap["position"][mem, 2]
+    guess = ml.lattice(radius, float(z.max() - z.min()), t)  # its rings: as many as there are
+    rings = len(mem) // guess.per_ring
+    lat = ml.lattice(radius, (rings - 1) * guess.spacing_axial, t)
+    assert lat.n_particles == len(mem)
+    return mem, lat
+
+
+def test_membrane_volume_strain_is_the_void_volume_change(membrane_run):
+    """eps_v (Eq. 21 on the Eq. 18 volume) against the change of the void volume computed
+    independently at every snapshot of the shear: the membrane's closed centre surface by
+    trimesh, less t/2 x its lateral area (plus the cylinder's t^2/4 pi H), less the clasts'
+    solid volume (rigid: constant).  Within 1 % of the change; and the recorded void ratio
+    tells the same change (V_s de)."""
+    import trimesh
+
+    from dem_plugins.boundary import membrane_lattice as ml
+
+    tmp, f, r = membrane_run
+    params = yaml.safe_load(f.read_text())["protocol"]["params"]
+    with h5py.File(r.path) as h:
+        ts = h["time_series"]
+        step, ev, e = ts["step"][()], ts["volumetric_strain"][()], ts["void_ratio"][()]
+        vs = float(h["results/solid_volume"][()])
+        v0 = ts["specimen_volume"][()][np.isfinite(ev)][0]
+    snaps = [s for s in _snapshots(r.path.parent) if s["step"] in set(step[np.isfinite(ev)])]
+    assert len(snaps) >= 4
+    mem, lat = _lattice_of(snaps[0], params)
+    half = 0.5 * params["membrane"]["thickness"]
+
+    def void(s):
+        x = s["position"][mem]
+        pts, tri = ml.closed_surface(x, lat)
+        closed = trimesh.Trimesh(pts, tri, process=False)
+        lateral = trimesh.Trimesh(x, lat.triangles, process=False).area
+        h = float(x[:, 2].max() - x[:, 2].min())
+        return closed.volume - half * lateral + half * half * np.pi * h - vs
+
+    at = {int(k): i for i, k in enumerate(step)}
+    void0, i0 = void(snaps[0]), at[snaps[0]["step"]]
+    changes = 0
+    for s in snaps[1:]:
+        dv = void(s) - void0  # m^3, the void volume grows when the specimen dilates
+        i = at[s["step"]]
+        by_ev = (ev[i0] - ev[i]) * v0  # eps_v = (V_0 - V) / V_0
+        assert abs(by_ev - dv) <= 0.01 * abs(dv) + 1e-9 * v0, (s["step"], by_ev, dv)
+        assert abs(vs * (e[i] - e[i0]) - dv) <= 0.01 * abs(dv) + 1e-9 * v0
+        changes += abs(dv) > 1e-4 * v0
+    assert changes >= 2  # the comparison saw real changes, not round-off
+
+
+def test_no_clast_leaves_and_no_hole_opens_in_the_membrane(membrane_run):
+    """At every snapshot from the start of consolidation: every clast pebble's centre is
+    inside the membrane (behind the nearest membrane node along its outward normal) and
+    between the plates; no triangle of the stretched lattice opens a hole (its
+    circumradius stays below t/2: the membrane's hole criterion), and no bond stretches
+    beyond the expected_stretch the lattice was checked for."""
+    from scipy.spatial import cKDTree
+
+    from dem_plugins.boundary import membrane_lattice as ml
+
+    tmp, f, r = membrane_run
+    params = yaml.safe_load(f.read_text())["protocol"]["params"]
+    snaps = [s for s in _snapshots(r.path.parent) if (s["group"] == 1).any()]
+    assert len(snaps) >= 4
+    mem, lat = _lattice_of(snaps[0], params)
+    t = params["membrane"]["thickness"]
+    rest = np.linalg.norm(np.diff(lat.position[lat.bonds], axis=1)[:, 0], axis=1)
+    for s in snaps:
+        x, g = s["position"], s["group"]
+        clast = g == 0
+        m = x[mem]
+        normals = np.empty_like(m)
+        ml.vertex_normals(m, lat.triangles, normals)
+        _, k = cKDTree(m).query(x[clast])
+        outward = np.einsum("ij,ij->i", x[clast] - m[k], normals[k])
+        assert np.all(outward < 0.0), f"step {s['step']}: {np.sum(outward >= 0)} pebbles outside"
+        z = x[clast, 2]
+        assert z.min() > m[:, 2].min() - 0.5 * t and z.max() < m[:, 2].max() + 0.5 * t
+        a, b, c = (m[lat.triangles[:, j]] for j in range(3))
+        la, lb, lc = (np.linalg.norm(u, axis=1) for u in (b - c, c - a, a - b))
+        area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        circum = la * lb * lc / (2.0 * area2)
+        hole = circum.max() - 0.5 * t  # > 0: an opening at a triangle's centre
+        assert hole < 0.0, (s["step"], hole)
+        stretch = np.linalg.norm(np.diff(m[lat.bonds], axis=1)[:, 0], axis=1) / rest - 1.0
+        assert stretch.max() <= params["membrane"]["expected_stretch"], s["step"]
+
+
+def test_the_run_is_compared_with_its_laboratory_curve(membrane_run):
+    """lab_curves: the run's q/p and eps_v at the laboratory's axial strains (linear
+    interpolation between checks, which here are the records) and their RMS deviation;
+    NaN at the strain the run did not reach (5 % > 1.5 %)."""
+    tmp, f, r = membrane_run
+    with h5py.File(r.path) as h:
+        ts, res = h["time_series"], h["results"]
+        e1, ratio, ev = (ts[k][()] for k in ("axial_strain", "stress_ratio", "volumetric_strain"))
+        x = res["lab_axial_strain"][()]
+        run_ratio, run_ev = res["at_lab_stress_ratio"][()], res["at_lab_volumetric_strain"][()]
+        lab_ratio = res["lab_stress_ratio"][()]
+        rms = float(res["lab_rms_stress_ratio"][()])
+    ok = np.isfinite(e1)
+    np.testing.assert_allclose(x, [0.0005, 0.004, 0.008, 0.012, 0.05])
+    assert np.isnan(run_ratio[-1]) and np.isnan(run_ev[-1])
+    scale = np.abs(ratio[ok]).max()
+    for y_run, y in ((run_ratio, ratio), (run_ev, ev)):
+        np.testing.assert_allclose(y_run[:-1], np.interp(x[:-1], e1[ok], y[ok]), rtol=0,
+                                   atol=1e-9 * max(scale, 1e-3))
+    assert rms == pytest.approx(np.sqrt(np.mean((run_ratio[:-1] - lab_ratio[:-1]) ** 2)), rel=1e-12)
+
+
+def test_a_killed_shear_restarts_from_its_checkpoint_bit_for_bit(membrane_run, tmp_path):
+    """SIGKILL once a checkpoint of the shear stage is on disk, then --restart: every
+    record, stage, result and snapshot equals the uninterrupted run's (same machine)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from test_no_lost_data import _assert_same, _everything
+
+    from dem_core.cli import main
+
+    tmp, f, r = membrane_run
+    (tmp_path / "lab.csv").write_text(LAB)
+    g = _tiny(tmp_path, _membrane_edits())
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "dem_core.cli", str(g), "--no-progress",
+                             "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline, stage = time.monotonic() + 240, -1
+    while proc.poll() is None and time.monotonic() < deadline:
+        try:
+            with h5py.File(out / "checkpoint.h5", "r") as c:
+                stage = int(c.attrs["stage_index"])
+        except (OSError, KeyError):
+            stage = -1
+        if stage == 2:
+            proc.send_signal(signal.SIGKILL)
+            break
+        time.sleep(0.005)
+    proc.wait(timeout=60)
+    assert stage == 2 and proc.returncode == -signal.SIGKILL, proc.stderr.read()
+    with h5py.File(out / "results.h5") as h:
+        assert h.attrs["status"] == "running"
+    assert main(["--restart", str(out / "checkpoint.h5"), "--no-progress"]) == 0
+    _assert_same(_everything(r.path.parent), _everything(out))

@@ -63,7 +63,10 @@ class ParameterSpec(_Strict):
 
 class TargetSpec(_Strict):
     result: str = Field(..., description="name under /results of the test's run")
-    value: float | list[float] = Field(..., description="measured value(s), SI units")
+    value: float | list[float] | None = Field(None, description="measured value(s), SI units")
+    csv: str | None = Field(None, description="the measured values from a CSV file (relative "
+                                              "to the calibration file), column 'column'")
+    column: str | None = Field(None, description="the CSV's column (header name)")
 
     @field_validator("value")
     @classmethod
@@ -71,6 +74,42 @@ class TargetSpec(_Strict):
         if isinstance(v, list) and not v:
             raise ValueError("an empty list: give the measured value(s)")
         return v
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if (self.value is None) == (self.csv is None):
+            raise ValueError("give exactly one of 'value' (the measured values) and 'csv' "
+                             "(a file with them, and its 'column')")
+        if (self.csv is None) != (self.column is None):
+            raise ValueError("'csv' and 'column' go together: the file and its column's header")
+        return self
+
+
+def read_csv_column(path: Path, column: str) -> list[float]:
+    """The numbers of one column (by header name) of a CSV file."""
+    import csv
+
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read {str(path)!r}: {exc}") from None
+    names = [k.strip() for k in (rows[0] if rows else {}) if k is not None]
+    if column not in names:
+        raise ValueError(f"{str(path)!r} has no column {column!r}; its columns: "
+                         f"{', '.join(names) or 'none (no header and rows)'}")
+    key = next(k for k in rows[0] if k is not None and k.strip() == column)
+    out = []
+    for n, r in enumerate(rows, start=2):
+        try:
+            x = float(r[key])
+        except (TypeError, ValueError):
+            raise ValueError(f"{str(path)!r} line {n}: column {column!r} is {r[key]!r}, not a "
+                             "number") from None
+        if not math.isfinite(x):
+            raise ValueError(f"{str(path)!r} line {n}: column {column!r} is not finite")
+        out.append(x)
+    return out
 
 
 class TestSpec(_Strict):
@@ -186,7 +225,7 @@ def _result_problems(t: TestSpec, k: int, sc, params: dict) -> list[tuple[tuple,
             continue
         if swept:
             continue
-        value_key = key[:-1] + ("value",)
+        value_key = key[:-1] + (("csv",) if g.csv is not None else ("value",))
         is_list = isinstance(g.value, list)
         if name in curves and not is_list:
             out.append((value_key, f"result {name!r} is a curve, the target one number: give "
@@ -220,6 +259,14 @@ def load(path: str | Path) -> Calibration:
     base = Path(path).parent
     start = {p.name: p.start for p in cal.parameters}
     for k, t in enumerate(cal.tests):
+        for m, g in enumerate(t.targets):
+            if g.csv is not None:
+                key = ("tests", k, "targets", m, "csv")
+                try:
+                    g.value = read_csv_column(base / g.csv, g.column)
+                except ValueError as exc:
+                    raise CalibrationError(f"{path}:{lines.get(key, '?')}: "
+                                           f"{'.'.join(map(str, key))}: {exc}") from None
         f = base / t.scenario
         line = lines.get(("tests", k, "scenario"), "?")
         if f.is_dir():
@@ -252,6 +299,12 @@ def _residuals(cal: Calibration, results: dict) -> np.ndarray:
             if y.shape != target.shape:
                 raise CalibrationError(f"tests.{t.name}: result {g.result!r} has shape "
                                        f"{y.shape}, its target {target.shape}")
+            if not np.all(np.isfinite(y)):
+                bad = np.flatnonzero(~np.isfinite(y))
+                raise CalibrationError(
+                    f"tests.{t.name}: result {g.result!r} is not a number at {len(bad)} of its "
+                    f"{y.size} values (first: index {bad[0]}): the run did not reach them (a "
+                    "curve beyond the strain it ran to?) or has no such measure")
             scale = np.abs(target) if target.size == 1 else np.full(target.shape, np.abs(target).max())
             scale = np.where(scale > 0, scale, 1.0)
             out.append((y - target) / scale)

@@ -222,16 +222,8 @@ def read_simulation(f, sim, path: str = "", resize: bool = False) -> None:
     for name in SIM_SCALARS:
         setattr(sim, name, type(getattr(sim, name))(f.attrs[name]))
     stored = f["state"]
-    if resize and stored["body_mass"].shape != sim.state.body_mass.shape:
-        from dataclasses import fields
-
-        from dem_core.state import State
-
-        st = State(**{k.name: stored[k.name][()] for k in fields(State)})
-        if st.n_particles == st.n_bodies and not np.any(st.offset):
-            st.position, st.velocity = st.body_position, st.body_velocity
-            st.angular_velocity = st.body_angular_velocity
-        sim.replace_state(st)
+    if resize:
+        _take_stored_state(stored, sim)
     for name, arr in vars(sim.state).items():
         if isinstance(arr, np.ndarray):
             data = stored[name][()]
@@ -249,6 +241,42 @@ def read_simulation(f, sim, path: str = "", resize: bool = False) -> None:
     sim.contacts.load_state(group("contacts"))
     sim.interactions.load_state(group("bonds"))
     sim.refresh_views()
+
+
+def _take_stored_state(stored, sim) -> None:
+    """A scene that grew (or lost bodies) since it was built takes the stored particles
+    and bodies (``sim.replace_state``); nothing happens when their numbers agree."""
+    if stored["body_mass"].shape == sim.state.body_mass.shape and \
+            stored["radius"].shape == sim.state.radius.shape:
+        return
+    from dataclasses import fields
+
+    from dem_core.state import State
+
+    st = State(**{k.name: stored[k.name][()] for k in fields(State)})
+    if st.n_particles == st.n_bodies and not np.any(st.offset):
+        st.position, st.velocity = st.body_position, st.body_velocity
+        st.angular_velocity = st.body_angular_velocity
+    sim.replace_state(st)
+
+
+def grow_to(path: str | Path, run) -> None:
+    """Before the stages' changes are replayed for a restart: a scene whose protocol adds
+    particles (``adds_particles``) takes the checkpoint's particles first, so that what
+    the replay sets up on them (a membrane's bonds on its particles) finds them where
+    they were."""
+    if not _adds_particles(run):
+        return
+    from dem_core.errors import InputError
+
+    try:
+        with h5py.File(path, "r") as f:
+            if not run.sim.prepared:
+                run.sim.prepare()
+            _take_stored_state(f["state"], run.sim)
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f"{path}: the checkpoint does not fit the scene its scenario builds "
+                         f"({type(exc).__name__}: {exc}); run the scenario again") from None
 
 
 def _adds_particles(run) -> bool:

@@ -631,8 +631,6 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
                     writer.record(sim, run.series())
                 if o.snapshot_every and sim.step_count % o.snapshot_every < k:
                     writer.snapshot(sim, o.contact_forces)
-            if checkpoint is not None and o.checkpoint_every and sim.step_count % o.checkpoint_every < k:
-                checkpoint(k_stage, done)
             if (stage.unbalanced_force_ratio is not None
                     and sim.unbalanced_force_ratio < stage.unbalanced_force_ratio):
                 reason = "unbalanced_force_ratio"
@@ -640,6 +638,10 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
             if criterion is not None and sim.step_count % check == 0 and criterion(sim):
                 reason = "protocol"
                 break
+            # after the criterion: what it changed (a servo's correction) is in the
+            # checkpoint, and a restart's first call is the next one, as in the run
+            if checkpoint is not None and o.checkpoint_every and sim.step_count % o.checkpoint_every < k:
+                checkpoint(k_stage, done)
         bar.close()
         wall = time.perf_counter() - t0
         summary = dict(stage=stage.name, steps=done, time=sim.time, stopped_by=reason,

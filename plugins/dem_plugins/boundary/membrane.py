@@ -24,9 +24,9 @@ kr_m, mu_m); bonded neighbours overlap and carry the bond only.
 
 Refused before any run: a lattice that opens holes once stretched by
 ``expected_stretch`` (a hole opens at a triangle's centre when s (1 + e) > sqrt(3)/2 t),
-and membrane particles coarser than the smallest particle of the specimen (radius below
-t/2: it would slip between them wherever the lattice stretches locally beyond the
-expected stretch).
+and membrane particles coarser than the smallest body of the specimen (a sphere's radius,
+a clump's largest pebble, below t/2: it would slip between them wherever the lattice
+stretches locally beyond the expected stretch; a clump's smaller pebbles only poke in).
 """
 
 from __future__ import annotations
@@ -204,6 +204,21 @@ def _lattice(p: Params) -> ml.MembraneLattice:
                       spacing_factor=p.spacing_factor, z0=p.z_bottom + r, center=p.center)
 
 
+def with_particle_count(params: Params, n: int) -> Params:
+    """``params`` with the height whose lattice has ``n`` particles (as many rings as
+    ``n`` makes): for a membrane whose particles a restart brings back, deformed, from a
+    checkpoint (the topology depends on the ring count only)."""
+    guess = _lattice(params)
+    rings, rest = divmod(int(n), guess.per_ring)
+    if rest or rings < 2:
+        raise ValueError(f"{n} particles are not whole rings of {guess.per_ring}")
+    dz = guess.spacing_axial
+    out = params.model_copy(update={"height": (rings - 1) * dz + params.thickness})
+    if _lattice(out).n_particles != n:
+        raise ValueError(f"no lattice of this membrane has {n} particles")
+    return out
+
+
 def particles_of(params: Params, lat: ml.MembraneLattice) -> dict:
     rho = ml.particle_density(params.rubber_density, lat.spacing_circumferential,
                               params.thickness)
@@ -241,6 +256,15 @@ def check_scene(params: Params, scene) -> list[tuple[str, str]]:
     return out
 
 
+def smallest_body_radius(st, mask: np.ndarray) -> float:
+    """The smallest, over the bodies with a particle in ``mask``, of the body's largest
+    particle radius [m] (a sphere's radius; a clump's largest pebble)."""
+    body = np.repeat(np.arange(st.n_bodies), np.diff(st.body_start))
+    largest = np.zeros(st.n_bodies)
+    np.maximum.at(largest, body[mask], st.radius[mask])
+    return float(largest[np.unique(body[mask])].min())
+
+
 def setup(sim, params: Params, context: SetupContext) -> Membrane:
     """Bond the membrane particles (``context.particles``: their index range in the
     scene), fix the end rings to the plates (``context.boundaries``), hook the pressure."""
@@ -254,13 +278,14 @@ def setup(sim, params: Params, context: SetupContext) -> Membrane:
     st = sim.state
     if len(particles) != lat.n_particles:
         raise ValueError("membrane particle range does not match its lattice")
-    # the smallest particle of the specimen must not pass the stretched lattice
+    # the smallest body of the specimen must not pass the stretched lattice; a clump
+    # passes no opening smaller than its largest pebble
     others = np.ones(st.n_particles, dtype=bool)
     others[first:first + lat.n_particles] = False
     if others.any():
+        r_min = smallest_body_radius(st, others)
         s = lat.spacing_circumferential * (1.0 + params.expected_stretch)
         hole = s / math.sqrt(3.0) - 0.5 * params.thickness
-        r_min = float(st.radius[others].min())
         if hole > 0.0 and r_min <= hole:
             raise ValueError(f"the smallest specimen particle (radius {r_min:.4g} m) passes the "
                              f"holes of the stretched lattice (radius {hole:.4g} m): use a "
@@ -268,10 +293,14 @@ def setup(sim, params: Params, context: SetupContext) -> Membrane:
         if r_min < 0.5 * params.thickness:
             raise ValueError(
                 f"the membrane particles (diameter {params.thickness:.4g} m) are coarser than "
-                f"the smallest specimen particle (radius {r_min:.4g} m): it would slip between "
-                "them where the lattice stretches locally; use a thinner membrane (smaller "
-                "thickness) or larger specimen particles")
-    if others.any():  # the specimen must be inside the membrane
+                f"the smallest specimen particle (radius {r_min:.4g} m; of a clump: its "
+                "largest pebble): it would slip between them where the lattice stretches "
+                "locally; use a thinner membrane (smaller thickness) or larger specimen "
+                "particles")
+    fresh = np.allclose(st.position[first:first + lat.n_particles], lat.position,
+                        rtol=0.0, atol=1e-6 * params.thickness)
+    if others.any() and fresh:  # the specimen must be inside the membrane (as it is made;
+        # a restart's membrane comes deformed, as the run left it)
         x, y, z = st.position[others].T
         beside = (z >= params.z_bottom) & (z <= params.z_bottom + params.height)
         rr = np.hypot(x - params.center[0], y - params.center[1]) + st.radius[others]

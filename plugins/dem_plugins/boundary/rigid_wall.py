@@ -24,8 +24,8 @@ Servo: proportional-integral on the stress error e = sigma_target - sigma, with 
 derived from the wall's contact stiffness as PFC's servo derives its own::
 
     v_n = clip(G_n e_n + b_n, -max_speed, max_speed),   G_n = relaxation A / (k_n dt)
-    b_{n+1} = b_n + integral G_n e_n    (only while |e_n| <= 5 % of the target, v is not
-                                         clipped and k_n > 0)
+    b_{n+1} = b_n + integral G_n e_n    (while |e_n| <= 5 % of the target, v is not
+                                         clipped and k_n > 0; b = 0 beyond 5 %)
 
 v along the wall's inward normal (a cylinder: -dR/dt), k_n the sum of the normal
 stiffnesses of its contacts [N/m].  On a stiffness that the contacts' springs give
@@ -436,11 +436,17 @@ class ServoWall(BoundaryHandleBase):
         err = s.target_stress - self.sigma
         if k > 0.0:
             p = s.relaxation * area * err / (k * sim.dt)
-            v = p + self.bias
-            if -s.max_speed < v < s.max_speed and abs(err) <= INTEGRAL_BAND * s.target_stress:
-                self.bias += s.integral * p
+            if abs(err) > INTEGRAL_BAND * s.target_stress:
+                # far from the target: proportional only, and the integral starts afresh
+                # (a bias kept from before would hold the wall short of its target)
+                self.bias = 0.0
+                v = max(-s.max_speed, min(s.max_speed, p))
             else:
-                v = max(-s.max_speed, min(s.max_speed, v))
+                v = p + self.bias
+                if -s.max_speed < v < s.max_speed:
+                    self.bias += s.integral * p
+                else:  # saturated: the integral is held (no wind-up)
+                    v = max(-s.max_speed, min(s.max_speed, v))
         else:
             v = s.max_speed if err > 0 else 0.0
         if self.params.shape == "cylinder":

@@ -141,6 +141,7 @@ class Preparation(BaseModel):
 class Params(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     _templates: list | None = PrivateAttr(None)  # loaded by particles()
+    _lab: dict | None = PrivateAttr(None)  # this run's laboratory curve (particles())
 
     confining_pressure: float = Field(..., gt=0, description="sigma_c [Pa] (the swept key "
                                                              "of a series of pressures)")
@@ -175,6 +176,10 @@ class Params(BaseModel):
     unbalanced_ratio: float = Field(1e-5, gt=0, description="consolidated below this ratio")
     pressure_tolerance: float = Field(1e-3, gt=0, description="relative deviation of the "
                                                               "measured confining pressure")
+    lab_curves: list[str] = Field(default_factory=list, description="laboratory curves (CSV: "
+                                  "axial_strain, stress_ratio or q [Pa], volumetric_strain, "
+                                  "confining_pressure [Pa]), relative to the scenario: the "
+                                  "run at a curve's pressure is compared with it")
 
     @model_validator(mode="after")
     def _walls(self):
@@ -212,7 +217,17 @@ RESULTS = {
     "peak_stress_ratio": "1", "axial_strain_at_peak": "1", "peak_friction_angle": "deg",
     "max_dilatancy_rate": "1", "final_axial_strain": "1", "final_volumetric_strain": "1",
     "confining_pressure": "Pa", "max_confining_pressure_error": "1",
+    "lab_axial_strain": "1", "lab_stress_ratio": "1", "lab_q": "Pa",
+    "lab_volumetric_strain": "1", "at_lab_stress_ratio": "1", "at_lab_q": "Pa",
+    "at_lab_volumetric_strain": "1", "lab_rms_stress_ratio": "1", "lab_rms_q": "Pa",
+    "lab_rms_volumetric_strain": "1", "message": "",
 }
+#: the curve results: the laboratory curve of this run's pressure (``lab_*``, NaN where the
+#: laboratory gives no such column) and the run's values at the laboratory's axial strains
+#: (``at_lab_*``, NaN beyond the strain the run reached) -- calibration targets
+CURVES = frozenset({"lab_axial_strain", "lab_stress_ratio", "lab_q", "lab_volumetric_strain",
+                    "at_lab_stress_ratio", "at_lab_q", "at_lab_volumetric_strain"})
+LAB_COLUMNS = ("stress_ratio", "q", "volumetric_strain")
 
 
 def _templates(params: Params, base_dir):
@@ -287,10 +302,71 @@ def layer_bodies(params: Params, layer: int, attempt: int, z_low: float, templat
     return vs, add_placement(builder, templates, pl, params.clasts.density, int(params.clast_group))
 
 
+def smallest_size(params: Params) -> float:
+    c = params.clasts
+    if c.size is not None:
+        return c.size
+    if c.gradation == "arema_no3":
+        from dem_core.shapes.gradation import arema_no3
+
+        g = arema_no3(c.max_size or 0.05)
+        return float(g.sizes[int(np.flatnonzero(np.asarray(g.passing) > 0)[0]) - 1])
+    k = int(np.flatnonzero(np.asarray(c.gradation.passing) > 0)[0])
+    return float(c.gradation.sizes[max(k - 1, 0)])
+
+
+def _membrane_holds_the_clasts(params: Params) -> None:
+    """The membrane's own check (boundary ``membrane``: no clast passes it), made on the
+    smallest clast the gradation gives before anything runs, not at consolidation."""
+    mp = params.membrane_params(params.preparation.z_bottom, params.preparation.height)
+    d = smallest_size(params)
+    r = min(float(t.radius.max()) / t.equivalent_diameter for t in params._templates) * d
+    if r < 0.5 * mp.thickness:
+        raise ValueError(
+            f"membrane.thickness {mp.thickness:g} m: the membrane particles are coarser than "
+            f"the largest pebble of the smallest clast ({d:.4g} m: pebble radius {r:.4g} m), "
+            "which would slip between them; use a thinner membrane or larger clasts")
+
+
+def lab_curve(params: Params, base_dir) -> dict | None:
+    """The laboratory curve of this run's confining pressure among ``lab_curves`` (its
+    ``confining_pressure`` column within 1 %; a single curve without that column stands
+    for every pressure), or None; raises ValueError naming the file that cannot be used."""
+    from dem_plugins.protocol.triaxial_report import read_lab_curve
+
+    found = []
+    for m, name in enumerate(params.lab_curves):
+        try:
+            c = read_lab_curve(base_dir / name)
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"lab_curves.{m}: {exc}") from None
+        x = c["axial_strain"]
+        if np.any(np.diff(x) <= 0) or x[0] < 0 or x[-1] >= 1:
+            raise ValueError(f"lab_curves.{m}: {name}: axial_strain must rise strictly, as a "
+                             "fraction in [0, 1) (percent divided by 100?)")
+        sc = c.get("confining_pressure")
+        if sc is None:
+            if len(params.lab_curves) > 1:
+                raise ValueError(f"lab_curves.{m}: {name} has no confining_pressure column: "
+                                 "with several curves each must say its pressure [Pa]")
+            found.append(c)
+        elif np.all(np.abs(sc / params.confining_pressure - 1.0) <= 0.01):
+            found.append(c)
+        elif not np.all(sc > 0):
+            raise ValueError(f"lab_curves.{m}: {name}: confining_pressure must be positive [Pa]")
+    if len(found) > 1:
+        raise ValueError(f"lab_curves: {len(found)} curves are at sigma_c = "
+                         f"{params.confining_pressure:g} Pa: give one per pressure")
+    return found[0] if found else None
+
+
 def particles(params: Params, builder, base_dir) -> int:
     """The first layer's clasts, added to the scene before it is built (the scenario
     builder calls this, with the scenario's folder); returns the number of pebbles."""
     params._templates = _templates(params, base_dir)  # the later layers' too
+    params._lab = lab_curve(params, base_dir)
+    if params.boundary == "membrane":
+        _membrane_holds_the_clasts(params)
     return layer_bodies(params, 0, 0, params.preparation.z_bottom, params._templates, math.inf,
                         builder)[1]
 
@@ -336,6 +412,13 @@ class Handle:
         self.plate_stroke = None  # (target z, direction) of the plate hook
         self.stroke_failed = self.press_failed = False
         self.ramp_until = -math.inf  # the membrane's pressure ramp ends at this time [s]
+        self.note = ""  # what the results' message says (a consolidation that did not converge)
+        self.pending: list = []  # warnings for the shear's first check
+        self.lab = params._lab
+        n_lab = 0 if self.lab is None else len(self.lab["axial_strain"])
+        #: the run's (q/p, q, eps_v) at the laboratory's axial strains, filled as it passes them
+        self.at_lab = np.full((3, n_lab), math.nan)
+        self.prev = (math.nan, math.nan, math.nan, math.nan)  # (eps_1, q/p, q, eps_v)
 
     # ------------------------------------------------------------------ helpers
     def _w(self, name: str) -> int:
@@ -528,7 +611,8 @@ class Handle:
             plugin = registry.load("boundary", "membrane")
             mp = p.membrane_params(zb, zt - zb)
             self._h("cylinder").remove(sim)
-            self.membrane = plugin.setup(sim, mp, SetupContext(None, tuple(self.boundaries)))
+            there, mp = self._membrane_there(sim, mp)
+            self.membrane = plugin.setup(sim, mp, SetupContext(there, tuple(self.boundaries)))
             self.boundaries.append(self.membrane)
             area = math.pi * pr.radius**2
             if p.pressure_ramp > 0:
@@ -539,6 +623,19 @@ class Handle:
             cyl.set_servo(Servo(target_stress=sc, max_speed=p.servo_speed, area="plates"))
             area = math.pi * float(sim.wall_radius[cyl.index]) ** 2
         top.set_servo(Servo(target_stress=sc, max_speed=p.servo_speed, area=area))
+
+    def _membrane_there(self, sim, mp) -> tuple:
+        """(the membrane's particles, its parameters) when the scene has them already (a
+        restart: the checkpoint's particles came first; the lattice the one with as many
+        particles), else (None, mp): the membrane adds them."""
+        from dem_plugins.boundary.membrane import with_particle_count
+
+        st = sim.state
+        mine = np.flatnonzero(st.group == int(self.params.membrane_group))
+        n = len(mine)
+        if n and mine[0] == st.n_particles - n:
+            return range(st.n_particles - n, st.n_particles), with_particle_count(mp, n)
+        return None, mp
 
     def plate_area(self, sim) -> float:
         if self.membrane is not None:
@@ -579,10 +676,19 @@ class Handle:
         top.set_velocity(v * np.asarray(sim.wall_axis[top.index]))
         self.pre_shear_e = self.v0 / self.solid_volume - 1.0
         self.inertia = self.inertia_number(sim)
+        self.pending = []  # said at the shear's first check (not when a restart replays this)
+        if self.consolidated_at < 0:
+            self.note = (f"the consolidation did not converge in its stage (measured confining "
+                         f"pressure {self.measured_confining(sim):.6g} Pa, plate "
+                         f"{self._h('loading_plate').stress():.6g} Pa, target {p.confining_pressure:g}"
+                         f" Pa, unbalanced-force ratio {sim.unbalanced_force_ratio:.3g}, asked "
+                         f"{p.unbalanced_ratio:g}): the shear started from it; give the "
+                         "consolidation stage more time")
+            self.pending.append(self.note)
         if self.inertia > 1e-3:
-            print(f"{NAME}: the shear's inertia number is {self.inertia:.3g} (Eq. 19), above "
-                  "1e-3: the test is not quasi-static; lower strain_rate below "
-                  f"{p.strain_rate / self.inertia * 1e-3:.3g} 1/s", file=sys.stderr)
+            self.pending.append(f"the shear's inertia number is {self.inertia:.3g} (Eq. 19), "
+                                "above 1e-3: the test is not quasi-static; lower strain_rate "
+                                f"below {p.strain_rate / self.inertia * 1e-3:.3g} 1/s")
 
     def inertia_number(self, sim) -> float:
         """Eq. 19: I = rate d_c / sqrt(sigma_c / rho_c), d_c the mean clast diameter
@@ -621,6 +727,9 @@ class Handle:
         if self.stage == p.consolidate_stage:
             return self._consolidate_step(sim)
         if self.stage == p.shear_stage:
+            for line in self.pending:
+                print(f"{NAME}: {line}", file=sys.stderr)
+            self.pending = []
             m = self.measures(sim)
             if self.membrane is not None:  # the membrane keeps sigma_c (its servo goes on)
                 measured = self.measured_confining(sim)
@@ -629,6 +738,7 @@ class Handle:
                                               abs(measured / p.confining_pressure - 1.0))
             if m["ratio"] > self.peak[0]:
                 self.peak = (m["ratio"], m["eps1"])
+            self._sample_lab(m)
             e1, ev = self.last
             if e1 == e1 and m["eps1"] - e1 > 1e-4:
                 self.max_dilatancy = max(self.max_dilatancy, -(m["epsv"] - ev) / (m["eps1"] - e1))
@@ -637,6 +747,38 @@ class Handle:
                 self.last = (m["eps1"], m["epsv"])
             return m["eps1"] >= p.axial_strain
         return False
+
+    def _sample_lab(self, m: dict) -> None:
+        """Linear interpolation of the run's curves at the laboratory strains passed since
+        the last check (no history kept: a fixed array)."""
+        now = (m["eps1"], m["ratio"], m["q"], m["epsv"])
+        e0 = self.prev[0]
+        if self.lab is not None and e0 == e0 and now[0] > e0:
+            x = self.lab["axial_strain"]
+            for k in np.flatnonzero((x > e0) & (x <= now[0])):
+                t = (x[k] - e0) / (now[0] - e0)
+                for j in range(3):
+                    self.at_lab[j, k] = self.prev[j + 1] + t * (now[j + 1] - self.prev[j + 1])
+        elif self.lab is not None and e0 != e0:  # the first sample: strains at or below it
+            x = self.lab["axial_strain"]
+            self.at_lab[:, x <= now[0]] = np.array(now[1:])[:, None]
+        self.prev = now
+
+    def _lab_results(self) -> dict:
+        nan = np.full(0, math.nan)
+        lab = self.lab or {}
+        x = lab.get("axial_strain", nan)
+        out = {"lab_axial_strain": (x, "1")}
+        for j, name in enumerate(LAB_COLUMNS):
+            units = "Pa" if name == "q" else "1"
+            y = lab.get(name, np.full(len(x), math.nan))
+            run = self.at_lab[j]
+            ok = np.isfinite(y) & np.isfinite(run)
+            rms = float(np.sqrt(np.mean((run[ok] - y[ok]) ** 2))) if ok.any() else math.nan
+            out[f"lab_{name}"] = (y, units)
+            out[f"at_lab_{name}"] = (run.copy(), units)
+            out[f"lab_rms_{name}"] = (rms, units)
+        return out
 
     def series(self, sim) -> dict:
         out = {"layer": (self.layer, "1"), "layer_attempt": (self.attempt, "1"),
@@ -677,6 +819,8 @@ class Handle:
             "final_volumetric_strain": (m.get("epsv", math.nan), "1"),
             "confining_pressure": (self.params.confining_pressure, "Pa"),
             "max_confining_pressure_error": (self.max_pressure_error, "1"),
+            **self._lab_results(),
+            **({"message": (self.note, "")} if self.note else {}),
         }
 
     STATE = ("phase", "layer", "attempt", "compactions", "total_attempts", "total_compactions",
@@ -687,6 +831,7 @@ class Handle:
     def state(self) -> dict:
         d = {k: getattr(self, k) for k in self.STATE}
         d.update(peak=list(self.peak), last=list(self.last), consolidated=list(self.consolidated),
+                 at_lab=self.at_lab.tolist(), prev=list(self.prev), note=self.note,
                  plate_stroke=None if self.plate_stroke is None else list(self.plate_stroke),
                  mu_real=[[*k, v] for k, v in self.mu_real.items()],
                  stroke_failed=getattr(self, "stroke_failed", False),
@@ -698,13 +843,22 @@ class Handle:
             setattr(self, k, type(getattr(self, k))(d[k]))
         self.peak, self.last = tuple(d["peak"]), tuple(d["last"])
         self.consolidated = tuple(d["consolidated"])
+        self.pending = []  # a restart's replay of the shear's start said nothing
+        # kept since 2026-12-22: a checkpoint from before has none (no laboratory curve)
+        self.note = str(d.get("note", ""))
+        if "at_lab" in d:
+            self.at_lab = np.array(d["at_lab"], dtype=float).reshape(self.at_lab.shape)
+            self.prev = tuple(d["prev"])
         self.plate_stroke = None if d["plate_stroke"] is None else tuple(d["plate_stroke"])
         self.mu_real = {(int(a), int(b)): float(v) for a, b, v in d["mu_real"]}
         self.stroke_failed, self.press_failed = bool(d["stroke_failed"]), bool(d["press_failed"])
         if self.phase == DONE or self.stage != self.params.prepare_stage:
             plate = self._h("compaction_plate")
-            if not plate.removed:  # taken out when the specimen was made
+            if not plate.removed:  # taken out when the specimen was made: the restored
+                # walls have it out already, and their neighbour lists are the checkpoint's
+                rebuild = self.sim.needs_rebuild
                 plate.remove(self.sim)
+                self.sim.needs_rebuild = rebuild
         g = int(self.params.clast_group)
         preparing = self.stage == self.params.prepare_stage and self.phase != DONE
         mu = self.mu0 if preparing else self.mu_real.get((g, g))
@@ -789,7 +943,7 @@ class Triaxial:
     check_scene = staticmethod(check_scene)
     adds_particles = True
     results_units = RESULTS
-    results_curves = frozenset()
+    results_curves = CURVES
 
     @staticmethod
     def sweep_report(out, key: str, runs: list) -> dict:

@@ -55,11 +55,11 @@ def read_lab_curve(path: str | Path) -> dict:
     import csv
 
     p = Path(path)
-    with open(p, newline="", encoding="utf-8") as f:
+    with open(p, newline="", encoding="utf-8-sig") as f:  # -sig: spreadsheets write a BOM
         rows = list(csv.DictReader(f))
     if not rows:
         raise ValueError(f"{p}: no rows")
-    cols = {k.strip(): k for k in rows[0]}
+    cols = {k.strip(): k for k in rows[0] if k is not None}
     if "axial_strain" not in cols or not ({"stress_ratio", "q"} & cols.keys()):
         raise ValueError(f"{p}: needs the columns axial_strain and stress_ratio (or q); it has "
                          f"{', '.join(cols)}")
@@ -68,23 +68,13 @@ def read_lab_curve(path: str | Path) -> dict:
         if name in cols:
             try:
                 out[name] = np.array([float(r[cols[name]]) for r in rows])
-            except ValueError as exc:
-                raise ValueError(f"{p}: column {name}: {exc}") from None
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{p}: column {name}: {exc} (every row needs a number)") from None
+            if not np.all(np.isfinite(out[name])):
+                raise ValueError(f"{p}: column {name} has a value that is not a finite number")
+    if len(rows) < 2:
+        raise ValueError(f"{p}: one row: a curve needs at least two")
     return out
-
-
-def rms_deviation(x_lab, y_lab, x_run, y_run) -> float:
-    """RMS of (run - lab) at the laboratory's strains within the run's range."""
-    x_run, y_run = np.asarray(x_run, float), np.asarray(y_run, float)
-    ok = np.isfinite(x_run) & np.isfinite(y_run)
-    x_run, y_run = x_run[ok], y_run[ok]
-    order = np.argsort(x_run)
-    x_run, y_run = x_run[order], y_run[order]
-    x_lab, y_lab = np.asarray(x_lab, float), np.asarray(y_lab, float)
-    inside = (x_lab >= x_run[0]) & (x_lab <= x_run[-1])
-    if not inside.any():
-        return math.nan
-    return float(np.sqrt(np.mean((np.interp(x_lab[inside], x_run, y_run) - y_lab[inside]) ** 2)))
 
 
 def curves(path: str | Path) -> dict:
@@ -104,9 +94,26 @@ def curves(path: str | Path) -> dict:
     return out
 
 
-def report(out: str | Path, runs: list[tuple[float, Path]], lab: list[str] = ()) -> dict:
+def lab_of(c: dict) -> dict | None:
+    """The laboratory curve a run was compared with (its ``lab_*`` results), or None."""
+    res = c.get("results", {})
+    x = np.atleast_1d(np.asarray(res.get("lab_axial_strain", []), float))
+    if x.size == 0:
+        return None
+    out = {"axial_strain": x}
+    for name in ("stress_ratio", "q", "volumetric_strain"):
+        y = np.atleast_1d(np.asarray(res.get(f"lab_{name}", []), float))
+        if y.shape == x.shape and np.isfinite(y).any():
+            out[name] = y
+            out[f"rms_{name}"] = float(res.get(f"lab_rms_{name}", math.nan))
+    return out
+
+
+def report(out: str | Path, runs: list[tuple[float, Path]]) -> dict:
     """Envelope and figure of a series (``runs``: (sigma_c [Pa], results.h5) each);
-    writes ``OUT/triaxial.png``; returns {name: (value, units)} for the summary."""
+    writes ``OUT/triaxial.png``; returns {name: (value, units)} for the summary (with
+    ``lab_rms_stress_ratio`` and ``lab_rms_volumetric_strain`` per run, NaN for a run
+    without a laboratory curve)."""
     out = Path(out)
     data = [(float(sc), curves(p)) for sc, p in runs if Path(p).exists()]
     data = [(sc, c) for sc, c in data if c]
@@ -115,21 +122,12 @@ def report(out: str | Path, runs: list[tuple[float, Path]], lab: list[str] = ())
     c_mc, phi_mc = mohr_coulomb(sig, q_peak)
     result = {"envelope_cohesion": (c_mc, "Pa"), "envelope_friction_angle": (phi_mc, "deg"),
               "peak_deviator_stress": (q_peak, "Pa"), "confining_pressures": (sig, "Pa")}
-    labs = []
-    for path in lab:
-        labs.append((Path(path).name, read_lab_curve(path)))
-    rms = []
-    for _name, lc in labs:
-        target = lc.get("confining_pressure")
-        k = int(np.argmin(np.abs(sig - target[0]))) if target is not None and len(sig) else 0
-        if not data:
-            continue
-        c = data[k][1]
-        y = "stress_ratio" if "stress_ratio" in lc else "q"
-        rms.append(rms_deviation(lc["axial_strain"], lc[y], c["axial_strain"], c[y]))
-    if rms:
-        result["lab_rms_deviation"] = (np.array(rms), "1 or Pa")
-    _figure(out / "triaxial.png", data, labs, c_mc, phi_mc, q_peak)
+    labs = [(sc, lab_of(c)) for sc, c in data]
+    if any(lc is not None for _, lc in labs):
+        for name in ("stress_ratio", "volumetric_strain"):
+            result[f"lab_rms_{name}"] = (np.array([
+                lc.get(f"rms_{name}", math.nan) if lc else math.nan for _, lc in labs]), "1")
+    _figure(out / "triaxial.png", data, [(sc, lc) for sc, lc in labs if lc], c_mc, phi_mc, q_peak)
     return result
 
 
@@ -144,12 +142,14 @@ def _figure(path: Path, data, labs, c_mc, phi_mc, q_peak) -> None:
         label = f"$\\sigma_c$ = {sc / 1e3:g} kPa"
         ax[0].plot(100 * c["axial_strain"], c["stress_ratio"], label=label)
         ax[1].plot(100 * c["axial_strain"], 100 * c["volumetric_strain"], label=label)
-    for name, lc in labs:
+    for sc, lc in labs:
+        label = f"lab {sc / 1e3:g} kPa"
         if "stress_ratio" in lc:
-            ax[0].plot(100 * lc["axial_strain"], lc["stress_ratio"], "k--", lw=1, label=f"lab: {name}")
+            ax[0].plot(100 * lc["axial_strain"], lc["stress_ratio"], "k--", lw=1,
+                       label=f"{label} (RMS {lc['rms_stress_ratio']:.3g})")
         if "volumetric_strain" in lc:
             ax[1].plot(100 * lc["axial_strain"], 100 * lc["volumetric_strain"], "k--", lw=1,
-                       label=f"lab: {name}")
+                       label=f"{label} (RMS {100 * lc['rms_volumetric_strain']:.3g} %)")
     ax[0].set(xlabel="axial strain $\\varepsilon_1$ [%]", ylabel="stress ratio q/p [-]",
               title="(a) stress ratio (Fig. 23a)")
     ax[1].set(xlabel="axial strain $\\varepsilon_1$ [%]",

@@ -1,0 +1,310 @@
+#!/usr/bin/env python3
+"""Cost of the paper-scale triaxial test (``scenarios/triaxial_paper.yaml``): the real
+specimen's counts, each phase's cost per step on 1 and 2 threads with its breakdown, and
+the projected wall time of one confining pressure, preparation included.
+
+Usage::
+
+    python benchmarks/triaxial_cost.py [--scenario scenarios/triaxial_paper.yaml]
+        [--steps 2000] [--threads 1 2] [--growth 18] [--relax 300]
+
+What is timed, per thread count (each phase after 20 untimed steps that compile and warm):
+
+* **preparation**: the scenario's own first layer, as the protocol places it (about a third
+  of the clasts, loose, falling in the rigid cylinder under gravity, mu_0);
+* **consolidation** and **shear**: the whole specimen (every layer's clasts, at about the
+  design void ratio) inside the membrane at sigma_c, the plates servo-held (consolidation),
+  then moving at the shear's speed.  The dense specimen is made once, untimed, by radius
+  expansion: every layer's clasts placed at 0.7 of their size in the specimen's cylinder,
+  then grown back in ``--growth`` increments, each followed by ``--relax`` steps without
+  friction or gravity (PFC's radius expansion; the protocol's own preparation of three
+  layers is what the projection below prices).
+
+Projection (one pressure), each phase its steps times its measured cost per step:
+
+* shear: ``axial_strain / strain_rate / dt`` steps (exact);
+* consolidation: the reduced scenario's measured consolidation time (0.10 s at 50 kPa,
+  pressure ramp included) scaled with the specimen height (0.6 / 0.14 m), a time that
+  grows with the distance the waves travel;
+* preparation: the reduced scenario's measured 1.05 s of simulated time per layer scaled
+  with the layer height (0.2 / 0.07 m: the fall and the plate strokes grow with it), at
+  the cost per step of the layers present: layer k holds k thirds of the clasts, so the
+  mean cost is 2 x the first layer's (the cost per step is proportional to the pebbles,
+  a pebble-step costing about the same whether it falls or rests; benchmarks/p4).
+
+The breakdown: each kernel call of the step loop timed (contact laws, bonds, the
+membrane's pressure, integration, neighbour lists, the rest); the contact-law time is split
+between clast-clast, clast-membrane, membrane-membrane and wall contacts in proportion to
+their numbers (one kernel per law, the same work per pair).
+
+Prints element-steps/s (particles + contacts + bonds per second of wall time) per phase
+and thread count, and ends with ``projected_hours_2_threads=<float>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+#: measured on scenarios/triaxial.yaml (50 kPa, 2026-12-22): simulated time per layer of
+#: 70 mm [s] and of the consolidation of the 140 mm specimen [s]
+REDUCED_PREP_TIME_PER_LAYER, REDUCED_LAYER = 1.05, 0.07
+REDUCED_CONSOLIDATION_TIME, REDUCED_HEIGHT = 0.10, 0.14
+
+
+class Profile:
+    """Wall time of each kernel of the step loop, by wrapping what the step calls."""
+
+    def __init__(self, sim):
+        import dem_core.simulation as simmod
+
+        self.t = defaultdict(float)
+        self.undo = []
+        ki = simmod.ki
+        for name in ("integrate_bodies", "integrate_spheres", "finish_step"):
+            self._wrap(ki, name, "integration" if name != "finish_step" else "other")
+        self._wrap(sim, "rebuild_neighbours", "neighbour lists")
+        self._wrap(sim.monitor, "check_step", "other")
+        for b in sim.interactions.bindings:
+            self._wrap(b.model, "pair_kernel", "contacts")
+            if b.model.wall_kernel is not None:
+                self._wrap(b.model, "wall_kernel", "wall contacts")
+        for b in sim.interactions.bonds:
+            self._wrap(b.model, "pair_kernel", "bonds")
+        for when, hooks in sim.hooks.items():
+            for k, fn in enumerate(hooks):
+                label = "pressure" if "apply_pressure" in getattr(fn, "__qualname__", "") \
+                    else f"{when} hooks"
+                hooks[k] = self._timed(fn, label)
+                self.undo.append(lambda hooks=hooks, k=k, fn=fn: hooks.__setitem__(k, fn))
+
+    def _timed(self, fn, label):
+        t = self.t
+
+        def wrapper(*a, **kw):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **kw)
+            finally:
+                t[label] += time.perf_counter() - t0
+        return wrapper
+
+    def _wrap(self, obj, name, label):
+        fn = getattr(obj, name, None)
+        if fn is None:
+            return
+        had = name in vars(obj) if hasattr(obj, "__dict__") else True
+        setattr(obj, name, self._timed(fn, label))
+        self.undo.append(lambda: setattr(obj, name, fn) if had else delattr(obj, name))
+
+    def close(self):
+        for u in reversed(self.undo):
+            u()
+
+
+def _build(path: Path, threads: int, pressure: float):
+    from dem_core.scenario import check_file
+    from dem_core.scenario.run import build
+
+    sc, params = check_file(path, ["sweep=null", f"threads={threads}",
+                                   f"protocol.params.confining_pressure={pressure!r}"])
+    return build(sc, params, str(path))
+
+
+def _counts(params) -> dict:
+    """Clasts and pebbles of every layer as the protocol draws them (its seeds)."""
+    from dem_plugins.protocol.triaxial import _sizes
+
+    pr = params.preparation
+    vs = math.pi * pr.radius**2 * (pr.height / pr.layers) / (1 + pr.void_ratio)
+    out = {"sizes": [], "choice": []}
+    for layer in range(pr.layers):
+        s, c = _sizes(params, vs, pr.seed + 7919 * layer, params._templates)
+        out["sizes"].append(s)
+        out["choice"].append(c)
+    sizes, choice = np.concatenate(out["sizes"]), np.concatenate(out["choice"])
+    n_peb = np.array([len(t.radius) for t in params._templates])[choice]
+    return {"sizes": sizes, "choice": choice, "clasts": len(sizes), "pebbles": int(n_peb.sum()),
+            "solid_volume": vs * pr.layers}
+
+
+def _grow(sim, first_particle: int, factor: float) -> None:
+    """Scale every clast from ``first_particle`` on about its centre of mass."""
+    st = sim.state
+    p = slice(first_particle, st.n_particles)
+    b = np.unique(np.repeat(np.arange(st.n_bodies), np.diff(st.body_start))[p])
+    st.offset[p] *= factor
+    st.radius[p] *= factor
+    st.body_mass[b] *= factor**3
+    st.body_inertia[b] *= factor**5
+    for a in (st.body_velocity, st.body_angular_velocity, st.body_angular_momentum):
+        a[b] = 0.0
+    st.refresh_particles()
+    sim.needs_rebuild = True
+
+
+def dense_specimen(path: Path, args):
+    """The whole specimen near its design void ratio (module doc): returns its State."""
+    from dem_core.shapes.placement import add_placement, place_clumps
+    from dem_core.state import SceneBuilder
+
+    t0 = time.perf_counter()
+    run = _build(path, 1, args.pressure)
+    sim, handle = run.sim, run.protocol
+    params = handle.params
+    pr = params.preparation
+    c = _counts(params)
+    shrink = 0.7
+    pl = place_clumps(params._templates, c["sizes"] * shrink,
+                      dict(shape="cylinder", center=(0.0, 0.0), radius=pr.radius,
+                           z_min=pr.z_bottom, z_max=pr.z_bottom + pr.height),
+                      seed=pr.seed, attempts=params.clasts.attempts, template_choice=c["choice"])
+    if pl.n_placed < c["clasts"]:
+        raise SystemExit(f"only {pl.n_placed} of {c['clasts']} clasts found room at {shrink} "
+                         "of their size: lower the shrink factor")
+    b = SceneBuilder()
+    add_placement(b, params._templates, pl, params.clasts.density, int(params.clast_group))
+    sim.add_state(b.build(), keep_bodies=0)
+    g = int(params.clast_group)
+    mu = float(sim.contact_params(g, g)[1].friction_coefficient)
+    sim.set_contact_params(g, g, friction_coefficient=0.0)
+    sim.gravity[:] = 0.0
+    sim.local_damping = 0.7
+    step = (1.0 / shrink) ** (1.0 / args.growth)
+    for _ in range(args.growth):
+        _grow(sim, 0, step)
+        sim.step(args.relax)
+    sim.step(3 * args.relax)
+    st = sim.state
+    top = float((st.position[:, 2] + st.radius).max())
+    e = math.pi * pr.radius**2 * (top - pr.z_bottom) / c["solid_volume"] - 1.0
+    print(f"dense specimen: {st.n_bodies} clasts, {st.n_particles} pebbles, top at {top:.4f} m, "
+          f"void ratio {e:.3f} (design {pr.void_ratio}), made in {time.perf_counter() - t0:.0f} s "
+          f"({args.growth} x {args.relax} + {3 * args.relax} steps of growth)")
+    del mu
+    return st.head(st.n_bodies), top
+
+
+def _time(sim, steps: int) -> tuple[float, dict]:
+    sim.step(20)
+    prof = Profile(sim)
+    t0 = time.perf_counter()
+    sim.step(steps)
+    wall = time.perf_counter() - t0
+    prof.close()
+    return wall / steps, dict(prof.t)
+
+
+def _pair_split(sim, params) -> dict:
+    st = sim.state
+    i, j, _ = sim.particle_pairs()
+    gc, gm = int(params.clast_group), int(params.membrane_group)
+    gi, gj = st.group[i], st.group[j]
+    return {"clast-clast": int(np.sum((gi == gc) & (gj == gc))),
+            "clast-membrane": int(np.sum(((gi == gc) & (gj == gm)) | ((gi == gm) & (gj == gc)))),
+            "membrane-membrane": int(np.sum((gi == gm) & (gj == gm)))}
+
+
+def _report(phase: str, threads: int, ms: float, t: dict, sim, steps: int, split=None) -> float:
+    n = sim.state.n_particles
+    bonds = sum(len(b.pairs) for b in sim.interactions.bonds)
+    contacts = sim.n_contacts
+    rate = (n + contacts + bonds) / ms
+    parts = dict(t)
+    if split and "contacts" in parts:
+        total = sum(split.values()) or 1
+        c = parts.pop("contacts")
+        for k, v in split.items():
+            parts[k + " contacts"] = c * v / total
+    parts["the rest"] = max(0.0, ms * steps - sum(parts.values()))
+    shown = ", ".join(f"{k} {1e3 * v / steps:.2f}" for k, v in
+                      sorted(parts.items(), key=lambda kv: -kv[1]))
+    print(f"{phase:13s} threads={threads}: {1e3 * ms:7.2f} ms/step, {n} particles, {contacts} "
+          f"contacts, {bonds} bonds; element_steps_per_s={rate:.4g}, "
+          f"particle_steps_per_s={n / ms:.4g}; ms/step: {shown}")
+    return ms
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "triaxial_paper.yaml")
+    ap.add_argument("--steps", type=int, default=2000, help="timed steps per phase")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--pressure", type=float, default=5.0e4, help="sigma_c [Pa]")
+    ap.add_argument("--growth", type=int, default=18, help="radius-expansion increments")
+    ap.add_argument("--relax", type=int, default=300, help="steps after each increment")
+    args = ap.parse_args(argv)
+    path = args.scenario.resolve()
+
+    dense, top = dense_specimen(path, args)
+    cost: dict = {}
+    for threads in args.threads:
+        run = _build(path, threads, args.pressure)
+        sim, h = run.sim, run.protocol
+        p = h.params
+        if threads == args.threads[0]:
+            c = _counts(p)
+            n_p = c["pebbles"] / c["clasts"]
+            lat_n = None
+            from dem_plugins.boundary.membrane import _lattice
+
+            lat = _lattice(p.membrane_params(p.preparation.z_bottom, p.preparation.height))
+            lat_n = lat.n_particles
+            print(f"paper-scale specimen ({path.name}): {c['clasts']} clasts, {c['pebbles']} "
+                  f"pebbles (N_p = {n_p:.1f}), {p.preparation.layers} layers; membrane "
+                  f"{lat_n} particles, {len(lat.bonds)} bonds; diameter "
+                  f"{2 * p.preparation.radius:g} m, height {p.preparation.height:g} m")
+        h.on_stage(sim, 0, p.prepare_stage)
+        dt_prep = sim.dt
+        ms, t = _time(sim, args.steps)
+        cost[("preparation", threads)] = _report("preparation", threads, ms, t, sim, args.steps)
+        # the whole specimen in the membrane
+        sim.add_state(dense, keep_bodies=0)
+        h._h("compaction_plate").remove(sim)
+        h._move_wall(sim, h._w("loading_plate"), top)
+        h._set_friction(sim, None)
+        sim.gravity[:] = 0.0
+        sim.local_damping = run.scenario.local_damping
+        h.phase = 5  # DONE: the specimen is made
+        h.on_stage(sim, 1, p.consolidate_stage)
+        h.ramp_until = -math.inf
+        h.membrane.applied_pressure = p.confining_pressure
+        ms, t = _time(sim, args.steps)
+        cost[("consolidation", threads)] = _report("consolidation", threads, ms, t, sim,
+                                                   args.steps, _pair_split(sim, p))
+        h.on_stage(sim, 2, p.shear_stage)
+        ms, t = _time(sim, args.steps)
+        cost[("shear", threads)] = _report("shear", threads, ms, t, sim, args.steps,
+                                           _pair_split(sim, p))
+        dt = sim.dt
+    pr = p.preparation
+    h_layer = pr.height / pr.layers
+    steps = {
+        "preparation": pr.layers * REDUCED_PREP_TIME_PER_LAYER * (h_layer / REDUCED_LAYER) / dt_prep,
+        "consolidation": REDUCED_CONSOLIDATION_TIME * (pr.height / REDUCED_HEIGHT) / dt,
+        "shear": p.axial_strain / p.strain_rate / dt,
+    }
+    factor = {"preparation": 2.0, "consolidation": 1.0, "shear": 1.0}  # mean layers present
+    print(f"time step: {dt_prep:.4g} s (preparation), {dt:.4g} s (membrane)")
+    hours = {}
+    for threads in args.threads:
+        parts = {k: steps[k] * factor[k] * cost[(k, threads)] / 3600.0 for k in steps}
+        hours[threads] = sum(parts.values())
+        print(f"projected, {threads} thread(s): " + ", ".join(
+            f"{k} {steps[k]:.3g} steps {v:.2f} h" for k, v in parts.items())
+            + f"; total {hours[threads]:.2f} h")
+    two = hours.get(2, hours[max(hours)] * max(hours) / 2)
+    print(f"projected_hours_2_threads={two:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
