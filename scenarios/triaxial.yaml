@@ -1,22 +1,23 @@
 # Triaxial test of rock clasts (the paper's sections 3.4 and 5), reduced: a specimen of
-# 70 mm diameter and 140 mm height made of the three scanned stones of ../shared/data/stones
-# as coarse clump templates (`demrun clump STONES --distance 60 --ratio 0.4`: 6-15 pebbles
-# each) at 22 mm, in two layers compacted to a void ratio of 0.56 in a rigid cylinder; then,
-# for each confining pressure, the cylinder replaced by the bonded-particle membrane (4 mm
-# particles, the paper's bond stiffnesses), isotropic consolidation without gravity and a
-# drained shear at 0.05 1/s to 15 % axial strain.  The specimen is prepared once (OUT/shared)
-# and every pressure starts from it (sweep.from_stage), the pressures in parallel.
+# 70 mm diameter and 140 mm height made of three scanned ballast stones as coarse clump
+# templates (templates/coarse_*.clump.h5, `demrun clump STONES --distance 60 --ratio 0.4`:
+# 6-15 pebbles each) at 22 mm, in two layers compacted to a void ratio of 0.56 in a rigid
+# cylinder; then, for each confining pressure, the cylinder replaced by the bonded-particle
+# membrane (5 mm particles, the paper's bond stiffnesses), isotropic consolidation without
+# gravity and a drained shear at 0.05 1/s to 15 % axial strain.  The specimen is prepared
+# once (OUT/shared) and every pressure starts from it (sweep.from_stage), two pressures at a
+# time on two cores.
 # Shows: the whole test, Fig. 23 (q/p and eps_v against eps_1 per pressure) and the
 # Mohr-Coulomb envelope in OUT/triaxial.png and OUT/results.h5.
 # The rigid servo-controlled cylinder instead of the membrane: --set protocol.params.boundary=rigid
-# Takes: about 15 minutes on 2 cores.  Run: `demrun scenarios/triaxial.yaml`.
+# Takes: about 8 minutes on 2 cores.  Run: `demrun scenarios/triaxial.yaml`.
 name: triaxial
 groups: [clasts, membrane, steel]
 gravity: [0.0, 0.0, -9.7915]
 local_damping: 0.5
 time_step: auto
 safety_factor: 0.3
-max_overlap_ratio: 0.9  # the soft clast-membrane contacts (E_cm = 2.12 MPa) indent the rubber deeply
+max_overlap_ratio: 0.6  # the soft clast-membrane contacts indent the rubber (about 0.5 r at 100 kPa)
 boundaries:
   - {type: rigid_wall, params: {shape: plane, point: [0, 0, 0], normal: [0, 0, 1], group: steel}}
   - {type: rigid_wall, params: {shape: cylinder, point: [0, 0, 0], normal: [0, 0, 1],
@@ -30,8 +31,12 @@ contacts:
      params: {effective_modulus: 1.0e8, stiffness_ratio: 1.167, friction_coefficient: 0.6}}
   - {type: linear_elastic, between: [[clasts, steel]],
      params: {effective_modulus: 1.0e8, stiffness_ratio: 1.167, friction_coefficient: 0.43}}
+  # E_cm: 3 x Eq. 25's 2.12 MPa.  These coarse clumps have pebbles (r >= 2.3 mm) the size of
+  # the membrane particles, so the rubber spanning a void presses on a few contacts at the
+  # pebbles' tips: at 2.12 MPa they indent 0.9 r at 100 kPa and the membrane folds under the
+  # plate; at 6.36 MPa they stay below 0.6 r (the time step 16 % shorter)
   - {type: linear_elastic, between: [[clasts, membrane]],
-     params: {effective_modulus: 2.12e6, stiffness_ratio: 1.46, friction_coefficient: 0.5}}
+     params: {effective_modulus: 6.36e6, stiffness_ratio: 1.46, friction_coefficient: 0.5}}
   - {type: linear_elastic, between: [[membrane, membrane]],
      params: {effective_modulus: 1.06e6, stiffness_ratio: 1.46, friction_coefficient: 0.5}}
   - {type: linear_elastic, between: [[membrane, steel]],
@@ -61,12 +66,12 @@ protocol:
       plate_speed: 0.2
       rebound_tolerance: 0.005
       seed: 1
-    membrane: {thickness: 0.004, normal_stiffness: 3.4e8, shear_stiffness: 2.4e8,
+    membrane: {thickness: 0.005, normal_stiffness: 3.4e8, shear_stiffness: 2.4e8,
                expected_stretch: 0.15}
     membrane_group: membrane
     strain_rate: 0.05
     axial_strain: 0.15
-    unbalanced_ratio: 1.0e-3
+    unbalanced_ratio: 1.0e-5
 stages:
   - {name: prepare, time: 20.0, until_protocol: true}
   - {name: consolidate, time: 5.0, until_protocol: true, gravity: [0.0, 0.0, 0.0]}

@@ -1,5 +1,5 @@
 # The paper's triaxial test at its own scale (sections 3.4 and 5, Table 1): a specimen of
-# 300 mm diameter and 600 mm height of the three scanned stones of ../shared/data/stones as
+# 300 mm diameter and 600 mm height of three scanned ballast stones as
 # the paper's clump templates ('distance' 100, 'ratio' 0.2: 39-75 pebbles, N_p 53; the
 # paper's 59.7), sized to AREMA No. 3 (9.5-50 mm), made in three layers of 200 mm compacted
 # to a void ratio of 0.56 (mu_0 = 0.1) under 9.7915 m/s^2; then, for each confining

@@ -51,7 +51,9 @@ plate carries all of sigma_1, so the deviator load is the plate's normal force l
 confining pressure on the plate's area, f = F_top - sigma_c A_plate (A_plate = pi R^2:
 the membrane's end rings are fixed to the plates; rigid: pi r^2 of the cylinder), and
 q = h f / V (Eq. 22), p = sigma_c + q / 3 (Eq. 23), with sigma_c the target.  The void
-ratio is e = V / V_s - 1 with V_s the clasts' solid volume.
+ratio is e = V / V_s - 1 with V_s the clasts' solid volume.  The maximum dilatancy rate is
+the largest -(delta eps_v) / (delta eps_1) over successive intervals of ``dilatancy_window``
+of eps_1.
 
 Time series: ``specimen_height`` [m], ``specimen_volume`` [m^3], ``axial_strain``,
 ``volumetric_strain``, ``stress_ratio`` [1], ``q``, ``p``, ``sigma_1`` (F_top / A_plate),
@@ -164,6 +166,9 @@ class Params(BaseModel):
     strain_rate: float = Field(0.05, gt=0, le=10, description="total axial strain rate of "
                                                               "the shear [1/s]")
     axial_strain: float = Field(0.15, gt=0, lt=0.5, description="the shear ends here [1]")
+    dilatancy_window: float = Field(0.005, gt=0, lt=0.1, description="axial-strain interval of "
+                                    "the dilatancy rate -d eps_v / d eps_1 (a shorter one "
+                                    "reads the membrane volume's jitter) [1]")
     servo_speed: float = Field(0.05, gt=0, le=10, description="largest servo wall speed [m/s]")
     pressure_ramp: float = Field(0.05, ge=0, description="the membrane's pressure rises from 0 "
                                                          "to sigma_c over this time [s] (a "
@@ -740,7 +745,7 @@ class Handle:
                 self.peak = (m["ratio"], m["eps1"])
             self._sample_lab(m)
             e1, ev = self.last
-            if e1 == e1 and m["eps1"] - e1 > 1e-4:
+            if e1 == e1 and m["eps1"] - e1 >= p.dilatancy_window:
                 self.max_dilatancy = max(self.max_dilatancy, -(m["epsv"] - ev) / (m["eps1"] - e1))
                 self.last = (m["eps1"], m["epsv"])
             elif e1 != e1:
