@@ -191,13 +191,15 @@ class Simulation:
             self.recheck_time_step()
         return len(self.interactions.bonds) - 1
 
-    def add_spheres(self, position, radius, density: float, group: int = 0,
-                    velocity=None) -> range:
-        """Add free spheres, also while the scene runs (:meth:`add_state`)."""
+    def add_spheres(self, position, radius, density: float, group=0,
+                    velocity=None, fixed_dof=0) -> range:
+        """Add spheres, also while the scene runs (:meth:`add_state`); ``group`` and
+        ``fixed_dof`` one value or one per sphere (spheres fixed from the start take no part
+        in the time step's new critical value)."""
         from dem_core.state import SceneBuilder
 
         (b := SceneBuilder()).add_spheres(position, radius, density=density, group=group,
-                                          velocity=velocity)
+                                          velocity=velocity, fixed_dof=fixed_dof)
         return self.add_state(b.build())
 
     def add_state(self, new: State, keep_bodies: int | None = None) -> range:

@@ -54,15 +54,16 @@ class SceneBuilder:
         radius,
         density: float | None = None,
         mass=None,
-        group: int = 0,
+        group=0,
         velocity=None,
         angular_velocity=None,
-        fixed_dof: int = 0,
+        fixed_dof=0,
     ) -> np.ndarray:
         """Add free spheres, each a one-pebble body.
 
         position: (n, 3) [m]; radius: scalar or (n,) [m]; density [kg/m^3] or mass (n,) [kg];
-        group: material/group id. Returns the body indices of the new spheres.
+        group: material/group id; fixed_dof: bit mask of fixed degrees of freedom (each
+        one value, or one per sphere). Returns the body indices of the new spheres.
         """
         position = np.atleast_2d(np.asarray(position, dtype=np.float64))
         n = position.shape[0]
@@ -87,11 +88,11 @@ class SceneBuilder:
             body_orientation=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
             body_velocity=_f64(0.0 if velocity is None else velocity, (n, 3)),
             body_angular_velocity=_f64(0.0 if angular_velocity is None else angular_velocity, (n, 3)),
-            fixed_dof=np.full(n, fixed_dof, dtype=np.uint8),
+            fixed_dof=np.broadcast_to(np.asarray(fixed_dof, dtype=np.uint8), (n,)).copy(),
             n_pebbles=np.ones(n, dtype=np.int64),
             pebble_offset=np.zeros((n, 3)),
             pebble_radius=radius,
-            pebble_group=np.full(n, group, dtype=np.int32),
+            pebble_group=np.broadcast_to(np.asarray(group, dtype=np.int32), (n,)).copy(),
         )
         return self._append(chunk, n)
 

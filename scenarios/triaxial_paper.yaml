@@ -69,6 +69,7 @@ protocol:
     membrane: {thickness: 0.0025, spacing_factor: 0.72, rubber_density: 941.0,
                normal_stiffness: 3.4e8, shear_stiffness: 2.4e8, expected_stretch: 0.15}
     membrane_group: membrane
+    membrane_end_group: steel  # the end rings, fixed to the plates, are the plates' rims
     strain_rate: 0.05
     axial_strain: 0.15
     unbalanced_ratio: 1.0e-5

@@ -145,3 +145,36 @@ def test_bond_forces_come_with_the_contact_forces():
     free = np.setdiff1d(np.arange(h.n), np.r_[h.lattice.bottom, h.lattice.top])
     resid = np.linalg.norm(net[free] + load[free], axis=1)
     assert np.max(resid) < 1e-3 * np.mean(np.linalg.norm(load[free], axis=1))
+
+
+@pytest.mark.parametrize("end_group, k_expected", [(None, 2.0e3), (2, 2.0e6)])
+def test_a_clast_on_an_end_ring_meets_the_end_group_law(end_group, k_expected):
+    """The end rings' particles take ``end_group``: a clast pressed on a top-ring particle
+    (its weight, 0.1 N) sits at the overlap F / k_n of the law between the clast's group and
+    the ring's -- the plates' stiff law (2e6 N/m) with end_group, the soft membrane law (2e3
+    N/m) without -- to 1e-6 of the overlap; the rest of the membrane keeps its group."""
+    p = mb.Params(radius=0.0125, height=0.008, thickness=T, end_group=end_group)
+    blk = mb.particles(p)
+    lat = mb._lattice(p)
+    ring = np.concatenate([lat.bottom, lat.top])
+    rest = np.setdiff1d(np.arange(lat.n_particles), ring)
+    assert np.all(blk["group"][rest] == 0)
+    assert np.all(blk["group"][ring] == (0 if end_group is None else end_group))
+    top = lat.top[0]
+    r_c = 0.004
+    mass, g = 0.1 / 9.81, 9.81
+    above = blk["position"][top] + [0.0, 0.0, 0.5 * T + r_c]
+    b = SceneBuilder()
+    b.add_spheres(blk["position"], blk["radius"], density=blk["density"], group=blk["group"])
+    b.add_spheres([above], r_c, mass=[mass], group=1, fixed_dof=0b111011)  # z free only
+    sim = Simulation(b.build(), gravity=(0.0, 0.0, -g), local_damping=0.7)
+    soft = dict(normal_stiffness=2.0e3, shear_stiffness=1.4e3, friction_coefficient=0.5)
+    stiff = dict(normal_stiffness=2.0e6, shear_stiffness=1.4e6, friction_coefficient=0.5)
+    sim.add_contact_model("linear_elastic", soft, between=[(0, 0), (0, 1), (0, 2), (2, 2)])
+    sim.add_contact_model("linear_elastic", stiff, between=[(1, 2), (1, 1)])
+    mb.setup(sim, p, SetupContext(range(0, lat.n_particles), ()))
+    sim.step(40000)
+    c = lat.n_particles
+    gap = np.linalg.norm(sim.state.position[c] - sim.state.position[top])
+    overlap = 0.5 * T + r_c - gap
+    assert overlap == pytest.approx(mass * g / k_expected, rel=1e-6)

@@ -218,11 +218,12 @@ def _snapshots(run_dir: Path) -> list[dict]:
 
 def _lattice_of(snap: dict, params):
     """The membrane's lattice (its triangles) for the membrane particles of a snapshot:
-    the last particles of the membrane group, as many rings as the snapshot holds."""
+    the particles of the membrane group and of its end rings (the plates' group), as
+    many rings as the snapshot holds."""
     from dem_plugins.boundary import membrane_lattice as ml
 
     g = snap["group"]
-    mem = np.flatnonzero(g == 1)  # groups: clasts, membrane, steel
+    mem = np.flatnonzero(g >= 1)  # groups: clasts, membrane, steel (the end rings)
     t, radius = params["membrane"]["thickness"], params["preparation"]["radius"]
     z = snap["position"][mem, 2]
     guess = ml.lattice(radius, float(z.max() - z.min()), t)  # its rings: as many as there are

@@ -20,7 +20,12 @@ particles on the membrane projected on the inward normals over the inner area).
 
 Contacts between non-neighbouring membrane particles, and with the specimen, use the
 scenario's contact models for the membrane group (the paper's linear model with E_m,
-kr_m, mu_m); bonded neighbours overlap and carry the bond only.
+kr_m, mu_m); bonded neighbours overlap and carry the bond only.  The end rings' particles
+may have a group of their own (``end_group``): fixed to the plates, they are the plates'
+rims, as the membrane's ends are clamped on the cap and the pedestal in the laboratory.
+With the plates' group a clast that reaches under a ring meets it with the clast-plate
+law; with the membrane's soft law the plate would load that clast through the ring, and
+the clast would sink into it.
 
 Refused before any run: a lattice that opens holes once stretched by
 ``expected_stretch`` (a hole opens at a triangle's centre when s (1 + e) > sqrt(3)/2 t),
@@ -57,6 +62,9 @@ class Params(BaseModel):
     confining_pressure: float = Field(0.0, description="sigma_c [Pa], positive inwards "
                                                        "(negative: an internal pressure)")
     group: Group = Field(0, description="material group of the membrane particles (its name)")
+    end_group: Group | None = Field(None, description="material group of the end rings' "
+                                    "particles (default: group); the plates' group makes the "
+                                    "specimen meet the rings with its plate contact law")
     bottom_plate: BoundaryRef | None = Field(None, description="boundaries index of the wall "
                                                                "the bottom ring is fixed to")
     top_plate: BoundaryRef | None = Field(None, description="boundaries index of the wall the "
@@ -222,8 +230,11 @@ def with_particle_count(params: Params, n: int) -> Params:
 def particles_of(params: Params, lat: ml.MembraneLattice) -> dict:
     rho = ml.particle_density(params.rubber_density, lat.spacing_circumferential,
                               params.thickness)
+    group = np.full(lat.n_particles, int(params.group), dtype=np.int32)
+    if params.end_group is not None:
+        group[np.concatenate([lat.bottom, lat.top])] = int(params.end_group)
     return {"position": lat.position, "radius": lat.particle_radius, "density": rho,
-            "group": params.group}
+            "group": group}
 
 
 def particles(params: Params) -> dict:
@@ -270,10 +281,15 @@ def setup(sim, params: Params, context: SetupContext) -> Membrane:
     scene), fix the end rings to the plates (``context.boundaries``), hook the pressure."""
     particles, boundaries = context.particles, context.boundaries
     lat = _lattice(params)
-    if particles is None:  # a running scene (e.g. replacing a rigid cylinder): add them now
+    if particles is None:  # a running scene (e.g. replacing a rigid cylinder): add them now,
+        # the rings fixed already (the time step follows the free particles only)
+        from dem_core.state import DOF_ALL
+
         blk = particles_of(params, lat)
+        fixed = np.zeros(lat.n_particles, dtype=np.uint8)
+        fixed[np.concatenate([lat.bottom, lat.top])] = DOF_ALL
         particles = sim.add_spheres(blk["position"], blk["radius"], density=blk["density"],
-                                    group=blk["group"])
+                                    group=blk["group"], fixed_dof=fixed)
     first = particles.start
     st = sim.state
     if len(particles) != lat.n_particles:

@@ -163,6 +163,9 @@ class Params(BaseModel):
                            "boundary (thickness, bond stiffnesses, ...); its geometry and "
                            "pressure come from the specimen, its group is membrane_group")
     membrane_group: Group = Field(0, description="material group of the membrane particles")
+    membrane_end_group: Group | None = Field(None, description="material group of the "
+                                             "membrane's end rings (the membrane's end_group: "
+                                             "the plates' group makes them the plates' rims)")
     strain_rate: float = Field(0.05, gt=0, le=10, description="total axial strain rate of "
                                                               "the shear [1/s]")
     axial_strain: float = Field(0.15, gt=0, lt=0.5, description="the shear ends here [1]")
@@ -192,14 +195,17 @@ class Params(BaseModel):
         if len(set(refs)) != 4:
             raise ValueError(f"base, cylinder, compaction_plate and loading_plate must be four "
                              f"different boundaries; got {refs}")
+        if self.membrane_end_group is not None and self.membrane_end_group == self.clast_group:
+            raise ValueError("membrane_end_group is the clasts' group: give the plates' group")
         stages = [self.prepare_stage, self.consolidate_stage, self.shear_stage]
         if len(set(stages)) != 3:
             raise ValueError(f"the three stage names must differ; got {stages}")
         for k in ("radius", "height", "z_bottom", "center", "confining_pressure", "bottom_plate",
-                  "top_plate", "group"):
+                  "top_plate", "group", "end_group"):
             if k in self.membrane:
-                raise ValueError(f"membrane.{k} comes from the specimen (group: membrane_group); "
-                                 "leave it out")
+                by = {"group": "membrane_group", "end_group": "membrane_end_group"}.get(
+                    k, "the specimen")
+                raise ValueError(f"membrane.{k} comes from {by}; leave it out")
         return self
 
     def membrane_params(self, z_bottom: float, height: float):
@@ -209,7 +215,8 @@ class Params(BaseModel):
         return MembraneParams(**{**self.membrane, "radius": self.preparation.radius,
                                  "height": height, "z_bottom": z_bottom,
                                  "confining_pressure": self.confining_pressure,
-                                 "group": self.membrane_group, "bottom_plate": self.base,
+                                 "group": self.membrane_group,
+                                 "end_group": self.membrane_end_group, "bottom_plate": self.base,
                                  "top_plate": self.loading_plate})
 
 
@@ -636,7 +643,10 @@ class Handle:
         from dem_plugins.boundary.membrane import with_particle_count
 
         st = sim.state
-        mine = np.flatnonzero(st.group == int(self.params.membrane_group))
+        groups = [int(self.params.membrane_group)]
+        if self.params.membrane_end_group is not None:
+            groups.append(int(self.params.membrane_end_group))
+        mine = np.flatnonzero(np.isin(st.group, groups))
         n = len(mine)
         if n and mine[0] == st.n_particles - n:
             return range(st.n_particles - n, st.n_particles), with_particle_count(mp, n)
