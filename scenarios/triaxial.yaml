@@ -17,7 +17,7 @@ gravity: [0.0, 0.0, -9.7915]
 local_damping: 0.5
 time_step: auto
 safety_factor: 0.3
-max_overlap_ratio: 0.6  # the soft clast-membrane contacts indent the rubber (about 0.5 r at 100 kPa)
+max_overlap_ratio: 0.9  # E_c = 0.1 GPa: pebbles overlap up to 0.6 r at 100 kPa in the rigid cylinder
 boundaries:
   - {type: rigid_wall, params: {shape: plane, point: [0, 0, 0], normal: [0, 0, 1], group: steel}}
   - {type: rigid_wall, params: {shape: cylinder, point: [0, 0, 0], normal: [0, 0, 1],

@@ -746,11 +746,11 @@ class Handle:
                 print(f"{NAME}: {line}", file=sys.stderr)
             self.pending = []
             m = self.measures(sim)
+            measured = self.measured_confining(sim)
             if self.membrane is not None:  # the membrane keeps sigma_c (its servo goes on)
-                measured = self.measured_confining(sim)
                 self.membrane.applied_pressure += 0.5 * (p.confining_pressure - measured)
-                self.max_pressure_error = max(self.max_pressure_error,
-                                              abs(measured / p.confining_pressure - 1.0))
+            self.max_pressure_error = max(self.max_pressure_error,
+                                          abs(measured / p.confining_pressure - 1.0))
             if m["ratio"] > self.peak[0]:
                 self.peak = (m["ratio"], m["eps1"])
             self._sample_lab(m)
