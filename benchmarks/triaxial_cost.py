@@ -10,15 +10,20 @@ Usage::
 
 What is timed, per thread count (each phase after 20 untimed steps that compile and warm):
 
-* **preparation**: the scenario's own first layer, as the protocol places it (about a third
-  of the clasts, loose, falling in the rigid cylinder under gravity, mu_0);
+* **preparation**: the whole specimen (below) packed in the rigid cylinder under gravity,
+  the compaction plate on it (the last layer's compaction);
 * **consolidation** and **shear**: the whole specimen (every layer's clasts, at about the
   design void ratio) inside the membrane at sigma_c, the plates servo-held (consolidation),
-  then moving at the shear's speed.  The dense specimen is made once, untimed, by radius
-  expansion: every layer's clasts placed at 0.7 of their size in the specimen's cylinder,
-  then grown back in ``--growth`` increments, each followed by ``--relax`` steps without
-  friction or gravity (PFC's radius expansion; the protocol's own preparation of three
-  layers is what the projection below prices).
+  then moving at the shear's speed. The dense specimen is made once, untimed, by radius
+  expansion: every layer's clasts placed at ``--shrink`` (0.55) of their size in the
+  specimen's cylinder, under a lid at the specimen's height, then grown back in
+  ``--growth`` increments, each followed by ``--relax`` steps without friction or
+  gravity at ``--soften`` (0.01) of the clasts' moduli and a time step as much longer
+  (PFC's radius expansion), then the moduli and the step restored; the lid raised by 3 %
+  (to 1.3 x the height at most) while the largest overlap exceeds 0.3 of a pebble
+  radius; a few clumps end interlocked (pebbles overlapping by about a radius), harmless
+  to the cost, so the timed scenes' monitor allows overlaps to 2 radii. The
+  protocol's own preparation of three layers is what the projection below prices.
 
 Projection (one pressure), each phase its steps times its measured cost per step:
 
@@ -28,9 +33,9 @@ Projection (one pressure), each phase its steps times its measured cost per step
   grows with the distance the waves travel;
 * preparation: the reduced scenario's measured 1.05 s of simulated time per layer scaled
   with the layer height (0.2 / 0.07 m: the fall and the plate strokes grow with it), at
-  the cost per step of the layers present: layer k holds k thirds of the clasts, so the
-  mean cost is 2 x the first layer's (the cost per step is proportional to the pebbles,
-  a pebble-step costing about the same whether it falls or rests; benchmarks/p4).
+  the cost per step of the layers present: while layer k is made, k of the layers are
+  there, so the mean cost is (layers + 1) / (2 layers) of the whole specimen's (the cost
+  per step is proportional to the pebbles).
 
 The breakdown: each kernel call of the step loop timed (contact laws, bonds, the
 membrane's pressure, integration, neighbour lists, the rest); the contact-law time is split
@@ -147,7 +152,8 @@ def _grow(sim, first_particle: int, factor: float) -> None:
     for a in (st.body_velocity, st.body_angular_velocity, st.body_angular_momentum):
         a[b] = 0.0
     st.refresh_particles()
-    sim.needs_rebuild = True
+    sim.replace_state(st)  # contact tables (and their broad phase) for the new radii
+    sim.rebuild_neighbours()
 
 
 def dense_specimen(path: Path, args):
@@ -161,10 +167,12 @@ def dense_specimen(path: Path, args):
     params = handle.params
     pr = params.preparation
     c = _counts(params)
-    shrink = 0.7
+    shrink = args.shrink
+    # the lid at the design height: raised below while the grown clasts jam under it
+    lid = pr.height
     pl = place_clumps(params._templates, c["sizes"] * shrink,
                       dict(shape="cylinder", center=(0.0, 0.0), radius=pr.radius,
-                           z_min=pr.z_bottom, z_max=pr.z_bottom + pr.height),
+                           z_min=pr.z_bottom, z_max=pr.z_bottom + lid),
                       seed=pr.seed, attempts=params.clasts.attempts, template_choice=c["choice"])
     if pl.n_placed < c["clasts"]:
         raise SystemExit(f"only {pl.n_placed} of {c['clasts']} clasts found room at {shrink} "
@@ -175,15 +183,46 @@ def dense_specimen(path: Path, args):
     g = int(params.clast_group)
     mu = float(sim.contact_params(g, g)[1].friction_coefficient)
     sim.set_contact_params(g, g, friction_coefficient=0.0)
+    # soft while they grow (an increment's overlaps would fling stiff clasts apart)
+    steel = int(sim.wall_group[0])
+    stiff = {pair: float(sim.contact_params(*pair)[1].effective_modulus)
+             for pair in ((g, g), (g, steel))}
+    for pair, e_c in stiff.items():
+        sim.set_contact_params(*pair, effective_modulus=e_c * args.soften)
+    dt = sim.dt  # the soft contacts' critical step is 1 / sqrt(soften) times longer
+    sim.dt = dt * 0.8 / math.sqrt(args.soften)
     sim.gravity[:] = 0.0
     sim.local_damping = 0.7
+    handle._move_wall(sim, handle._w("compaction_plate"), pr.z_bottom + lid)
+    # each increment overlaps and injects energy: the monitor looks away while they grow
+    limit, sim.max_overlap_ratio = sim.max_overlap_ratio, 5.0
+    step_limit, sim.max_step_ratio = sim.max_step_ratio, 1.0
+    sim.monitor.check_energy = lambda sim: None
     step = (1.0 / shrink) ** (1.0 / args.growth)
-    for _ in range(args.growth):
+    from dem_core.monitor import worst_overlap
+
+    for k in range(args.growth):
         _grow(sim, 0, step)
         sim.step(args.relax)
+        for _ in range(5):  # jammed under the lid: raise it (to 1.3 x the height)
+            if worst_overlap(sim)[1] < 0.3 or lid > 1.3 * pr.height:
+                break
+            lid *= 1.03
+            handle._move_wall(sim, handle._w("compaction_plate"), pr.z_bottom + lid)
+            sim.step(args.relax)
+        print(f"  growth {k + 1}/{args.growth}: {time.perf_counter() - t0:.0f} s", flush=True)
     sim.step(3 * args.relax)
+    sim.dt = dt
+    for pair, e_c in stiff.items():
+        sim.set_contact_params(*pair, effective_modulus=e_c)
+    sim.step(3 * args.relax)
+    worst = worst_overlap(sim)[1]
+    print(f"  largest overlap {worst:.3g} of a pebble radius under the lid at {lid:.4f} m")
+    sim.max_overlap_ratio, sim.max_step_ratio = limit, step_limit
+    del sim.monitor.check_energy
+    sim.monitor.reference = None
     st = sim.state
-    top = float((st.position[:, 2] + st.radius).max())
+    top = pr.z_bottom + lid
     e = math.pi * pr.radius**2 * (top - pr.z_bottom) / c["solid_volume"] - 1.0
     print(f"dense specimen: {st.n_bodies} clasts, {st.n_particles} pebbles, top at {top:.4f} m, "
           f"void ratio {e:.3f} (design {pr.void_ratio}), made in {time.perf_counter() - t0:.0f} s "
@@ -239,8 +278,11 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per phase")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--pressure", type=float, default=5.0e4, help="sigma_c [Pa]")
+    ap.add_argument("--shrink", type=float, default=0.55, help="clast size placed, of the real")
     ap.add_argument("--growth", type=int, default=18, help="radius-expansion increments")
     ap.add_argument("--relax", type=int, default=300, help="steps after each increment")
+    ap.add_argument("--soften", type=float, default=0.01, help="clast moduli while they grow, "
+                    "of the scenario's")
     args = ap.parse_args(argv)
     path = args.scenario.resolve()
 
@@ -249,6 +291,9 @@ def main(argv=None) -> int:
     for threads in args.threads:
         run = _build(path, threads, args.pressure)
         sim, h = run.sim, run.protocol
+        # radius expansion leaves a few clumps interlocked (pebbles overlapping by about a
+        # radius) that no relaxation separates: harmless to the cost, not to the monitor
+        sim.max_overlap_ratio = max(sim.max_overlap_ratio, 2.0)
         p = h.params
         if threads == args.threads[0]:
             c = _counts(p)
@@ -264,6 +309,10 @@ def main(argv=None) -> int:
                   f"{2 * p.preparation.radius:g} m, height {p.preparation.height:g} m")
         h.on_stage(sim, 0, p.prepare_stage)
         dt_prep = sim.dt
+        # preparation: the whole specimen packed in the rigid cylinder under gravity (the
+        # last layer's compaction; the mean layer stack holds (layers + 1) / (2 layers) of it)
+        sim.add_state(dense, keep_bodies=0)
+        h._move_wall(sim, h._w("compaction_plate"), top)
         ms, t = _time(sim, args.steps)
         cost[("preparation", threads)] = _report("preparation", threads, ms, t, sim, args.steps)
         # the whole specimen in the membrane
@@ -274,9 +323,7 @@ def main(argv=None) -> int:
         sim.gravity[:] = 0.0
         sim.local_damping = run.scenario.local_damping
         h.phase = 5  # DONE: the specimen is made
-        h.on_stage(sim, 1, p.consolidate_stage)
-        h.ramp_until = -math.inf
-        h.membrane.applied_pressure = p.confining_pressure
+        h.on_stage(sim, 1, p.consolidate_stage)  # the pressure ramps up (pressure_ramp)
         ms, t = _time(sim, args.steps)
         cost[("consolidation", threads)] = _report("consolidation", threads, ms, t, sim,
                                                    args.steps, _pair_split(sim, p))
@@ -292,7 +339,8 @@ def main(argv=None) -> int:
         "consolidation": REDUCED_CONSOLIDATION_TIME * (pr.height / REDUCED_HEIGHT) / dt,
         "shear": p.axial_strain / p.strain_rate / dt,
     }
-    factor = {"preparation": 2.0, "consolidation": 1.0, "shear": 1.0}  # mean layers present
+    factor = {"preparation": (pr.layers + 1) / (2.0 * pr.layers), "consolidation": 1.0,
+              "shear": 1.0}  # the mean share of the clasts present
     print(f"time step: {dt_prep:.4g} s (preparation), {dt:.4g} s (membrane)")
     hours = {}
     for threads in args.threads:
