@@ -193,9 +193,8 @@ class Simulation:
 
     def add_spheres(self, position, radius, density: float, group=0,
                     velocity=None, fixed_dof=0) -> range:
-        """Add spheres, also while the scene runs (:meth:`add_state`); ``group`` and
-        ``fixed_dof`` one value or one per sphere (spheres fixed from the start take no part
-        in the time step's new critical value)."""
+        """Add spheres while the scene runs (:meth:`add_state`); ``group``, ``fixed_dof``:
+        one value or one per sphere (spheres born fixed leave the critical step alone)."""
         from dem_core.state import SceneBuilder
 
         (b := SceneBuilder()).add_spheres(position, radius, density=density, group=group,

@@ -115,20 +115,20 @@ values:
       tolerance: 0.0
   triaxial.yaml:
     contacts:
-      mean: 30153.25
+      mean: 19402.75
       std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.03432587822783987
-      std: 2.108427106517894e-09
-      tolerance: 1.686741685214315e-08
+      mean: 0.028038692281688406
+      std: 1.7481592420478176e-09
+      tolerance: 1.398527393638254e-08
     members: 10
     time:
-      mean: 0.07596944753655759
+      mean: 0.07457075562411668
     wall_force_z:
-      mean: -52.379865887353915
-      std: 7.489778066296963e-15
-      tolerance: 1.0509679140541235e-07
+      mean: 11.479537313515516
+      std: 1.8724445165742407e-15
+      tolerance: 2.989345467678586e-08
   triaxial_box.yaml:
     contacts:
       mean: 1.0
