@@ -57,15 +57,17 @@ def critical_time_step(sim) -> float:
                 if np.any((sim.wall_group == g2) & (sim.wall_kind >= 0)):
                     partners.append((None, 0.0, 0.0, 0.0))
                 damp = damping_factor(b.model, row) ** 2
+                # the law's stiffness once per distinct radius of g1, the modes vectorised
+                # over its particles (a clump specimen has about one radius per pebble)
+                r_u, idx = np.unique(st.radius[sel], return_inverse=True)
                 for rj, imj, lj2, iIj in partners:
-                    # vectorise over the particles of g1 (few distinct radii)
-                    r_u, idx = np.unique(st.radius[sel], return_inverse=True)
-                    for ku, ri in enumerate(r_u):
-                        kn_, ks_, kb_, kt_ = b.model.stiffness(row, float(ri), None if rj is None else float(rj))
-                        s = sel[idx == ku]
-                        w_n = kn_ * (inv_m[s] + imj)
-                        w_t = ks_ * (inv_m[s] + imj + arm[s] ** 2 * inv_I[s] + lj2)
-                        w_r = max(kb_, kt_) * (inv_I[s] + iIj)
+                    rj_ = None if rj is None else float(rj)
+                    k = np.array([b.model.stiffness(row, float(ri), rj_) for ri in r_u],
+                                 dtype=np.float64).reshape(len(r_u), 4)[idx]
+                    w_n = k[:, 0] * (inv_m[sel] + imj)
+                    w_t = k[:, 1] * (inv_m[sel] + imj + arm[sel] ** 2 * inv_I[sel] + lj2)
+                    w_r = np.maximum(k[:, 2], k[:, 3]) * (inv_I[sel] + iIj)
+                    if len(sel):
                         omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r)))
                                      / damp)
     for bs in sim.interactions.bonds:
