@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import shared_across_workers
+
 from dem_core.runner import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,10 +46,10 @@ def _tiny(tmp_path: Path, edits: dict | None = None, name: str = "tiny.yaml") ->
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("triaxial")
-    f = _tiny(tmp)
-    r = run_scenario(f, out=tmp / "run", progress=False, echo=None)
-    return tmp, f, r
+    def make(tmp):
+        f = _tiny(tmp)
+        return tmp, f, run_scenario(f, out=tmp / "run", progress=False, echo=None)
+    return shared_across_workers(tmp_path_factory, "triaxial_tiny", make)
 
 
 def test_the_tiny_triaxial_prepares_consolidates_and_shears(tiny_run):
@@ -199,12 +201,13 @@ def _membrane_edits(**more) -> dict:
 
 @pytest.fixture(scope="module")
 def membrane_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("triaxial_membrane")
-    (tmp / "lab.csv").write_text(LAB)
-    f = _tiny(tmp, _membrane_edits())
-    r = run_scenario(f, out=tmp / "run", progress=False, echo=None)
-    assert r.status == "completed", r.message
-    return tmp, f, r
+    def make(tmp):
+        (tmp / "lab.csv").write_text(LAB)
+        f = _tiny(tmp, _membrane_edits())
+        r = run_scenario(f, out=tmp / "run", progress=False, echo=None)
+        assert r.status == "completed", r.message
+        return tmp, f, r
+    return shared_across_workers(tmp_path_factory, "triaxial_membrane", make)
 
 
 def _snapshots(run_dir: Path) -> list[dict]:

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import shared_across_workers
+
 from dem_core.cli import main
 from dem_plugins.boundary import rigid_wall as rw
 
@@ -177,14 +179,15 @@ def _box(tmp_path, edits: dict, name="box.yaml") -> Path:
 
 @pytest.fixture(scope="module")
 def box_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("box")
-    f = _box(tmp, {})
-    assert main([str(f), "--no-progress", "--out", str(tmp / "out")]) == 0
-    with h5py.File(tmp / "out" / "results.h5") as h:
-        ts = {k: v[()] for k, v in h["time_series"].items()}
-        units = {k: v.attrs.get("units") for k, v in h["time_series"].items()}
-        res = {k: v[()] for k, v in h["results"].items()}
-    return ts, units, res
+    def make(tmp):
+        f = _box(tmp, {})
+        assert main([str(f), "--no-progress", "--out", str(tmp / "out")]) == 0
+        with h5py.File(tmp / "out" / "results.h5") as h:
+            ts = {k: v[()] for k, v in h["time_series"].items()}
+            units = {k: v.attrs.get("units") for k, v in h["time_series"].items()}
+            res = {k: v[()] for k, v in h["results"].items()}
+        return ts, units, res
+    return shared_across_workers(tmp_path_factory, "box_triaxial", make)
 
 
 def test_the_box_triaxial_holds_its_side_stress_on_target_through_the_shear(box_run):
