@@ -37,6 +37,12 @@ Projection (one pressure), each phase its steps times its measured cost per step
   there, so the mean cost is (layers + 1) / (2 layers) of the whole specimen's (the cost
   per step is proportional to the pebbles).
 
+The neighbour lists: the radius expansion leaves overlaps that the stiff clasts release
+in the timed steps (a few clasts at tens of m/s), so the lists are rebuilt every few
+steps, far more often than in a specimen made by the protocol; each phase prints how
+often, and the projection also prints its total without the neighbour lists, a lower
+bound.
+
 The breakdown: each kernel call of the step loop timed (contact laws, bonds, the
 membrane's pressure, integration, neighbour lists, the rest); the contact-law time is split
 between clast-clast, clast-membrane, membrane-membrane and wall contacts in proportion to
@@ -71,6 +77,7 @@ class Profile:
         import dem_core.simulation as simmod
 
         self.t = defaultdict(float)
+        self.calls = defaultdict(int)
         self.undo = []
         ki = simmod.ki
         for name in ("integrate_bodies", "integrate_spheres", "finish_step"):
@@ -91,9 +98,10 @@ class Profile:
                 self.undo.append(lambda hooks=hooks, k=k, fn=fn: hooks.__setitem__(k, fn))
 
     def _timed(self, fn, label):
-        t = self.t
+        t, calls = self.t, self.calls
 
         def wrapper(*a, **kw):
+            calls[label] += 1
             t0 = time.perf_counter()
             try:
                 return fn(*a, **kw)
@@ -156,8 +164,35 @@ def _grow(sim, first_particle: int, factor: float) -> None:
     sim.rebuild_neighbours()
 
 
+def _save_specimen(file: Path, st, top: float, key: str) -> None:
+    from dataclasses import fields
+
+    arrays = {f.name: getattr(st, f.name) for f in fields(type(st))}
+    np.savez(file, _top=top, _key=key, **arrays)
+
+
+def _load_specimen(file: Path, key: str):
+    from dataclasses import fields
+
+    from dem_core.state import State
+
+    if not file.is_file():
+        return None
+    with np.load(file) as z:
+        if str(z["_key"]) != key:
+            return None
+        st = State(**{f.name: z[f.name] for f in fields(State)})
+        return st, float(z["_top"])
+
+
 def dense_specimen(path: Path, args):
-    """The whole specimen near its design void ratio (module doc): returns its State."""
+    """The whole specimen near its design void ratio (module doc): returns its State and
+    the top of the specimen [m]; kept in ``--specimen`` (an .npz) for the next run with
+    the same scenario and growth settings."""
+    key = f"{path}|{args.shrink}|{args.growth}|{args.relax}|{args.soften}"
+    if args.specimen is not None and (got := _load_specimen(args.specimen, key)) is not None:
+        print(f"dense specimen: {got[0].n_bodies} clasts from {args.specimen}")
+        return got
     from dem_core.shapes.placement import add_placement, place_clumps
     from dem_core.state import SceneBuilder
 
@@ -228,7 +263,10 @@ def dense_specimen(path: Path, args):
           f"void ratio {e:.3f} (design {pr.void_ratio}), made in {time.perf_counter() - t0:.0f} s "
           f"({args.growth} x {args.relax} + {3 * args.relax} steps of growth)")
     del mu
-    return st.head(st.n_bodies), top
+    out = st.head(st.n_bodies)
+    if args.specimen is not None:
+        _save_specimen(args.specimen, out, top, key)
+    return out, top
 
 
 def _time(sim, steps: int) -> tuple[float, dict]:
@@ -238,7 +276,9 @@ def _time(sim, steps: int) -> tuple[float, dict]:
     sim.step(steps)
     wall = time.perf_counter() - t0
     prof.close()
-    return wall / steps, dict(prof.t)
+    t = dict(prof.t)
+    t["_rebuilds"] = prof.calls["neighbour lists"]
+    return wall / steps, t
 
 
 def _pair_split(sim, params) -> dict:
@@ -257,6 +297,7 @@ def _report(phase: str, threads: int, ms: float, t: dict, sim, steps: int, split
     contacts = sim.n_contacts
     rate = (n + contacts + bonds) / ms
     parts = dict(t)
+    rebuilds = parts.pop("_rebuilds", 0)
     if split and "contacts" in parts:
         total = sum(split.values()) or 1
         c = parts.pop("contacts")
@@ -267,8 +308,9 @@ def _report(phase: str, threads: int, ms: float, t: dict, sim, steps: int, split
                       sorted(parts.items(), key=lambda kv: -kv[1]))
     print(f"{phase:13s} threads={threads}: {1e3 * ms:7.2f} ms/step, {n} particles, {contacts} "
           f"contacts, {bonds} bonds; element_steps_per_s={rate:.4g}, "
-          f"particle_steps_per_s={n / ms:.4g}; ms/step: {shown}")
-    return ms
+          f"particle_steps_per_s={n / ms:.4g}; neighbour lists built {rebuilds} times in "
+          f"{steps} steps; ms/step: {shown}")
+    return ms, t.get("neighbour lists", 0.0) / steps
 
 
 def main(argv=None) -> int:
@@ -277,6 +319,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "triaxial_paper.yaml")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per phase")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--specimen", type=Path, default=None,
+                    help="an .npz that keeps the dense specimen for the next run")
     ap.add_argument("--pressure", type=float, default=5.0e4, help="sigma_c [Pa]")
     ap.add_argument("--shrink", type=float, default=0.55, help="clast size placed, of the real")
     ap.add_argument("--growth", type=int, default=18, help="radius-expansion increments")
@@ -344,11 +388,13 @@ def main(argv=None) -> int:
     print(f"time step: {dt_prep:.4g} s (preparation), {dt:.4g} s (membrane)")
     hours = {}
     for threads in args.threads:
-        parts = {k: steps[k] * factor[k] * cost[(k, threads)] / 3600.0 for k in steps}
+        parts = {k: steps[k] * factor[k] * cost[(k, threads)][0] / 3600.0 for k in steps}
+        bound = sum(steps[k] * factor[k] * (cost[(k, threads)][0] - cost[(k, threads)][1])
+                    for k in steps) / 3600.0
         hours[threads] = sum(parts.values())
         print(f"projected, {threads} thread(s): " + ", ".join(
             f"{k} {steps[k]:.3g} steps {v:.2f} h" for k, v in parts.items())
-            + f"; total {hours[threads]:.2f} h")
+            + f"; total {hours[threads]:.2f} h (without the neighbour lists: {bound:.2f} h)")
     two = hours.get(2, hours[max(hours)] * max(hours) / 2)
     print(f"projected_hours_2_threads={two:.3f}")
     return 0
