@@ -215,13 +215,20 @@ def fill_rows(position, radius, level, body, level_cell, table_offset, grid,
             touch = 0
             for lv in range(li, n_levels):
                 c = level_cell[lv]
-                cx = _cell(xi, c)
-                cy = _cell(yi, c)
-                cz = _cell(zi, c)
-                for dz in range(-1, 2):
-                    for dy in range(-1, 2):
-                        for dx in range(-1, 2):
-                            hb = _cell_key(cx + dx, cy + dy, cz + dz, lv, grid, table_offset)
+                # only the cells within reach: ri + rmax_lv + skin (rmax_lv = (c - skin)/2),
+                # a hair wider for round-off; at most the 27 around i, and 8 when a bead
+                # looks into the cells of a level much coarser than its own
+                reach = (ri + 0.5 * (c + skin)) * (1.0 + 1e-9)
+                x0 = _cell(xi - reach, c)
+                y0 = _cell(yi - reach, c)
+                z0 = _cell(zi - reach, c)
+                x1 = _cell(xi + reach, c)
+                y1 = _cell(yi + reach, c)
+                z1 = _cell(zi + reach, c)
+                for gz in range(z0, z1 + 1):
+                    for gy in range(y0, y1 + 1):
+                        for gx in range(x0, x1 + 1):
+                            hb = _cell_key(gx, gy, gz, lv, grid, table_offset)
                             if hb < 0:
                                 continue
                             s_beg = bucket_start[hb]
