@@ -164,16 +164,8 @@ def _grow(sim, first_particle: int, factor: float) -> None:
     sim.rebuild_neighbours()
 
 
-def _save_specimen(file: Path, st, top: float, key: str) -> None:
-    from dataclasses import fields
-
-    arrays = {f.name: getattr(st, f.name) for f in fields(type(st))}
-    np.savez(file, _top=top, _key=key, **arrays)
-
-
 def _load_specimen(file: Path, key: str):
-    from dataclasses import fields
-
+    """(State, top) kept by :func:`dense_specimen` in ``file``, or None."""
     from dem_core.state import State
 
     if not file.is_file():
@@ -181,8 +173,7 @@ def _load_specimen(file: Path, key: str):
     with np.load(file) as z:
         if str(z["_key"]) != key:
             return None
-        st = State(**{f.name: z[f.name] for f in fields(State)})
-        return st, float(z["_top"])
+        return State.from_fields({k: z[k] for k in z.files}), float(z["_top"])
 
 
 def dense_specimen(path: Path, args):
@@ -216,7 +207,6 @@ def dense_specimen(path: Path, args):
     add_placement(b, params._templates, pl, params.clasts.density, int(params.clast_group))
     sim.add_state(b.build(), keep_bodies=0)
     g = int(params.clast_group)
-    mu = float(sim.contact_params(g, g)[1].friction_coefficient)
     sim.set_contact_params(g, g, friction_coefficient=0.0)
     # soft while they grow (an increment's overlaps would fling stiff clasts apart)
     steel = int(sim.wall_group[0])
@@ -262,10 +252,9 @@ def dense_specimen(path: Path, args):
     print(f"dense specimen: {st.n_bodies} clasts, {st.n_particles} pebbles, top at {top:.4f} m, "
           f"void ratio {e:.3f} (design {pr.void_ratio}), made in {time.perf_counter() - t0:.0f} s "
           f"({args.growth} x {args.relax} + {3 * args.relax} steps of growth)")
-    del mu
     out = st.head(st.n_bodies)
     if args.specimen is not None:
-        _save_specimen(args.specimen, out, top, key)
+        np.savez(args.specimen, _top=top, _key=key, **out.fields_dict())
     return out, top
 
 

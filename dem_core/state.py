@@ -310,6 +310,25 @@ class State:
             st.angular_velocity = st.body_angular_velocity
         return st
 
+    def fields_dict(self) -> dict[str, np.ndarray]:
+        """Every field by name (what :meth:`from_fields` takes back)."""
+        from dataclasses import fields
+
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_fields(cls, arrays) -> State:
+        """A State from its fields by name (:meth:`fields_dict`, a checkpoint's ``state``
+        group read into arrays); a state of single spheres shares particle and body
+        kinematics again, as one built by :class:`SceneBuilder` does."""
+        from dataclasses import fields
+
+        st = cls(**{f.name: arrays[f.name] for f in fields(cls)})
+        if st.n_particles == st.n_bodies and not np.any(st.offset):
+            st.position, st.velocity = st.body_position, st.body_velocity
+            st.angular_velocity = st.body_angular_velocity
+        return st
+
     @property
     def spheres_only(self) -> bool:
         """True when every body is a single sphere (arrays shared, fast integrator)."""

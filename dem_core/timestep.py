@@ -63,13 +63,12 @@ def critical_time_step(sim) -> float:
                 for rj, imj, lj2, iIj in partners:
                     rj_ = None if rj is None else float(rj)
                     k = np.array([b.model.stiffness(row, float(ri), rj_) for ri in r_u],
-                                 dtype=np.float64).reshape(len(r_u), 4)[idx]
+                                 dtype=np.float64)[idx]
                     w_n = k[:, 0] * (inv_m[sel] + imj)
                     w_t = k[:, 1] * (inv_m[sel] + imj + arm[sel] ** 2 * inv_I[sel] + lj2)
                     w_r = np.maximum(k[:, 2], k[:, 3]) * (inv_I[sel] + iIj)
-                    if len(sel):
-                        omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r)))
-                                     / damp)
+                    omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r)))
+                                 / damp)
     for bs in sim.interactions.bonds:
         row = bs.row
         i, j = bs.pairs[:, 0], bs.pairs[:, 1]

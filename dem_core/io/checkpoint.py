@@ -249,15 +249,9 @@ def _take_stored_state(stored, sim) -> None:
     if stored["body_mass"].shape == sim.state.body_mass.shape and \
             stored["radius"].shape == sim.state.radius.shape:
         return
-    from dataclasses import fields
-
     from dem_core.state import State
 
-    st = State(**{k.name: stored[k.name][()] for k in fields(State)})
-    if st.n_particles == st.n_bodies and not np.any(st.offset):
-        st.position, st.velocity = st.body_position, st.body_velocity
-        st.angular_velocity = st.body_angular_velocity
-    sim.replace_state(st)
+    sim.replace_state(State.from_fields({k: v[()] for k, v in stored.items()}))
 
 
 def grow_to(path: str | Path, run) -> None:

@@ -2,14 +2,16 @@
 
 Levels
     Particles are put in *levels* by radius (a level spans at most a factor
-    ``LEVEL_RATIO`` in radius).  Level ``l`` is bucketed on cells of size
-    ``2 rmax_l + skin``: a dense grid over its bounding box when that is compact, else the
-    same linear cell index wrapped on a power-of-two table (see :func:`_cell_key`).  A particle searches the 27 cells around it in its own level and
-    in every coarser level; a coarser cell is always at least as large as the search
-    radius, so 27 cells suffice.  A pair is found exactly once: in its own level by the
-    lower index, across levels by the smaller particle (its *owner*).  So the cost per
-    particle does not depend on the size ratio (a membrane bead of 1.25 mm never scans
-    the cells of a 25 mm pebble's neighbourhood, and vice versa).
+    ``LEVEL_RATIO`` in radius). Level ``l`` is bucketed on cells of size ``2 rmax_l +
+    skin``: a dense grid over its bounding box when that is compact, else the same
+    linear cell index wrapped on a power-of-two table (see :func:`_cell_key`). A
+    particle searches, in its own level and in every coarser level, the cells within its
+    reach there (``r_i + rmax_l + skin``); a cell is always at least as large as that
+    reach, so these are at most the 27 around it, and 8 when a small particle looks into
+    a much coarser level. A pair is found exactly once: in its own level by the lower
+    index, across levels by the smaller particle (its *owner*). So the cost per particle
+    does not depend on the size ratio (a membrane bead of 1.25 mm never scans the cells
+    of a 25 mm pebble's neighbourhood, and vice versa).
 
 Contact table
     The candidate pairs (centre distance below ``r_i + r_j + skin``) are stored in CSR
