@@ -78,7 +78,7 @@ def build_clumps(n_clumps: int, template, threads: int, seed: int = 7):
     vel = rng.uniform(-0.05, 0.05, (n_clumps, 3))
     b = SceneBuilder()
     b.add_bodies(pos, q, off, rad, mass=RHO * vol, principal_inertia=RHO * inertia,
-                 velocity=vel)
+                 velocity=vel, volume=vol)
     box = nx * spacing
     sim = Simulation(b.build(), gravity=(0.0, 0.0, -9.81), threads=threads, safety_factor=0.2)
     for point, axis in (((0, 0, 0), (1, 0, 0)), ((box, 0, 0), (-1, 0, 0)),

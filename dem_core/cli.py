@@ -33,6 +33,10 @@ SUBCOMMANDS = {
                "dem_core.calibration.derived:main"),
     "calibrate": ("fit model parameters to measured targets (CALIBRATION.yaml)",
                   "dem_core.calibration.driver:main"),
+    "analyze": ("micro analysis of a run's snapshots (Figs. 21, 24-27; analysis.h5)",
+                "dem_core.analysis.cli:analyze_main"),
+    "export": ("a run's snapshots as VTU/XDMF files for ParaView and OVITO",
+               "dem_core.analysis.cli:export_main"),
     "examples": ("copy the shipped scenarios and templates into a folder",
                  "dem_core.example_files:main"),
 }

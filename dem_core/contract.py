@@ -144,6 +144,10 @@ HANDLE_MEMBERS: tuple[Member, ...] = (
     Member("set_role", False, "callable", "(simulation, role, boundaries): apply a stage's "
                                           "stages[].walls entry (boundaries whose plugin has "
                                           "a Role)"),
+    Member("surface_triangles", False, "callable", "() -> (t, 3) int particle indices: "
+                                                   "a triangulated surface made of the scene's "
+                                                   "particles, outward winding (a membrane), "
+                                                   "stored in snapshots"),
     Member("state", False, "callable", "() -> dict of JSON values: what a checkpoint keeps"),
     Member("restore", False, "callable", "(dict): the inverse of state"),
 )

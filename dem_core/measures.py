@@ -8,6 +8,24 @@ import numpy as np
 from dem_core.kernels.walls import wall_normals
 
 
+def rotation_matrices(q) -> np.ndarray:
+    """(n, 3, 3) rotation matrices R (body -> world: x_world = R x_body) of unit
+    quaternions (n, 4) (w, x, y, z); column k of R is the world direction of body axis k."""
+    q = np.asarray(q, dtype=float)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    r = np.empty((len(q), 3, 3))
+    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    r[:, 0, 1] = 2 * (x * y - w * z)
+    r[:, 0, 2] = 2 * (x * z + w * y)
+    r[:, 1, 0] = 2 * (x * y + w * z)
+    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    r[:, 1, 2] = 2 * (y * z - w * x)
+    r[:, 2, 0] = 2 * (x * z - w * y)
+    r[:, 2, 1] = 2 * (y * z + w * x)
+    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
 def contact_forces(sim) -> dict[str, np.ndarray]:
     """Every force-carrying contact now (for snapshots and micro analysis; allocates,
     so not for every step).  Keys: ``contact_pairs`` (n, 2) particle indices i < j,

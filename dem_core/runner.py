@@ -17,8 +17,8 @@ Order of a run (the step order itself is :class:`dem_core.Simulation`'s docstrin
    contact re-checks the time step), then runs in chunks of steps; after each chunk:
    a stop request (Ctrl-C, SIGTERM) ends the run on that step boundary, a time-series
    record is made every ``outputs.record_every`` steps, a snapshot every
-   ``outputs.snapshot_every``, then the stage's stop criteria are checked
-   (``unbalanced_force_ratio``, the protocol's criterion every ``check_every`` steps,
+   ``outputs.snapshot_every`` (or the stage's ``snapshot_every``), then the stage's stop
+   criteria are checked (``unbalanced_force_ratio``, the protocol's criterion every ``check_every`` steps,
    which may change the scene: a servo's correction), then a checkpoint is written
    every ``outputs.checkpoint_every`` (after the criterion, so that a restart calls it
    next where the run would have);
@@ -269,6 +269,7 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
             writer = ResultsWriter.resume(out_dir, flush_seconds=sc.outputs.flush_seconds,
                                           upto_step=run.sim.step_count,
                                           stages_before=resume[0])
+        writer.describe = run.describe
         for w in run.warnings:
             say(f"warning: {w}", file=sys.stderr)
         stop = None

@@ -84,6 +84,7 @@ class SceneBuilder:
         chunk = dict(
             body_position=position.copy(),
             body_mass=mass,
+            body_volume=4.0 / 3.0 * np.pi * radius**3,
             body_inertia=inertia,
             body_orientation=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
             body_velocity=_f64(0.0 if velocity is None else velocity, (n, 3)),
@@ -108,13 +109,16 @@ class SceneBuilder:
         velocity=None,
         angular_velocity=None,
         fixed_dof: int = 0,
+        volume: float | None = None,
     ) -> np.ndarray:
         """Add rigid multi-pebble bodies (clumps) that share one template.
 
         position: (nb, 3) centre of mass [m]; orientation: (nb, 4) unit quaternions
         (w, x, y, z), body frame -> world; template_offset: (np, 3) pebble centres in the
         principal body frame [m]; template_radius: (np,) [m]; mass [kg];
-        principal_inertia: (3,) [kg m^2].
+        principal_inertia: (3,) [kg m^2]; volume: the body's solid volume [m^3] (a clast's
+        mesh volume, what its mass was computed from; the particle stress of Eq. 27 divides
+        by it); default: the volume of the union of the pebbles (:func:`union_volume`).
         """
         position = np.atleast_2d(np.asarray(position, dtype=np.float64))
         nb = position.shape[0]
@@ -141,9 +145,14 @@ class SceneBuilder:
             raise ValueError(f"orientation {q[int(np.argmin(qn))].tolist()} is not a rotation: a "
                              "quaternion (w, x, y, z) must be non-zero, e.g. [1, 0, 0, 0]")
         q /= qn[:, None]
+        if volume is None:
+            volume = union_volume(off, rad)
+        if not (math.isfinite(volume) and volume > 0.0):
+            raise ValueError(f"volume must be finite and > 0 [m^3], got {volume}")
         chunk = dict(
             body_position=position.copy(),
             body_mass=np.full(nb, float(mass)),
+            body_volume=np.full(nb, float(volume)),
             body_inertia=np.tile(np.asarray(principal_inertia, dtype=np.float64), (nb, 1)),
             body_orientation=q,
             body_velocity=_f64(0.0 if velocity is None else velocity, (nb, 3)),
@@ -167,6 +176,24 @@ class SceneBuilder:
             raise ValueError("the scene has no particles")
         cat = {k: np.concatenate([c[k] for c in self._chunks]) for k in self._chunks[0]}
         return State.from_arrays(**cat)
+
+
+def union_volume(offset, radius, cells: int = 48) -> float:
+    """Volume of the union of spheres (centres ``offset`` (n, 3) [m], ``radius`` (n,) [m])
+    [m^3], counted on a grid of ``cells`` per side of the bounding box (relative error
+    about 1 % at the default; exact for one sphere)."""
+    off = np.atleast_2d(np.asarray(offset, dtype=float))
+    rad = np.asarray(radius, dtype=float).ravel()
+    if len(rad) == 1:
+        return float(4.0 / 3.0 * np.pi * rad[0] ** 3)
+    lo, hi = (off - rad[:, None]).min(axis=0), (off + rad[:, None]).max(axis=0)
+    h = (hi - lo) / cells
+    axes = [lo[d] + h[d] * (np.arange(cells) + 0.5) for d in range(3)]
+    g = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    inside = np.zeros(len(g), dtype=bool)
+    for c, r in zip(off, rad, strict=True):
+        inside |= np.einsum("ij,ij->i", g - c, g - c) <= r * r
+    return float(inside.sum() * np.prod(h))
 
 
 #: the per-particle arrays of :class:`State` (the others are per body, and ``body_start``)
@@ -195,6 +222,7 @@ class State:
     body_angular_velocity: np.ndarray  # (nb, 3) [rad/s] world frame (half step)
     body_orientation: np.ndarray  # (nb, 4) quaternion (w, x, y, z), body -> world
     body_mass: np.ndarray  # (nb,) [kg]
+    body_volume: np.ndarray  # (nb,) [m^3] solid volume (a clast's mesh volume)
     body_inertia: np.ndarray  # (nb, 3) [kg m^2] principal moments
     fixed_dof: np.ndarray  # (nb,) uint8 bit mask
     prescribed_velocity: np.ndarray  # (nb, 3) [m/s]
@@ -219,6 +247,7 @@ class State:
         cls,
         body_position,
         body_mass,
+        body_volume,
         body_inertia,
         body_orientation,
         body_velocity,
@@ -254,6 +283,7 @@ class State:
             body_angular_velocity=np.ascontiguousarray(body_angular_velocity, dtype=np.float64),
             body_orientation=q,
             body_mass=np.ascontiguousarray(body_mass, dtype=np.float64),
+            body_volume=np.ascontiguousarray(body_volume, dtype=np.float64),
             body_inertia=np.ascontiguousarray(body_inertia, dtype=np.float64),
             fixed_dof=np.ascontiguousarray(fixed_dof, dtype=np.uint8),
             prescribed_velocity=np.zeros((nb, 3)),
@@ -323,6 +353,9 @@ class State:
         kinematics again, as one built by :class:`SceneBuilder` does."""
         from dataclasses import fields
 
+        arrays = dict(arrays)
+        if "body_volume" not in arrays:  # stored before bodies had volumes: unknown
+            arrays["body_volume"] = np.full(len(arrays["body_mass"]), np.nan)
         st = cls(**{f.name: arrays[f.name] for f in fields(cls)})
         if st.n_particles == st.n_bodies and not np.any(st.offset):
             st.position, st.velocity = st.body_position, st.body_velocity

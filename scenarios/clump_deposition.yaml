@@ -13,6 +13,10 @@ gravity: [0.0, 0.0, -9.81]
 local_damping: 0.3
 time_step: auto
 safety_factor: 0.2
+# the smallest pebbles (0.2 x the largest of a clast) at a clast's tips indent more than
+# half their radius when a clast lands at up to 2.4 m/s (at the default limit, 0.5, the
+# monitor stopped the run at t = 0.14 s)
+max_overlap_ratio: 0.9
 particles:
   - kind: clumps
     group: clasts

@@ -76,10 +76,13 @@ protocol:
 stages:
   - {name: prepare, time: 20.0, until_protocol: true}
   - {name: consolidate, time: 5.0, until_protocol: true, gravity: [0.0, 0.0, 0.0]}
-  - {name: shear, time: 4.0, until_protocol: true}
+  # a snapshot (with every contact force) about every 0.7 % of axial strain: what
+  # `demrun analyze` reads
+  - {name: shear, time: 4.0, until_protocol: true, snapshot_every: 8000}
 outputs:
   record_every: 500
   checkpoint_every: 20000
+  contact_forces: true
 sweep:
   key: protocol.params.confining_pressure
   values: [1.25e4, 2.5e4, 5.0e4, 1.0e5]

@@ -13,13 +13,26 @@ Layout of ``OUT/results.h5`` (h5py, every dataset with a ``units`` attribute):
 * ``/results/<name>``: the headline results of a protocol (scalars and curves), printed
   by ``demrun`` at the end.
 
-Snapshots go to ``OUT/snapshots/snapshot_<step>.h5`` (``position`` [m], ``velocity``
-[m/s], ``radius`` [m], ``orientation``; with ``outputs.contact_forces`` every
-force-carrying contact: ``contact_pairs`` (i, j), ``contact_point`` [m], ``contact_normal``
-(unit, i to j) and ``contact_force`` [N] (the force on i), and for walls
-``wall_contact_pairs`` (wall, particle), ``wall_contact_point``, ``wall_contact_normal``
-(particle to wall) and ``wall_contact_force`` (on the particle), and the bonds:
-``bond_pairs``, ``bond_force`` (on i)).
+Snapshots go to ``OUT/snapshots/snapshot_<step>.h5``, enough to analyse the scene from
+the file alone (:mod:`dem_core.analysis`), attributes ``time`` [s], ``step``,
+``group_names`` (JSON list: group id -> name):
+
+* per particle (pebble): ``position`` [m], ``velocity`` [m/s], ``radius`` [m],
+  ``group``, ``body`` (the index of its body: the pebbles of a clast share one);
+* per body: ``body_position`` (centre of mass) [m], ``body_velocity`` [m/s],
+  ``orientation`` (quaternion w, x, y, z, body -> world), ``body_mass`` [kg],
+  ``body_volume`` [m^3], ``body_inertia`` (principal moments) [kg m^2], ``body_axes``
+  (nb, 3, 3): row k the world direction of principal axis k, ``body_pebbles``;
+* ``walls/``: ``kind`` (names in its attribute ``kinds``; -1 removed), ``point`` [m],
+  ``axis``, ``radius`` [m], ``extent`` [m], ``velocity`` [m/s], ``force`` [N];
+* ``surfaces/<name>/triangles`` (t, 3) particle indices, outward winding (a membrane);
+* with ``outputs.contact_forces``, every force-carrying contact: ``contact_pairs``
+  (i, j), ``contact_point`` [m], ``contact_normal`` (unit, i to j), ``contact_force``
+  [N] (the force on i), ``contact_friction`` (the pair's Coulomb mu; NaN for a law
+  without one), and for walls ``wall_contact_pairs`` (wall, particle),
+  ``wall_contact_point``, ``wall_contact_normal`` (particle to wall),
+  ``wall_contact_force`` (on the particle), ``wall_contact_friction``, and the bonds:
+  ``bond_pairs``, ``bond_force`` (on i).
 
 Crash safety: a file is never modified in place.  It is written whole to
 ``NAME.tmp`` and moved over ``NAME`` with ``os.replace`` (atomic on POSIX), so a crash or
@@ -100,6 +113,65 @@ def format_value(value) -> str:
     return f"array of shape {a.shape} (in the file)"
 
 
+def _friction(sim, pairs_groups: np.ndarray) -> np.ndarray:
+    """The Coulomb friction coefficient of each (group, group) row (NaN where the law has
+    none or no law covers the pair)."""
+    out = np.full(len(pairs_groups), np.nan)
+    if not len(pairs_groups):
+        return out
+    keys, inv = np.unique(pairs_groups, axis=0, return_inverse=True)
+    for k, (g1, g2) in enumerate(keys):
+        found = sim.contact_params(int(g1), int(g2))
+        mu = getattr(found[1], "friction_coefficient", None) if found is not None else None
+        out[inv.ravel() == k] = np.nan if mu is None else float(mu)
+    return out
+
+
+def write_snapshot(f, sim, contacts: bool = False, scene: dict | None = None) -> None:
+    """Fill an open h5py file with one snapshot of ``sim`` (layout: module doc)."""
+    from dem_core.kernels.walls import KIND_NAMES
+    from dem_core.measures import rotation_matrices
+
+    st = sim.state
+    scene = scene or {}
+    stamp(f)
+    f.attrs["time"] = sim.time
+    f.attrs["step"] = sim.step_count
+    f.attrs["group_names"] = json.dumps(list(scene.get("group_names", [])))
+    axes = np.transpose(rotation_matrices(st.body_orientation), (0, 2, 1))
+    for name, arr, unit in (
+            ("position", st.position, "m"), ("velocity", st.velocity, "m/s"),
+            ("radius", st.radius, "m"), ("group", st.group, "1"), ("body", st.body, "1"),
+            ("body_position", st.body_position, "m"), ("body_velocity", st.body_velocity, "m/s"),
+            ("orientation", st.body_orientation, "1"), ("body_mass", st.body_mass, "kg"),
+            ("body_volume", st.body_volume, "m^3"), ("body_inertia", st.body_inertia, "kg m^2"),
+            ("body_axes", axes, "1"), ("body_pebbles", np.diff(st.body_start), "1")):
+        f.create_dataset(name, data=arr).attrs["units"] = unit
+    w = f.create_group("walls")
+    w.attrs["kinds"] = json.dumps(KIND_NAMES)
+    for name, arr, unit in (("kind", sim.wall_kind, "1"), ("point", sim.wall_point, "m"),
+                            ("axis", sim.wall_axis, "1"), ("radius", sim.wall_radius, "m"),
+                            ("extent", sim.wall_extent, "m"),
+                            ("velocity", sim.wall_velocity, "m/s"),
+                            ("force", sim.wall_force, "N")):
+        w.create_dataset(name, data=np.asarray(arr)).attrs["units"] = unit
+    sg = f.create_group("surfaces")
+    for name, tri in scene.get("surfaces", {}).items():
+        sg.create_group(name).create_dataset("triangles", data=np.asarray(tri, np.int64))
+    if contacts:
+        c = sim.contact_forces()
+        for name, unit in (("contact_pairs", "1"), ("contact_point", "m"),
+                           ("contact_normal", "1"), ("contact_force", "N"),
+                           ("wall_contact_pairs", "1"), ("wall_contact_point", "m"),
+                           ("wall_contact_normal", "1"), ("wall_contact_force", "N"),
+                           ("bond_pairs", "1"), ("bond_force", "N")):
+            f.create_dataset(name, data=c[name]).attrs["units"] = unit
+        ij, wp = c["contact_pairs"], c["wall_contact_pairs"]
+        f.create_dataset("contact_friction", data=_friction(sim, st.group[ij]))
+        f.create_dataset("wall_contact_friction", data=_friction(
+            sim, np.c_[st.group[wp[:, 1]], sim.wall_group[wp[:, 0]]]))
+
+
 class OutputExists(FileExistsError):
     pass
 
@@ -156,6 +228,9 @@ class ResultsWriter:
         self.status = "running"
         self.message = ""
         self._last_flush = 0.0
+        #: () -> {"group_names": [...], "surfaces": {name: (t, 3) particle indices}}: what a
+        #: snapshot says about the scene beyond the simulation (set by the runner)
+        self.describe = None
         self.flush()
 
     @classmethod
@@ -210,27 +285,14 @@ class ResultsWriter:
             self.flush()
 
     def snapshot(self, sim, contacts: bool = False) -> Path:
-        st = sim.state
+        """Write ``snapshots/snapshot_<step>.h5`` (see the module doc); ``self.describe``,
+        when set, gives ``{"group_names": [...], "surfaces": {name: triangles}}``."""
         path = self.dir / "snapshots" / f"snapshot_{sim.step_count:010d}.h5"
         path.parent.mkdir(exist_ok=True)
+        scene = self.describe() if self.describe is not None else {}
 
         def fill(f):
-            stamp(f)
-            f.attrs["time"] = sim.time
-            f.attrs["step"] = sim.step_count
-            for name, arr, unit in (("position", st.position, "m"), ("velocity", st.velocity, "m/s"),
-                                    ("radius", st.radius, "m"), ("group", st.group, "1"),
-                                    ("orientation", st.body_orientation, "1")):
-                d = f.create_dataset(name, data=arr)
-                d.attrs["units"] = unit
-            if contacts:
-                c = sim.contact_forces()
-                for name, unit in (("contact_pairs", "1"), ("contact_point", "m"),
-                                   ("contact_normal", "1"), ("contact_force", "N"),
-                                   ("wall_contact_pairs", "1"), ("wall_contact_point", "m"),
-                                   ("wall_contact_normal", "1"), ("wall_contact_force", "N"),
-                                   ("bond_pairs", "1"), ("bond_force", "N")):
-                    f.create_dataset(name, data=c[name]).attrs["units"] = unit
+            write_snapshot(f, sim, contacts, scene)
 
         atomic_h5(path, fill)
         return path

@@ -502,6 +502,9 @@ class StageSpec(_Strict):
     until_protocol: bool = Field(
         False, description="also stop when the scenario's protocol says its own criterion "
                            "holds (e.g. servo_compression: stresses at target and equilibrium)")
+    snapshot_every: int | None = Field(
+        None, ge=0, description="steps between snapshots in this stage (default: "
+                                "outputs.snapshot_every; 0: the stage's end only)")
     gravity: Vector | None = Field(None, description="gravity from this stage on [m/s^2]")
     _g = field_validator("gravity")(lambda cls, v: _gravity(v))
     contact_params: dict[int, dict] = Field(

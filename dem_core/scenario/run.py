@@ -51,6 +51,14 @@ class Run:
                 out.update(h.series(self.sim))
         return out
 
+    def describe(self) -> dict:
+        """What a snapshot stores about the scene besides the simulation: the group names
+        and the triangulated surfaces of the boundaries (``boundary_<k>``, k in
+        :attr:`boundaries`)."""
+        surfaces = {f"boundary_{k}": h.surface_triangles() for k, h in enumerate(self.boundaries)
+                    if hasattr(h, "surface_triangles") and not getattr(h, "removed", False)}
+        return {"group_names": list(self.scenario.groups), "surfaces": surfaces}
+
     def results(self) -> dict:
         """The protocol's headline results {name: (value, units)} (empty without one)."""
         if self.protocol is None or not hasattr(self.protocol, "results"):
@@ -183,7 +191,7 @@ def _add_single_clump(b, spec: SingleClump, k: int, group: int, base_dir: Path, 
     b.add_bodies(x[None], q[None], t.position * s, t.radius * s,
                  mass=spec.density * t.volume * s**3,
                  principal_inertia=spec.density * np.asarray(t.principal_inertia_per_density) * s**5,
-                 group=group, velocity=np.asarray(spec.velocity)[None])
+                 group=group, velocity=np.asarray(spec.velocity)[None], volume=t.volume * s**3)
     return t.n_pebbles
 
 
@@ -582,7 +590,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
     """Run every stage to its limit; returns one summary dict per stage.  With a
     :class:`~dem_core.io.results.ResultsWriter`, the time series is recorded every
     ``outputs.record_every`` steps and a snapshot written every ``outputs.snapshot_every``
-    steps and at the end of each stage.  ``resume``: (stage index, steps done in it[,
+    steps (or the stage's own ``snapshot_every``) and at the end of each stage.  ``resume``: (stage index, steps done in it[,
     True: the stage has not started, apply its changes]); ``stop_before``: end before
     that stage, with a checkpoint that starts it (a sweep's shared stages)."""
     from dem_core.progress import progress_bar
@@ -607,6 +615,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
         else:
             total = max(1, int(math.ceil(stage.time / sim.dt)))
         chunk = max(1, min(o.record_every, total // 200 or 1))
+        snap = o.snapshot_every if stage.snapshot_every is None else stage.snapshot_every
         criterion = None
         check = 0
         if stage.until_protocol:
@@ -629,7 +638,7 @@ def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
             if writer is not None:
                 if sim.step_count % o.record_every < k:
                     writer.record(sim, run.series())
-                if o.snapshot_every and sim.step_count % o.snapshot_every < k:
+                if snap and sim.step_count % snap < k:
                     writer.snapshot(sim, o.contact_forces)
             if (stage.unbalanced_force_ratio is not None
                     and sim.unbalanced_force_ratio < stage.unbalanced_force_ratio):

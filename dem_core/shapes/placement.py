@@ -238,6 +238,6 @@ def add_placement(builder, templates, placement: Placement, density: float, grou
         builder.add_bodies(x[None], q[None], t.position * s, t.radius * s,
                            mass=density * t.volume * s**3,
                            principal_inertia=density * np.asarray(t.principal_inertia_per_density) * s**5,
-                           group=group, velocity=v)
+                           group=group, velocity=v, volume=t.volume * s**3)
         n += t.n_pebbles
     return n

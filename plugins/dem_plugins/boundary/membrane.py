@@ -124,6 +124,10 @@ class Membrane(BoundaryHandleBase):
         """The confining pressure asked for [Pa]."""
         return float(self.params.confining_pressure)
 
+    def surface_triangles(self) -> np.ndarray:
+        """The membrane's triangles (t, 3) as indices of the scene's particles."""
+        return self.triangles.astype(np.int64) + self.first
+
     def state(self) -> dict:
         return {"applied_pressure": self.applied_pressure}
 
