@@ -180,13 +180,13 @@ def _box(tmp_path, edits: dict, name="box.yaml") -> Path:
 @pytest.fixture(scope="module")
 def box_run(tmp_path_factory):
     def make(tmp):
-        f = _box(tmp, {})
+        f = _box(tmp, {"outputs.contact_forces": True})
         assert main([str(f), "--no-progress", "--out", str(tmp / "out")]) == 0
         with h5py.File(tmp / "out" / "results.h5") as h:
             ts = {k: v[()] for k, v in h["time_series"].items()}
             units = {k: v.attrs.get("units") for k, v in h["time_series"].items()}
             res = {k: v[()] for k, v in h["results"].items()}
-        return ts, units, res
+        return ts, units, res, tmp / "out"
     return shared_across_workers(tmp_path_factory, "box_triaxial", make)
 
 
@@ -194,7 +194,7 @@ def test_the_box_triaxial_holds_its_side_stress_on_target_through_the_shear(box_
     """The PI servo on the current area: no bias (a proportional servo sits about 1 %
     above its target here, the integral term removes that), and the granular noise of a
     250-sphere box bounded (a chaotic scene: statistics, not one trajectory's maximum)."""
-    ts, _, res = box_run
+    ts, _, res, _ = box_run
     assert res["steps_to_consolidate"] > 0
     shear = ts["step"] > res["steps_to_consolidate"]
     assert shear.sum() >= 20
@@ -211,7 +211,7 @@ def test_the_box_triaxial_holds_its_side_stress_on_target_through_the_shear(box_
 
 
 def test_the_end_walls_move_at_the_true_strain_rate(box_run):
-    ts, _, res = box_run
+    ts, _, res, _ = box_run
     shear = np.flatnonzero(ts["step"] > res["steps_to_consolidate"])[1:]
     h = ts["wall5_position"][shear] - ts["wall4_position"][shear]
     # each end wall at 0.05 x the height: dh/dt = -0.1 h
@@ -222,7 +222,7 @@ def test_the_end_walls_move_at_the_true_strain_rate(box_run):
 
 def test_the_specimen_measures_follow_from_the_wall_series(box_run):
     """Eq. 20-23 recomputed from the wall columns alone."""
-    ts, units, res = box_run
+    ts, units, res, _ = box_run
     for k in range(6):
         for q, u in (("position", "m"), ("velocity", "m/s"), ("force", "N"), ("stress", "Pa"),
                      ("area", "m^2")):
@@ -370,3 +370,25 @@ def test_a_yes_no_value_is_no_boundary_index(tmp_path, capsys):
     assert main([str(f), "--check"]) == 2
     err = capsys.readouterr().err
     assert "stages.1.walls.4.against: must be a boundary index" in err and "Traceback" not in err
+
+
+def test_the_contact_stress_of_the_consolidated_box_matches_its_wall_stresses(box_run):
+    """Eq. 27 summed over the spheres, sum_p V_p sigma_p / V, equals the stresses the servo
+    walls read, in a specimen at rest (the end of consolidation): within 2 %."""
+    from dem_core.analysis import micro, read_snapshot
+
+    ts, _, res, out = box_run
+    step = int(res["steps_to_consolidate"])
+    snap = read_snapshot(out / "snapshots" / f"snapshot_{step:010d}.h5")
+    sel = snap.bodies_of(["spheres"])
+    k = int(np.flatnonzero(ts["step"] == step)[0])
+    sigma = micro.average_stress(micro.particle_stress(snap), snap, sel,
+                                 float(ts["specimen_volume"][k]))
+    walls = {0: ts["sigma_3"][k], 1: ts["sigma_2"][k], 2: ts["sigma_1"][k]}  # x, y, z walls
+    for axis, s in walls.items():
+        assert s == pytest.approx(5e4, rel=0.01)
+        assert sigma[axis, axis] == pytest.approx(s, rel=0.02), axis
+    # at rest, every sphere's moments balance: the average stress is symmetric (its shear
+    # parts, a few kPa in 250 spheres, are the packing's own: smooth walls can carry them
+    # as uneven normal forces)
+    assert np.abs(sigma - sigma.T).max() <= 1e-3 * 5e4

@@ -19,7 +19,8 @@ REQUIRED = ("position", "velocity", "radius", "group", "body", "body_position",
             "body_pebbles")
 CONTACT_KEYS = ("contact_pairs", "contact_point", "contact_normal", "contact_force",
                 "contact_friction", "wall_contact_pairs", "wall_contact_point",
-                "wall_contact_normal", "wall_contact_force", "bond_pairs", "bond_force")
+                "wall_contact_normal", "wall_contact_force", "wall_contact_friction",
+                "bond_pairs", "bond_force")
 
 
 class AnalysisError(InputError):
