@@ -8,7 +8,8 @@
 # once (OUT/shared) and every pressure starts from it (sweep.from_stage), two pressures at a
 # time on two cores.
 # Shows: the whole test, Fig. 23 (q/p and eps_v against eps_1 per pressure) and the
-# Mohr-Coulomb envelope in OUT/triaxial.png and OUT/results.h5.
+# Mohr-Coulomb envelope in OUT/triaxial.png and OUT/results.h5; snapshots with the contact
+# forces through the shear, for `demrun analyze OUT` (Figs. 21, 24-27) and `demrun export`.
 # The rigid servo-controlled cylinder instead of the membrane: --set protocol.params.boundary=rigid
 # Takes: about 8 minutes on 2 cores.  Run: `demrun scenarios/triaxial.yaml`.
 name: triaxial

@@ -51,8 +51,8 @@ def _everything(out: Path) -> dict:
                      if isinstance(obj, h5py.Dataset) else None)
     for snap in sorted((out / "snapshots").glob("*.h5")):
         with h5py.File(snap) as f:
-            for name in f:
-                got[f"{snap.name}/{name}"] = f[name][()]
+            f.visititems(lambda name, obj, s=snap.name: got.__setitem__(f"{s}/{name}", obj[()])
+                         if isinstance(obj, h5py.Dataset) else None)
     return got
 
 

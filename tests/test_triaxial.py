@@ -33,6 +33,8 @@ def _tiny(tmp_path: Path, edits: dict | None = None, name: str = "tiny.yaml") ->
              pressure_tolerance=5e-3)
     d["boundaries"][1]["params"]["radius"] = 0.03
     d["outputs"] = {"record_every": 100, "checkpoint_every": 0}
+    for st in d["stages"]:  # the outputs here decide
+        st.pop("snapshot_every", None)
     for key, value in (edits or {}).items():
         node = d
         *path, last = key.split(".")

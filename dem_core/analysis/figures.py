@@ -65,7 +65,7 @@ def write_figures(runs: list[dict], out_dir: str | Path) -> list[Path]:
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("z [m]")
-        ax.set_title(f"{r0['label']}: strong contacts, {tag} snapshot")
+        ax.set_title(f"strong contacts, {tag} snapshot\n({r0['label']})", fontsize=9)
     ax = fig.add_subplot(1, 3, 3)
     _curves(ax, runs, "psr")
     ax.set_ylabel("particle stress ratio PSR (Eq. 28)")

@@ -194,9 +194,10 @@ def analyze_run(run_dir: str | Path, groups: list[str] | None = None,
 def run_label(d: Path, sc: dict) -> str:
     """A run's legend: its confining pressure for a triaxial, else its folder name."""
     p = ((sc.get("protocol") or {}).get("params") or {}).get("confining_pressure")
-    if isinstance(p, int | float):
-        return f"sigma_c = {p / 1e3:g} kPa"
-    return d.name
+    try:  # YAML reads 1.25e4 (no sign in the exponent) as a string
+        return f"sigma_c = {float(p) / 1e3:g} kPa"
+    except (TypeError, ValueError):
+        return d.name
 
 
 def write_analysis(path: Path, out: dict, tol: float, zone: float, threshold: float) -> None:
