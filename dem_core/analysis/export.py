@@ -11,7 +11,8 @@ Per snapshot and kind, ``<kind>_<step>.vtu`` (or ``.xdmf`` with its ``.h5``):
   (the contact forces the other particles exert on each node) and ``particle`` (its
   index in ``pebbles``);
 * ``contacts`` (snapshots with contact forces): a line between the two pebble centres
-  per contact, cell data ``force`` [N] (on the first pebble) and ``force_magnitude``;
+  per contact, cell data ``force`` [N] (on the first pebble), ``force_magnitude``,
+  ``group_i``, ``group_j``, ``body_i``, ``body_j`` (to keep, say, the clast-clast ones);
 * ``walls``: each wall as triangles (a plane as a square over the scene's extent, a disk,
   a cylinder over its length or the scene's height), cell data ``wall``.
 
@@ -93,8 +94,11 @@ def contacts(snap: Snapshot):
     pts = np.concatenate([snap.position[ij[:, 0]], snap.position[ij[:, 1]]]) if k else np.zeros((0, 3))
     lines = np.c_[np.arange(k), np.arange(k, 2 * k)]
     f = c["contact_force"].reshape(-1, 3)
-    return m.Mesh(pts, [("line", lines)],
-                  cell_data={"force": [f], "force_magnitude": [np.linalg.norm(f, axis=1)]})
+    cd = {"force": [f], "force_magnitude": [np.linalg.norm(f, axis=1)]}
+    for end, col in (("i", 0), ("j", 1)):
+        cd[f"group_{end}"] = [snap.group[ij[:, col]].astype(np.int64)]
+        cd[f"body_{end}"] = [snap.body[ij[:, col]].astype(np.int64)]
+    return m.Mesh(pts, [("line", lines)], cell_data=cd)
 
 
 def _frame(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
