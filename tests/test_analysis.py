@@ -318,6 +318,10 @@ def test_bad_analysis_input_is_refused_with_the_fix(tmp_path, deposition, capsys
     assert "no group 'rocks'" in capsys.readouterr().err
     assert main(["analyze", str(deposition), "--zone", "0.7", "--no-figures"]) == 2
     assert "(0, 0.5]" in capsys.readouterr().err
+    assert main(["analyze", str(deposition), "--rotation-threshold", "-1", "--no-figures"]) == 2
+    assert "[0, pi]" in capsys.readouterr().err
+    assert main(["analyze", str(deposition), "--sliding-tolerance", "nan", "--no-figures"]) == 2
+    assert "[0, 1)" in capsys.readouterr().err
     # a snapshot without contact forces, one cut short, one from an older version
     run = tmp_path / "r"
     (run / "snapshots").mkdir(parents=True)

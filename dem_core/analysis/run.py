@@ -120,6 +120,9 @@ def analyze_run(run_dir: str | Path, groups: list[str] | None = None,
                             "snapshot_every")
     if not (0.0 < zone <= 0.5):
         raise AnalysisError(f"zone = {zone}: the PSR zones are fractions of the height in (0, 0.5]")
+    if not (0.0 <= rotation_threshold <= np.pi):
+        raise AnalysisError(f"rotation threshold = {rotation_threshold} rad: give an angle in "
+                            "[0, pi] (the paper's 0.28)")
     if not (0.0 <= sliding_tolerance < 1.0):
         raise AnalysisError(f"sliding tolerance = {sliding_tolerance}: give a value in [0, 1)")
     ts, sc = _series_of(d)
