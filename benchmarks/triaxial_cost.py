@@ -43,8 +43,8 @@ steps, far more often than in a specimen made by the protocol; each phase prints
 often, and the projection also prints its total without the neighbour lists, a lower
 bound.
 
-The breakdown: each kernel call of the step loop timed (contact laws, bonds, the
-membrane's pressure, integration, neighbour lists, the rest); the contact-law time is split
+The breakdown: each kernel call of the step loop timed by :mod:`dem_core.profile` (contact
+laws, bonds, the membrane's pressure, integration, neighbour lists, the rest); the contact-law time is split
 between clast-clast, clast-membrane, membrane-membrane and wall contacts in proportion to
 their numbers (one kernel per law, the same work per pair).
 
@@ -68,58 +68,6 @@ ROOT = Path(__file__).resolve().parents[1]
 #: 70 mm [s] and of the consolidation of the 140 mm specimen [s]
 REDUCED_PREP_TIME_PER_LAYER, REDUCED_LAYER = 1.05, 0.07
 REDUCED_CONSOLIDATION_TIME, REDUCED_HEIGHT = 0.10, 0.14
-
-
-class Profile:
-    """Wall time of each kernel of the step loop, by wrapping what the step calls."""
-
-    def __init__(self, sim):
-        import dem_core.simulation as simmod
-
-        self.t = defaultdict(float)
-        self.calls = defaultdict(int)
-        self.undo = []
-        ki = simmod.ki
-        for name in ("integrate_bodies", "integrate_spheres", "finish_step"):
-            self._wrap(ki, name, "integration" if name != "finish_step" else "other")
-        self._wrap(sim, "rebuild_neighbours", "neighbour lists")
-        self._wrap(sim.monitor, "check_step", "other")
-        for b in sim.interactions.bindings:
-            self._wrap(b.model, "pair_kernel", "contacts")
-            if b.model.wall_kernel is not None:
-                self._wrap(b.model, "wall_kernel", "wall contacts")
-        for b in sim.interactions.bonds:
-            self._wrap(b.model, "pair_kernel", "bonds")
-        for when, hooks in sim.hooks.items():
-            for k, fn in enumerate(hooks):
-                label = "pressure" if "apply_pressure" in getattr(fn, "__qualname__", "") \
-                    else f"{when} hooks"
-                hooks[k] = self._timed(fn, label)
-                self.undo.append(lambda hooks=hooks, k=k, fn=fn: hooks.__setitem__(k, fn))
-
-    def _timed(self, fn, label):
-        t, calls = self.t, self.calls
-
-        def wrapper(*a, **kw):
-            calls[label] += 1
-            t0 = time.perf_counter()
-            try:
-                return fn(*a, **kw)
-            finally:
-                t[label] += time.perf_counter() - t0
-        return wrapper
-
-    def _wrap(self, obj, name, label):
-        fn = getattr(obj, name, None)
-        if fn is None:
-            return
-        had = name in vars(obj) if hasattr(obj, "__dict__") else True
-        setattr(obj, name, self._timed(fn, label))
-        self.undo.append(lambda: setattr(obj, name, fn) if had else delattr(obj, name))
-
-    def close(self):
-        for u in reversed(self.undo):
-            u()
 
 
 def _build(path: Path, threads: int, pressure: float):
@@ -258,16 +206,30 @@ def dense_specimen(path: Path, args):
     return out, top
 
 
+def _label(row: str) -> str:
+    """dem_core.profile's row -> this report's part (one contact law, one bond law here)."""
+    if "apply_pressure" in row:
+        return "pressure"
+    if row.startswith(("contacts:", "wall contacts:", "bonds:")):
+        return row.split(":")[0]
+    return "other" if row in ("monitor", "step end (walls, statistics)") else row
+
+
 def _time(sim, steps: int) -> tuple[float, dict]:
+    from dem_core.profile import FIRST, REST, Profile
+
     sim.step(20)
     prof = Profile(sim)
     t0 = time.perf_counter()
     sim.step(steps)
     wall = time.perf_counter() - t0
     prof.close()
-    t = dict(prof.t)
+    t: dict = defaultdict(float)
+    for row, seconds, _ in prof.rows():
+        if row not in (FIRST, REST):  # both land in "the rest"
+            t[_label(row)] += seconds
     t["_rebuilds"] = prof.calls["neighbour lists"]
-    return wall / steps, t
+    return wall / steps, dict(t)
 
 
 def _pair_split(sim, params) -> dict:

@@ -82,6 +82,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true",
                    help="replace the results of an earlier run in the output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
+    p.add_argument("--profile", action="store_true",
+                   help="time every contact law, bond set, wall kernel, hook, the integration "
+                        "and the neighbour lists; print the table at the end (also in "
+                        "results.h5 /profile); one run, not a sweep")
     p.add_argument("--list-plugins", action="store_true",
                    help="list installed plugins (name, distribution, version); imports nothing")
     p.add_argument("--check-plugins", action="store_true",
@@ -185,6 +189,9 @@ def _sweep(args, sc) -> int:
 
     from dem_core.scenario.sweep import run_sweep
 
+    if args.profile:
+        raise InputError("--profile times one run; this is a sweep: drop the sweep (--set "
+                         "sweep=null) and set the value of the run to profile with --set")
     if args.sweep:
         if sc.sweep is not None:
             raise InputError("the scenario has its own 'sweep' block; give no --sweep with it "
@@ -230,7 +237,7 @@ def _run(args) -> int:
     try:
         r = run_scenario(args.scenario, out=args.out, overrides=args.overrides,
                          restart=args.restart, overwrite=args.overwrite,
-                         progress=not args.no_progress)
+                         progress=not args.no_progress, profile=args.profile)
     except ScenarioError as exc:
         raise InputError(f"the scenario cannot be used:\n{exc}") from None
     if r.status != "completed":

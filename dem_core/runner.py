@@ -180,7 +180,8 @@ def results_status(path: str | Path) -> str | None:
 def run_scenario(scenario: str | Path | None = None, out: str | Path | None = None,
                  overrides=(), restart: str | Path | None = None, overwrite: bool = False,
                  progress: bool = True, echo=print, handle_signals: bool = True,
-                 fork: str | Path | None = None, stop_before: str | None = None) -> RunResult:
+                 fork: str | Path | None = None, stop_before: str | None = None,
+                 profile: bool = False) -> RunResult:
     """Run a scenario file (or continue a run from its ``restart`` checkpoint).
 
     ``out``: the output folder (default ``runs/NAME``, or the checkpoint's folder);
@@ -189,7 +190,9 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
     and SIGTERM (only honoured in the main thread); ``stop_before``: end before the stage
     of that name, leaving a checkpoint that starts it; ``fork``: such a checkpoint of
     this scenario's earlier stages (a sweep's shared stages): the run starts there, with
-    its own parameters for the stages that follow.  Raises
+    its own parameters for the stages that follow; ``profile``: time every kernel and
+    hook of the step (:mod:`dem_core.profile`), print the table at the end and keep it in
+    ``results.h5`` ``/profile``.  Raises
     :class:`~dem_core.errors.InputError` for input that cannot be used (nothing is
     written then); every other outcome is a :class:`RunResult`.
     """
@@ -270,6 +273,10 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
                                           upto_step=run.sim.step_count,
                                           stages_before=resume[0])
         writer.describe = run.describe
+        if profile:
+            from dem_core.profile import Profile
+
+            run.profile = writer.profile = Profile(run.sim)
         for w in run.warnings:
             say(f"warning: {w}", file=sys.stderr)
         stop = None
@@ -279,8 +286,13 @@ def run_scenario(scenario: str | Path | None = None, out: str | Path | None = No
                 raise InputError(f"stop_before: no stage is named {stop_before!r}; stages: "
                                  f"{', '.join(names)}")
             stop = names.index(stop_before)
-        return _execute(run, writer, out_dir, text, source, resume, progress, say,
-                        handle_signals, stop)
+        try:
+            return _execute(run, writer, out_dir, text, source, resume, progress, say,
+                            handle_signals, stop)
+        finally:
+            if run.profile is not None:
+                run.profile.close()
+                say(run.profile.table(), file=sys.stderr)
     finally:
         lock.release()
 

@@ -11,7 +11,10 @@ Layout of ``OUT/results.h5`` (h5py, every dataset with a ``units`` attribute):
   offer (e.g. ``servo_stress`` [Pa]);
 * ``/stages``: one row per finished stage;
 * ``/results/<name>``: the headline results of a protocol (scalars and curves), printed
-  by ``demrun`` at the end.
+  by ``demrun`` at the end;
+* ``/profile`` (``demrun --profile``): ``row``, ``seconds`` [s] and ``calls`` of each
+  kernel and hook of the step (:mod:`dem_core.profile`), attributes ``steps`` and
+  ``step_seconds``.
 
 Snapshots go to ``OUT/snapshots/snapshot_<step>.h5``, enough to analyse the scene from
 the file alone (:mod:`dem_core.analysis`), attributes ``time`` [s], ``step``,
@@ -231,6 +234,8 @@ class ResultsWriter:
         #: () -> {"group_names": [...], "surfaces": {name: (t, 3) particle indices}}: what a
         #: snapshot says about the scene beyond the simulation (set by the runner)
         self.describe = None
+        #: a dem_core.profile.Profile whose rows each flush writes to /profile
+        self.profile = None
         self.flush()
 
     @classmethod
@@ -335,6 +340,15 @@ class ResultsWriter:
             for name, (value, units) in self.results.items():
                 d = rg.create_dataset(name, data=value)
                 d.attrs["units"] = units
+            if self.profile is not None:
+                rows = self.profile.rows()
+                pg = f.create_group("profile")
+                pg.attrs["steps"] = self.profile.steps
+                pg.attrs["step_seconds"] = self.profile.step_seconds
+                pg.create_dataset("row", data=np.array([r[0] for r in rows],
+                                                       dtype=h5py.string_dtype()))
+                pg.create_dataset("seconds", data=np.array([r[1] for r in rows])).attrs["units"] = "s"
+                pg.create_dataset("calls", data=np.array([r[2] for r in rows], dtype=np.int64))
 
         try:
             atomic_h5(self.path, fill)

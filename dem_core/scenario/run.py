@@ -38,6 +38,7 @@ class Run:
     protocol: object = None  # the protocol's handle (see dem_core.contract.HANDLE_MEMBERS)
     fork: tuple | None = None  # (checkpoint, first stage) a run started from (a sweep's shared stages)
     warnings: list = field(default_factory=list)  # what a run should print before it starts
+    profile: object = None  # a dem_core.profile.Profile while a run is profiled
 
     def _sources(self):
         return [h for h in (*self.boundaries, self.protocol)
@@ -579,9 +580,13 @@ def apply_changes_until(run: Run, stage_index: int, first: int = 0) -> None:
 
 def _start_stage(run: Run, k: int) -> None:
     stage = run.scenario.stages[k]
+    if run.profile is not None:  # the stage's changes see the scene's own kernels and hooks
+        run.profile.close()
     _apply_stage_changes(run, k, stage)
     if run.protocol is not None and hasattr(run.protocol, "on_stage"):
         run.protocol.on_stage(run.sim, k, stage.name)
+    if run.profile is not None:
+        run.profile.wrap()
 
 
 def run_stages(run: Run, progress: bool = True, out=sys.stderr, writer=None,
