@@ -216,17 +216,17 @@ def _label(row: str) -> str:
 
 
 def _time(sim, steps: int) -> tuple[float, dict]:
-    from dem_core.profile import FIRST, REST, Profile
+    from dem_core.profile import REST, Profile
 
     sim.step(20)
-    prof = Profile(sim)
+    prof = Profile(sim, first_apart=False)  # warmed: the first calls are steady
     t0 = time.perf_counter()
     sim.step(steps)
     wall = time.perf_counter() - t0
     prof.close()
     t: dict = defaultdict(float)
     for row, seconds, _ in prof.rows():
-        if row not in (FIRST, REST):  # both land in "the rest"
+        if row != REST:
             t[_label(row)] += seconds
     t["_rebuilds"] = prof.calls["neighbour lists"]
     return wall / steps, dict(t)

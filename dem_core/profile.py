@@ -28,10 +28,13 @@ FIRST = "first calls (kernels loaded or compiled)"
 
 class Profile:
     """Wall time [s] and calls of each row (see the module doc); ``steps`` and
-    ``step_seconds`` count :meth:`Simulation.step` as a whole."""
+    ``step_seconds`` count :meth:`Simulation.step` as a whole; ``first_apart``: the first
+    call of each row in a row of its own (False for a scene already run, e.g. a
+    benchmark after its warm-up steps)."""
 
-    def __init__(self, sim):
+    def __init__(self, sim, first_apart: bool = True):
         self.sim = sim
+        self.first_apart = bool(first_apart)  # False: a warmed scene's first calls are steady
         self.t: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
         self.steps = 0
@@ -86,7 +89,7 @@ class Profile:
 
         def wrapper(*a, **kw):
             calls[label] += 1
-            first = calls[label] == 1
+            first = self.first_apart and calls[label] == 1
             t0 = time.perf_counter()
             try:
                 return fn(*a, **kw)
