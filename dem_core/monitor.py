@@ -1,6 +1,7 @@
 """The numerical monitor of :class:`dem_core.Simulation`: a non-finite state, an overlap
 or a step too large for the time step (every step, from the step's statistics), and the
-energy balance of a passive scene (every :data:`ENERGY_CHECK_EVERY` steps).  Each raises
+energy balance of a passive scene (every :data:`ENERGY_CHECK_EVERY` steps and at the end
+of a ``step(n)`` call, at most every :data:`ENERGY_CHECK_MIN` steps).  Each raises
 :class:`NumericalBlowUp` naming the step, the body and the quantity."""
 
 from __future__ import annotations
@@ -14,6 +15,10 @@ from dem_core.kernels.walls import pair_gaps
 
 #: steps between two checks of the energy monitor
 ENERGY_CHECK_EVERY = 100
+#: the check at the end of a ``step(n)`` call is skipped when the last one is fewer steps
+#: ago than this (a run in calls of one step checks every 10 steps, not every step: the
+#: check costs a few hundred microseconds, tens of steps of a small scene)
+ENERGY_CHECK_MIN = 10
 
 
 class NumericalBlowUp(RuntimeError):
@@ -30,6 +35,7 @@ class Monitor:
 
     def __init__(self):
         self.reference = None
+        self.checked_step = None  # the step of the last energy check
 
     def check_step(self, sim) -> None:
         """After each step: the step's statistics against the limits."""
@@ -38,7 +44,14 @@ class Monitor:
                 or s[ki.S_MAX_STEP] > sim.max_step_ratio):
             blow_up(sim)
 
-    def check_energy(self, sim) -> None:
+    def check_energy(self, sim, trailing: bool = False) -> None:
+        """The energy check (:func:`check_energy`); ``trailing`` (the end of a ``step(n)``
+        call): skipped when the last check is fewer than :data:`ENERGY_CHECK_MIN` steps
+        ago."""
+        last = self.checked_step
+        if trailing and last is not None and 0 <= sim.step_count - last < ENERGY_CHECK_MIN:
+            return
+        self.checked_step = sim.step_count
         check_energy(sim)
 
 

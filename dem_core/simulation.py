@@ -387,7 +387,7 @@ class Simulation:
                 monitor.check_energy(self)
             for h in hooks_int:
                 h(self)
-        monitor.check_energy(self)
+        monitor.check_energy(self, trailing=True)
 
     def run(self, steps: int, until: Callable[[Simulation], bool] | None = None,
             check_every: int = 100) -> int:
