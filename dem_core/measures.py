@@ -8,22 +8,21 @@ import numpy as np
 from dem_core.kernels.walls import wall_normals
 
 
-def rotation_matrices(q) -> np.ndarray:
-    """(n, 3, 3) rotation matrices R (body -> world: x_world = R x_body) of unit
-    quaternions (n, 4) (w, x, y, z); column k of R is the world direction of body axis k."""
-    q = np.asarray(q, dtype=float)
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    r = np.empty((len(q), 3, 3))
-    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    r[:, 0, 1] = 2 * (x * y - w * z)
-    r[:, 0, 2] = 2 * (x * z + w * y)
-    r[:, 1, 0] = 2 * (x * y + w * z)
-    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    r[:, 1, 2] = 2 * (y * z - w * x)
-    r[:, 2, 0] = 2 * (x * z - w * y)
-    r[:, 2, 1] = 2 * (y * z + w * x)
-    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
+def forces_from_outside(pairs, force, nodes, n_particles: int) -> np.ndarray:
+    """(len(nodes), 3) [N]: on each particle of ``nodes`` (distinct indices), the sum of
+    the pair forces that particles outside ``nodes`` exert on it (``pairs`` (m, 2),
+    ``force`` (m, 3) the force on the pair's first particle, the second gets the opposite,
+    as :func:`contact_forces` gives them)."""
+    where = np.full(int(n_particles), -1, dtype=np.int64)
+    where[nodes] = np.arange(len(nodes))
+    ij = np.asarray(pairs).reshape(-1, 2)
+    fc = np.asarray(force).reshape(-1, 3)
+    a, b = where[ij[:, 0]], where[ij[:, 1]]
+    out = np.zeros((len(nodes), 3))
+    ia, ib = (a >= 0) & (b < 0), (b >= 0) & (a < 0)
+    np.add.at(out, a[ia], fc[ia])
+    np.add.at(out, b[ib], -fc[ib])
+    return out
 
 
 def contact_forces(sim) -> dict[str, np.ndarray]:

@@ -105,7 +105,8 @@ def test_particle_stress_of_a_sphere_squeezed_between_two_plates(tmp_path):
     sim.step(1)
     snap = _snap(sim, tmp_path / "s.h5")
     f = np.linalg.norm(snap.contacts["wall_contact_force"], axis=1)
-    assert len(f) == 2 and f[0] == pytest.approx(f[1], rel=1e-12) and f[0] > 0
+    # the two overlaps carry the round-off of (R - delta) - R, eps R / delta ~ 2e-13
+    assert len(f) == 2 and f[0] == pytest.approx(f[1], rel=1e-9) and f[0] > 0
     c = R - 0.5 * delta  # the contact point sits mid-way into the overlap
     v = 4.0 / 3.0 * np.pi * R**3
     s = micro.particle_stress(snap)[0]

@@ -29,6 +29,7 @@ import numpy as np
 
 from dem_core.analysis.micro import major_axes
 from dem_core.analysis.snapshot import AnalysisError, Snapshot, read_snapshot, snapshot_files
+from dem_core.measures import forces_from_outside
 
 FORMATS = ("vtu", "xdmf")
 SEGMENTS = 48  # polygon sides of a disk or cylinder
@@ -63,18 +64,10 @@ def clasts(snap: Snapshot):
 
 def node_forces(snap: Snapshot, nodes: np.ndarray) -> np.ndarray:
     """(len(nodes), 3) [N] the contact forces on each node from particles not in ``nodes``."""
-    f = np.zeros((len(nodes), 3))
     if snap.contacts is None:
-        return f
-    where = np.full(len(snap.radius), -1, dtype=np.int64)
-    where[nodes] = np.arange(len(nodes))
-    ij, fc = snap.contacts["contact_pairs"].reshape(-1, 2), snap.contacts["contact_force"]
-    a, b = where[ij[:, 0]], where[ij[:, 1]]
-    ia = (a >= 0) & (b < 0)
-    ib = (b >= 0) & (a < 0)
-    np.add.at(f, a[ia], fc[ia])
-    np.add.at(f, b[ib], -fc[ib])
-    return f
+        return np.zeros((len(nodes), 3))
+    return forces_from_outside(snap.contacts["contact_pairs"], snap.contacts["contact_force"],
+                               nodes, len(snap.radius))
 
 
 def surface(snap: Snapshot, name: str):

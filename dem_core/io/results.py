@@ -132,8 +132,8 @@ def _friction(sim, pairs_groups: np.ndarray) -> np.ndarray:
 
 def write_snapshot(f, sim, contacts: bool = False, scene: dict | None = None) -> None:
     """Fill an open h5py file with one snapshot of ``sim`` (layout: module doc)."""
+    from dem_core.kernels.rotation import rotate_many
     from dem_core.kernels.walls import KIND_NAMES
-    from dem_core.measures import rotation_matrices
 
     st = sim.state
     scene = scene or {}
@@ -141,7 +141,9 @@ def write_snapshot(f, sim, contacts: bool = False, scene: dict | None = None) ->
     f.attrs["time"] = sim.time
     f.attrs["step"] = sim.step_count
     f.attrs["group_names"] = json.dumps(list(scene.get("group_names", [])))
-    axes = np.transpose(rotation_matrices(st.body_orientation), (0, 2, 1))
+    nb = st.n_bodies
+    axes = np.stack([rotate_many(st.body_orientation, np.tile(e, (nb, 1))) for e in np.eye(3)],
+                    axis=1)  # row k: the world direction of principal axis k
     for name, arr, unit in (
             ("position", st.position, "m"), ("velocity", st.velocity, "m/s"),
             ("radius", st.radius, "m"), ("group", st.group, "1"), ("body", st.body, "1"),

@@ -192,14 +192,11 @@ class Membrane(BoundaryHandleBase):
     def measured_pressure(self) -> float:
         """Pressure the other particles exert on the membrane [Pa] (compression positive)."""
         sim = self.sim
+        from dem_core.measures import forces_from_outside
+
         c = sim.contact_forces()
-        f = np.zeros((self.n, 3))
-        ij, fc = c["contact_pairs"], c["contact_force"]
-        lo, hi = self.first, self.first + self.n
-        a_in = (ij[:, 0] >= lo) & (ij[:, 0] < hi) & ~((ij[:, 1] >= lo) & (ij[:, 1] < hi))
-        b_in = (ij[:, 1] >= lo) & (ij[:, 1] < hi) & ~((ij[:, 0] >= lo) & (ij[:, 0] < hi))
-        np.add.at(f, ij[a_in, 0] - lo, fc[a_in])
-        np.add.at(f, ij[b_in, 1] - lo, -fc[b_in])
+        f = forces_from_outside(c["contact_pairs"], c["contact_force"],
+                                np.arange(self.first, self.first + self.n), sim.state.n_particles)
         m = self.measures()
         # outward normals: forces pushing the membrane outwards are compression
         return ml.measured_confining_pressure(sim.state.position[self.sl], self.triangles,
