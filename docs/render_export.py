@@ -1,6 +1,7 @@
 """Render one snapshot exported by ``demrun export`` to a PNG, headless, with VTK (the
 library ParaView is built on): the clasts' pebbles as spheres coloured by clast, the
-clast-clast contact forces as lines (coloured by magnitude), the membrane's back half as a translucent surface.
+clast-clast contact forces as lines (coloured by magnitude), the membrane's back half as
+a translucent surface.
 
     pip install vtk
     demrun export runs/triaxial/03_protocol.params.confining_pressure=1.0e5 --out runs/export

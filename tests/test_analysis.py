@@ -10,8 +10,8 @@ import h5py
 import numpy as np
 import pytest
 import yaml
-
 from conftest import linear
+
 from dem_core import Simulation
 from dem_core.analysis import micro, read_snapshot
 from dem_core.analysis.snapshot import Snapshot

@@ -8,8 +8,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-
 from conftest import linear
+
 from dem_core import Simulation
 from dem_core.cli import main
 from dem_core.profile import FIRST, REST, Profile
