@@ -191,17 +191,22 @@ def box_run(tmp_path_factory):
 
 
 def test_the_box_triaxial_holds_its_side_stress_on_target_through_the_shear(box_run):
-    """The PI servo on the current area: no bias (a proportional servo sits about 1 %
-    above its target here, the integral term removes that), and the granular noise of a
-    250-sphere box bounded (a chaotic scene: statistics, not one trajectory's maximum)."""
+    """The PI servo on the current area, its integral at the no-oscillation bound (the
+    scenario's gains): no bias (a proportional servo sits about 1 % above its target
+    here, the integral term removes that), and the granular noise of a 250-sphere box
+    held within 0.2 % (a chaotic scene: statistics, not one trajectory's maximum; seeds
+    1-3 here: |mean| <= 1.4e-5, 90 % within 2.3e-4, every record within 1.0e-3; single
+    spheres striking a wall raise spikes a few steps long, which a sample may catch,
+    hence the 0.5 % bound on the largest)."""
     ts, _, res, _ = box_run
     assert res["steps_to_consolidate"] > 0
     shear = ts["step"] > res["steps_to_consolidate"]
-    assert shear.sum() >= 20
+    assert shear.sum() >= 100
     for s in ("sigma_2", "sigma_3"):
         e = ts[s][shear] / 5e4 - 1.0
-        assert abs(e.mean()) <= 5e-4, s  # on target
-        assert np.quantile(np.abs(e), 0.9) <= 2e-3, s  # nine records in ten within 0.2 %
+        assert abs(e.mean()) <= 2e-4, s  # on target: a tenth of the 0.2 % band
+        assert np.quantile(np.abs(e), 0.9) <= 1e-3, s
+        assert np.quantile(np.abs(e), 0.99) <= 2e-3, s  # within 0.2 %
         assert np.max(np.abs(e)) <= 5e-3, s
     assert res["max_lateral_stress_error"] <= 5e-3
     # Eq. 19 at the shear's start: 0.1 1/s, mean diameter 10 mm (radii uniform in 4-6 mm)

@@ -40,7 +40,16 @@ of the wall's contacts alone, which slows the response; its inertia makes a = 1 
 (measured: a 1,000-sphere box did not settle in 3e5 steps), so a = 0.5 is the default.
 The integral term ``b`` is the velocity the wall needs to hold its stress while the
 specimen moves (a side wall under shear dilates outwards): with it the steady error is
-zero, where the proportional servo alone lags by that velocity over G.  With no contacts
+zero, where the proportional servo alone lags by that velocity over G.  The default b
+suits targets that change in steps (a larger b overshoots by up to b / (a - 2 b) of the
+step: half of it at b = a / 4); to hold a wall through a shear, b = a / 4 (critically
+damped on a spring) tracks the specimen three times as closely.  Measured on the box
+triaxial (``scenarios/triaxial_box.yaml``, 1,000 spheres, 15 % of shear at I = 2.3e-4,
+seeds 3-5, every step): with a = 0.6, b = 0.15 the side stresses' deviation has a
+standard deviation of 0.010-0.013 % and stays within 0.2 % in 99.99 % of the steps (the
+rest: spikes a few steps long when a single sphere strikes a wall), its
+autocorrelation falls to zero within 30 steps with a negative lobe no deeper than
+-0.13 (no ringing); with the defaults (a = 0.5, b = 0.01) 0.038 % and 99.94 %.  With no contacts
 the wall advances at ``max_speed`` and the integral is held.  Converged: ``|sigma - target| <= tolerance x
 target`` (:attr:`ServoWall.converged`).
 
