@@ -28,8 +28,9 @@ def critical_time_step(sim) -> float:
     ``k_bend (1/I_i + 1/I_j)``.  A viscous dashpot of critical-damping ratio zeta
     (a model's optional ``damping_ratio(row)``) lowers the stability limit of the
     explicit step to ``2/omega (sqrt(1 + zeta^2) - zeta)`` (the central-difference
-    bound with damping): 0.70 x at zeta = 0.36 (restitution 0.3), 0.47 x at
-    restitution 0.01.  A dense packing has several contacts per body: choose
+    bound with damping): 0.70 x at zeta = 0.36, 0.62 x at zeta = 0.50 (restitution 0.3
+    of a full and of a no-tension linear dashpot), 0.10 x at zeta = 4.8 (restitution 0.01,
+    no tension: an overdamped contact).  A dense packing has several contacts per body: choose
     ``safety_factor`` accordingly (0.25 by default)."""
     st = sim.state
     inv_m = st.inv_mass

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import linear, make_sim, sphere_mass
 
 R = 0.01  # m
@@ -118,3 +117,94 @@ def test_energy_conservation_many_collisions():
     # total energy including springs, checked at the end (contacts or not)
     e_end = sim.state.kinetic_energy() + _elastic_energy(sim)
     assert abs(e_end - e0) / e0 < 5e-3
+
+
+# ------------------------------------------------------- the dashpot's two modes
+def _wall_impact(e, mode, dt, shift=0.0, v=(0.0, 0.0, -0.3), mu=0.0, forces=None):
+    """One sphere-plane impact; returns the sphere's velocity and spin after it."""
+    p = linear(KN, mu=mu, e=e)
+    p["dashpot"] = mode
+    sim = make_sim([[0, 0, R + 1e-7 + shift]], R, RHO, [list(v)], p, dt=dt, force_time_step=True)
+    sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    seen = False
+    for _ in range(100000):
+        sim.step()
+        if sim.n_contacts > 0:
+            seen = True
+            if forces is not None:
+                forces.append(float(sim.wall_force[0, 2]))
+        elif seen:
+            return sim.state.body_velocity[0].copy(), sim.state.body_angular_velocity[0].copy()
+    raise AssertionError("the impact did not end")
+
+
+def test_no_tension_restitution_matches_the_equation_of_motion():
+    """The closed form of e(zeta) with a force held >= 0 against the impact integrated
+    (scipy, rtol 1e-10) to the moment the force reaches zero, under- and overdamped."""
+    from dem_plugins.contact.linear_elastic import damping_ratio, no_tension_restitution
+    from scipy.integrate import solve_ivp
+
+    for z in (0.05, 0.3, 0.7, 0.999, 1.0, 1.3, 4.0):
+        def rhs(t, y, z=z):
+            return [y[1], -y[0] - 2.0 * z * y[1]]
+
+        def released(t, y, z=z):  # k u + c u' = 0 while separating
+            return y[0] + 2.0 * z * y[1]
+        released.terminal, released.direction = True, -1
+        sol = solve_ivp(rhs, (0.0, 50.0), [0.0, 1.0], events=released, rtol=1e-10, atol=1e-12)
+        e_ode = -sol.y_events[0][0][1]
+        assert no_tension_restitution(z) == pytest.approx(e_ode, rel=1e-7), z
+    for e in (0.9, 0.5, 0.3, 0.135, 0.05, 1e-4):  # the inverse, both sides of zeta = 1
+        assert no_tension_restitution(damping_ratio(e, "no_tension")) == pytest.approx(e, rel=1e-9)
+    assert damping_ratio(0.3, "no_tension") == pytest.approx(0.4972, abs=1e-4)
+    assert damping_ratio(0.3, "full") == pytest.approx(0.3579, abs=1e-4)
+
+
+@pytest.mark.parametrize("mode", ["no_tension", "full"])
+@pytest.mark.parametrize("e", [0.1, 0.3, 0.8])
+def test_restitution_converges_to_the_requested_e_at_first_order(mode, e):
+    """Averaged over where the first touch falls between two steps, e is the requested
+    one as dt -> 0, the error of first order in omega dt: within 1 % at dt = 0.002 x
+    2/omega, and at least 2.5 times smaller than at 0.01 x 2/omega (first order: 5x)
+    unless already below 0.1 %."""
+    omega = math.sqrt(KN / sphere_mass(R, RHO))
+    err = {}
+    for f in (0.002, 0.01):
+        dt = f * 2.0 / omega
+        reb = [_wall_impact(e, mode, dt, shift=ph * 0.3 * dt)[0][2] / 0.3
+               for ph in np.linspace(0.0, 1.0, 8, endpoint=False)]
+        err[f] = abs(np.mean(reb) / e - 1.0)
+    assert err[0.002] <= 0.01
+    assert err[0.002] <= max(err[0.01] / 2.5, 1e-3)
+
+
+def test_a_no_tension_dashpot_never_pulls_and_a_full_one_does():
+    dt = 0.005 * 2.0 / math.sqrt(KN / sphere_mass(R, RHO))
+    pulled = {}
+    for mode in ("no_tension", "full"):
+        f = []
+        _wall_impact(0.3, mode, dt, forces=f)
+        pulled[mode] = max(f)  # the force on the wall along +z: > 0 when the sphere pulls it
+    assert pulled["no_tension"] <= 0.0
+    assert pulled["full"] > 0.0
+
+
+def test_oblique_sliding_impact_follows_the_impulse_relations_without_tension():
+    """A sphere sliding through an oblique impact on a plane (v_t = 8 v_n, mu = 0.3,
+    e = 0.5: v_t > 3.5 mu (1 + e) v_n, so it never rolls): the tangential impulse is mu
+    times the normal one, v_t' = v_t - mu (1 + e) v_n and omega' = 5 mu (1 + e) v_n / (2 R)
+    (Chung & Ooi's test 6 regime of gross sliding).  With the no-tension dashpot within
+    1 % (the tangential spring sticks for the first t_s = mu c / (k_t v_t / v_n - mu k_n)
+    = 0.023 / omega of the contact, which costs c t_s / (3 m) = 0.4 % of the impulse).
+    The full dashpot pulls at the end of the contact: the net normal impulse is still
+    m (1 + e) v_n, but the friction limit mu max(F_n, 0) sees only the push, which is
+    larger, so the tangential impulse is 3 % above the relation."""
+    vn, vt, mu, e = 0.3, 2.4, 0.3, 0.5  # peak overlap 1 % of R: the lever arm R - d/2 ~ R
+    dt = 0.002 * 2.0 / math.sqrt(KN / sphere_mass(R, RHO))
+    v, w = _wall_impact(e, "no_tension", dt, v=(vt, 0.0, -vn), mu=mu)
+    assert v[2] == pytest.approx(e * vn, rel=0.01)
+    assert vt - v[0] == pytest.approx(mu * (1 + e) * vn, rel=0.01)
+    assert w[1] == pytest.approx(2.5 * mu * (1 + e) * vn / R, rel=0.01)
+    v, w = _wall_impact(e, "full", dt, v=(vt, 0.0, -vn), mu=mu)
+    assert v[2] == pytest.approx(e * vn, rel=0.01)  # the normal rebound is right...
+    assert (vt - v[0]) / (mu * (1 + e) * vn) > 1.02  # ...the friction impulse too large

@@ -82,7 +82,7 @@ def _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, dt):
     F = np.zeros((n, 3))
     T = np.zeros((n, 3))
     H = hist.copy()
-    mode, a, bb, mu, two_zeta = row
+    mode, a, bb, mu, two_zeta, no_tension = row
     for k, (i, j) in enumerate(pairs):
         d = pos[j] - pos[i]
         dist = np.linalg.norm(d)
@@ -104,6 +104,8 @@ def _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, dt):
         vrel = (vel[j] + np.cross(omg[j], -lj * nrm)) - (vel[i] + np.cross(omg[i], li * nrm))
         vn = vrel @ nrm
         fn = kn * ov - cn * vn
+        if no_tension and fn < 0.0:
+            fn = 0.0
         vt = vrel - vn * nrm
         h = H[k, :3]
         if h @ h > 0:
@@ -152,17 +154,19 @@ def _random_contacts(rng, n=60):
     return pos, rad, pairs, vel, omg, inv_m, hist
 
 
-@pytest.mark.parametrize("by_modulus", [False, True])
+@pytest.mark.parametrize("by_modulus,dashpot", [(False, "no_tension"), (True, "no_tension"),
+                                               (False, "full")])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_linear_pair_kernel_matches_reference(by_modulus, threads):
+def test_linear_pair_kernel_matches_reference(by_modulus, dashpot, threads):
     rng = np.random.default_rng(7 + threads)
     pos, rad, pairs, vel, omg, inv_m, hist = _random_contacts(rng)
     if by_modulus:
         p = le.Params(effective_modulus=2e7, stiffness_ratio=1.167, friction_coefficient=0.4,
-                      restitution_coefficient=0.5)
+                      restitution_coefficient=0.5, dashpot=dashpot)
     else:
         p = le.Params(normal_stiffness=1e4, shear_stiffness=6e3, friction_coefficient=0.4,
-                      restitution_coefficient=0.5)
+                      restitution_coefficient=0.5, dashpot=dashpot)
+    vel *= 300.0  # fast enough that some dashpots would pull (the two modes differ)
     row = le.pack(p)
     table = row[None, None, :].copy()
     model_of = np.zeros((1, 1), dtype=np.int32)
@@ -176,6 +180,9 @@ def test_linear_pair_kernel_matches_reference(by_modulus, threads):
     parts = ParticleView(pos, vel, omg, rad, np.zeros(len(rad), np.int32), inv_m)
     le.pair_kernel(view, parts, table, model_of, 0, 1e-4, out)
     F, Tq, Href = _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, 1e-4)
+    other = row.copy()
+    other[le.C_NO_TENSION] = 1.0 - other[le.C_NO_TENSION]
+    assert not np.allclose(_naive_linear(pos, vel, omg, rad, inv_m, other, pairs, hist, 1e-4)[0], F)
     np.testing.assert_allclose(out.force.sum(0), F, rtol=1e-9, atol=1e-12 * abs(F).max())
     np.testing.assert_allclose(out.torque.sum(0), Tq, rtol=1e-9, atol=1e-12 * abs(Tq).max())
     np.testing.assert_allclose(H, Href, rtol=1e-9, atol=1e-15)

@@ -3,36 +3,36 @@ method: 10 runs of 3000 steps (the scene as given and free bodies moved by 1e-13
 values:
   clump_deposition.yaml:
     contacts:
-      mean: 0.13333333333333333
+      mean: 0.06666666666666667
       std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.011140084530483596
-      std: 5.541836114215913e-15
-      tolerance: 1.8227841504204264e-11
+      mean: 0.008622782627056421
+      std: 9.272940321790549e-16
+      tolerance: 1.4107874463045837e-11
     members: 10
     time:
-      mean: 0.013633319903644789
+      mean: 0.011993968887390596
     wall_force_z:
-      mean: -0.07054064139458746
-      std: 2.542485959338739e-10
-      tolerance: 2.0339887674709913e-09
+      mean: -0.07575485003765409
+      std: 6.320763194260103e-10
+      tolerance: 5.056610555408082e-09
   gravity_deposition.yaml:
     contacts:
-      mean: 45.266666666666666
-      std: 0.0
+      mean: 34.60000000000001
+      std: 7.489778066296963e-15
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.03356225771214695
-      std: 1.2030128190163114e-14
-      tolerance: 4.423902932578987e-11
+      mean: 0.028830103537686898
+      std: 3.7313062617445034e-12
+      tolerance: 4.050765781644361e-11
     members: 10
     time:
-      mean: 0.04110315065785489
+      mean: 0.03616066472791025
     wall_force_z:
-      mean: -6.947756541640613
-      std: 1.9206799538398477e-09
-      tolerance: 2.444509361824882e-08
+      mean: -6.7001174429126475
+      std: 9.38933346912907e-08
+      tolerance: 7.511466775303256e-07
   membrane_consolidation.yaml:
     contacts:
       mean: 35680.6

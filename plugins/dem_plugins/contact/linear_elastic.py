@@ -9,8 +9,42 @@ effective modulus and stiffness ratio (Eq. 10-11)::
     k_t = k_n / kr
 
 or given directly (``normal_stiffness``, ``shear_stiffness``).  An optional normal viscous
-dashpot ``c_n = 2 zeta sqrt(k_n m_eff)`` is set by a coefficient of restitution ``e``
-(``zeta = -ln e / sqrt(pi^2 + ln^2 e)``), as LAMMPS/LIGGGHTS ``hooke`` do.
+dashpot ``c_n = 2 zeta sqrt(k_n m_eff)`` is set by a coefficient of restitution ``e``.
+``dashpot`` says how the normal force ends an impact:
+
+* ``no_tension`` (default, PFC's default mode): ``F_n = max(k_n u_n + c_n du_n/dt, 0)``, the
+  contact never pulls; the bodies part when the force reaches zero, before the overlap
+  does, at ``omega_d t* = atan2(2 zeta s, 2 zeta^2 - 1)`` (``s = sqrt(1 - zeta^2)``), so
+  ``e = exp(-zeta omega_d t* / s)`` for zeta < 1 (e = exp(-2) at critical damping) and
+  the overdamped roots' counterpart above it (:func:`no_tension_restitution`); zeta is
+  that relation inverted (e = 0.3: zeta = 0.497).  The friction limit ``mu F_n`` then
+  sees the whole normal impulse, so a sliding oblique impact's tangential impulse is
+  mu m (1 + e) v_n, as the impulse relations say.
+* ``full`` (LAMMPS/LIGGGHTS ``hooke``): the dashpot may pull while the overlap closes,
+  ``zeta = -ln e / sqrt(pi^2 + ln^2 e)`` (e = 0.3: zeta = 0.358).  The friction limit
+  ``mu max(F_n, 0)`` sees only the push, larger than the net normal impulse: the sliding
+  impact's tangential impulse is 3 % above the relation at e = 0.5.
+
+Either gives the requested e as dt -> 0.  At a finite step the error is of first order
+in omega dt (``omega = sqrt(k_n / m_eff)``): the dashpot force jumps to c v at the first
+touch, which falls between two steps.  Measured on a sphere-wall impact
+(``benchmarks/restitution_dt.py``), relative error of e in per cent, the mean over eight
+start phases (their standard deviation), dt a fraction f of 2/omega (the default
+``safety_factor`` 0.25 of a scene's critical step is f <= 0.25)::
+
+    no_tension  f = 0.005        0.02         0.05         0.1          0.2
+    e = 0.1        -1.0 (0.7)   -3.2 (2.9)   -7.7 (7.4)  -14.9 (15.8) -15 (45)
+    e = 0.3        -0.3 (0.3)   -0.8 (1.2)   -1.8 (3.0)   -3.3 (6.3)   -5.5 (14)
+    e = 0.5        -0.1 (0.2)   -0.2 (0.6)   -0.5 (1.5)   -0.8 (3.2)   -1.0 (7.3)
+    e = 0.8        -0.0 (0.0)   -0.0 (0.2)   +0.0 (0.4)   +0.1 (0.8)   +0.3 (2.7)
+    full
+    e = 0.1        -1.1 (0.0)   -3.8 (2.0)  -10.3 (5.4)  -21.0 (7.9)  -41 (0.5)
+    e = 0.3        -0.3 (0.0)   -0.7 (1.4)   -1.7 (0.0)   -3.0 (4.7)   -4.2 (16)
+    e = 0.5        -0.1 (0.2)   -0.2 (0.0)   -0.4 (1.9)   -0.6 (4.4)   +0.1 (9.6)
+
+Every impact within 1 % (mean plus one deviation) needs f <= 0.005 at e = 0.1 to 0.3
+(about 300 steps per contact), f <= 0.02 at 0.5 and f <= 0.1 at 0.8; a packing's mean
+restitution is the phase average (the mean).
 History per contact (6 values): the tangential spring vector, then ``k_n``, ``k_t`` and
 the dashpot coefficient ``c_n`` [N s/m], computed once when the contact is born (YADE's
 split: contact parameters are set at creation; the radii and masses of a contact do not
@@ -22,6 +56,7 @@ on existing contacts; a new modulus applies to contacts formed after the change.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numba
 import numpy as np
@@ -47,7 +82,7 @@ from dem_core.kernels.walls import wall_gap
 MODE_MODULUS = 0.0
 MODE_STIFFNESS = 1.0
 # coefficient row layout
-C_MODE, C_A, C_B, C_MU, C_TWO_ZETA = range(5)
+C_MODE, C_A, C_B, C_MU, C_TWO_ZETA, C_NO_TENSION = range(6)
 # history layout
 H_KN, H_KS, H_CN = 3, 4, 5
 
@@ -66,6 +101,9 @@ class Params(BaseModel):
     friction_coefficient: float = Field(..., ge=0, description="Coulomb friction mu [-]")
     restitution_coefficient: float = Field(
         1.0, gt=0, le=1, description="normal coefficient of restitution e [-] (1: no dashpot)")
+    dashpot: Literal["no_tension", "full"] = Field(
+        "no_tension", description="no_tension: the normal force never pulls (PFC's default); "
+        "full: the dashpot may pull as an impact ends (LAMMPS/LIGGGHTS hooke)")
 
     @model_validator(mode="after")
     def _one_stiffness_form(self):
@@ -88,23 +126,68 @@ class Params(BaseModel):
         return self
 
 
-def damping_ratio(restitution: float) -> float:
-    """zeta for a linear spring-dashpot giving restitution e (1 -> 0)."""
+def damping_ratio(restitution: float, dashpot: str = "full") -> float:
+    """zeta [-] of a linear spring-dashpot whose impact rebounds at ``restitution`` e
+    (1 -> 0) with the given ``dashpot`` mode (``full`` or ``no_tension``)."""
     if restitution >= 1.0:
         return 0.0
-    le = math.log(restitution)
-    return -le / math.sqrt(math.pi**2 + le * le)
+    if dashpot == "full":
+        le = math.log(restitution)
+        return -le / math.sqrt(math.pi**2 + le * le)
+    # no_tension: e(zeta) falls from 1 (zeta = 0) to 0 (e ~ 1/(4 zeta^2) as zeta -> inf);
+    # bisection to round-off
+    lo, hi = 0.0, 1.0
+    while no_tension_restitution(hi) > restitution:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if no_tension_restitution(mid) > restitution:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
+def no_tension_restitution(zeta: float) -> float:
+    """Restitution e [-] of a linear spring-dashpot impact whose normal force is held
+    at or above zero, for the damping ratio ``zeta`` [-] (the bodies part when
+    ``k u + c du/dt`` reaches zero; time in units of 1/omega)::
+
+        zeta < 1: s = sqrt(1 - zeta^2), phi = atan2(2 zeta s, 2 zeta^2 - 1),
+                  e = exp(-zeta phi / s)
+        zeta = 1: e = exp(-2)
+        zeta > 1: b = sqrt(zeta^2 - 1), r_1,2 = -zeta +- b, a = 2 zeta^2 - 1,
+                  t* = ln((a + 2 zeta b) / (a - 2 zeta b)) / (2 b),
+                  e = -(r_1 exp(r_1 t*) - r_2 exp(r_2 t*)) / (r_1 - r_2)
+    """
+    z = float(zeta)
+    if z <= 0.0:
+        return 1.0
+    if abs(z - 1.0) < 1e-9:
+        return math.exp(-2.0)
+    if z < 1.0:
+        s = math.sqrt(1.0 - z * z)
+        return math.exp(-z * math.atan2(2.0 * z * s, 2.0 * z * z - 1.0) / s)
+    b = math.sqrt(z * z - 1.0)
+    r1, r2 = -z + b, -z - b
+    a = 2.0 * z * z - 1.0
+    # a - 2 zeta b = 1 / (a + 2 zeta b): no cancellation at large zeta
+    ts = math.log((a + 2.0 * z * b) ** 2) / (2.0 * b)
+    return -(r1 * math.exp(r1 * ts) - r2 * math.exp(r2 * ts)) / (r1 - r2)
 
 
 def pack(p: Params) -> np.ndarray:
     """Coefficient row of a group pair (done once at set-up)."""
-    row = np.zeros(5)
+    row = np.zeros(6)
     if p.effective_modulus is not None:
         row[C_MODE], row[C_A], row[C_B] = MODE_MODULUS, p.effective_modulus, p.stiffness_ratio
     else:
         row[C_MODE], row[C_A], row[C_B] = MODE_STIFFNESS, p.normal_stiffness, p.shear_stiffness
     row[C_MU] = p.friction_coefficient
-    row[C_TWO_ZETA] = 2.0 * damping_ratio(p.restitution_coefficient)
+    row[C_TWO_ZETA] = 2.0 * damping_ratio(p.restitution_coefficient, p.dashpot)
+    row[C_NO_TENSION] = 1.0 if p.dashpot == "no_tension" else 0.0
     return row
 
 
@@ -127,10 +210,13 @@ def _stiffness(mode, a, b, ri, rj):
 
 
 @jit(inline="always")
-def _law(mu, kn, ks, cn, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt):
-    """Force on particle i (j pushes i along -n) and the new spring (h0, h1, h2)."""
+def _law(mu, kn, ks, cn, clip, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt):
+    """Force on particle i (j pushes i along -n) and the new spring (h0, h1, h2);
+    ``clip`` != 0: the normal force never pulls."""
     vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
     fn = kn * overlap - cn * vn
+    if clip != 0.0 and fn < 0.0:
+        fn = 0.0
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
@@ -186,7 +272,8 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             li = ri - 0.5 * ov
             lj = rj - 0.5 * ov
             vx, vy, vz = relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
-            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gj, C_MU], kn, ks, cn, ov, vx, vy, vz,
+            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gj, C_MU], kn, ks, cn,
+                                             table[gi, gj, C_NO_TENSION], ov, vx, vy, vz,
                                              nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
             hist[k, 0] = h0
             hist[k, 1] = h1
@@ -252,7 +339,8 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             cn = hist[k, H_CN]
             li = ri - 0.5 * ov
             vx, vy, vz = wall_relative_velocity(vel, wv, i, li, wvel, wrate, w, nx, ny, nz)
-            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gw, C_MU], kn, ks, cn, ov, vx, vy, vz,
+            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gw, C_MU], kn, ks, cn,
+                                             table[gi, gw, C_NO_TENSION], ov, vx, vy, vz,
                                              nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
             hist[k, 0] = h0
             hist[k, 1] = h1
@@ -288,6 +376,8 @@ def pair_forces(contacts, particles, table, model_of, model_id, out):
         lj = rad[j] - 0.5 * ov
         vx, vy, vz = relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
         fn = hist[k, H_KN] * ov - hist[k, H_CN] * (vx * nx + vy * ny + vz * nz)
+        if table[grp[i], grp[j], C_NO_TENSION] != 0.0 and fn < 0.0:
+            fn = 0.0
         ks = hist[k, H_KS]
         out[k, 0] = -fn * nx + ks * hist[k, 0]
         out[k, 1] = -fn * ny + ks * hist[k, 1]
@@ -321,6 +411,8 @@ def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
         vx, vy, vz = wall_relative_velocity(vel, wv, i, li, walls.velocity, walls.radius_rate, w,
                                             nx, ny, nz)
         fn = hist[k, H_KN] * ov - hist[k, H_CN] * (vx * nx + vy * ny + vz * nz)
+        if table[grp[i], wgrp[w], C_NO_TENSION] != 0.0 and fn < 0.0:
+            fn = 0.0
         ks = hist[k, H_KS]
         out[k, 0] = -fn * nx + ks * hist[k, 0]
         out[k, 1] = -fn * ny + ks * hist[k, 1]
@@ -339,7 +431,7 @@ class LinearElastic:
     name = "linear_elastic"
     Params = Params
     history_width = 6
-    n_coefficients = 5
+    n_coefficients = 6
     pack = staticmethod(pack)
     stiffness = staticmethod(stiffness)
     damping_ratio = staticmethod(row_damping_ratio)
