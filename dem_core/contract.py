@@ -69,6 +69,10 @@ MEMBERS: dict[str, tuple[Member, ...]] = {
         Member("damping_ratio", False, "callable",
                "(row) -> zeta [-]: the dashpot's critical-damping ratio (the critical time "
                "step is lowered by sqrt(1 + zeta^2) - zeta)"),
+        Member("accuracy_fraction", False, "callable",
+               "(row) -> f [-]: the largest time step, as a fraction of 2/omega_n of each "
+               "contact's normal mode, that keeps the law's accuracy the user asked for "
+               "(inf: no such request); an automatic time step stays below it"),
         Member("elastic_energy", False, "callable",
                "(pairs, hist, row, radius) -> [J]: energy stored in a bond set (the energy "
                "monitor holds back in bonded scenes without it)"),

@@ -4,6 +4,7 @@ stiffest contact the scene can form, and the step a scene runs with."""
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -19,7 +20,18 @@ def damping_factor(model, row) -> float:
     return math.sqrt(1.0 + zeta * zeta) - zeta if zeta > 0.0 else 1.0
 
 
+def accuracy_fraction(model, row) -> float:
+    """A contact model's requested accuracy as a largest fraction of 2/omega_n (inf)."""
+    fn = getattr(model, "accuracy_fraction", None)
+    return float(fn(row)) if fn is not None else math.inf
+
+
 def critical_time_step(sim) -> float:
+    """See :func:`time_step_limits` (its first value)."""
+    return time_step_limits(sim)[0]
+
+
+def time_step_limits(sim) -> tuple[float, float]:
     """Critical time step 2/omega_max [s] of the stiffest single contact the scene can
     form, from masses, inertias and each model's normal, tangential and moment
     stiffness.  The modes: normal ``k_n (1/m_i + 1/m_j)``; sticking tangential with
@@ -31,7 +43,11 @@ def critical_time_step(sim) -> float:
     bound with damping): 0.70 x at zeta = 0.36, 0.62 x at zeta = 0.50 (restitution 0.3
     of a full and of a no-tension linear dashpot), 0.10 x at zeta = 4.8 (restitution 0.01,
     no tension: an overdamped contact).  A dense packing has several contacts per body: choose
-    ``safety_factor`` accordingly (0.25 by default)."""
+    ``safety_factor`` accordingly (0.25 by default).
+
+    Returns (critical [s], accuracy [s]): the second is the largest step that keeps the
+    accuracy a contact law was asked for (``accuracy_fraction(row)`` x 2/omega_n of its
+    stiffest normal mode; inf when none was asked), which an automatic step respects."""
     st = sim.state
     inv_m = st.inv_mass
     body = st.body
@@ -40,6 +56,7 @@ def critical_time_step(sim) -> float:
     inv_I = np.where(rot_free, 1.0 / I_min, 0.0)
     arm = np.linalg.norm(st.offset, axis=1) + st.radius
     omega2 = 0.0
+    accuracy = math.inf
     groups_present = np.unique(st.group)
     for b in sim.interactions.bindings:
         for g1 in groups_present:
@@ -58,6 +75,7 @@ def critical_time_step(sim) -> float:
                 if np.any((sim.wall_group == g2) & (sim.wall_kind >= 0)):
                     partners.append((None, 0.0, 0.0, 0.0))
                 damp = damping_factor(b.model, row) ** 2
+                frac = accuracy_fraction(b.model, row)
                 # the law's stiffness once per distinct radius of g1, the modes vectorised
                 # over its particles (a clump specimen has about one radius per pebble)
                 r_u, idx = np.unique(st.radius[sel], return_inverse=True)
@@ -70,6 +88,8 @@ def critical_time_step(sim) -> float:
                     w_r = np.maximum(k[:, 2], k[:, 3]) * (inv_I[sel] + iIj)
                     omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r)))
                                  / damp)
+                    if math.isfinite(frac) and w_n.size and float(w_n.max()) > 0.0:
+                        accuracy = min(accuracy, frac * 2.0 / math.sqrt(float(w_n.max())))
     for bs in sim.interactions.bonds:
         row = bs.row
         i, j = bs.pairs[:, 0], bs.pairs[:, 1]
@@ -80,19 +100,24 @@ def critical_time_step(sim) -> float:
                            ks_ * (inv_m[i] + inv_m[j] + arm[i] ** 2 * inv_I[i] + arm[j] ** 2 * inv_I[j]))
             w = np.maximum(w, max(kb_, kt_) * (inv_I[i] + inv_I[j]))
             omega2 = max(omega2, float(w.max()) / damp)
-    return 2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf
+    return (2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf), accuracy
 
 
 def choose_time_step(sim) -> float:
-    """The time step of a scene being prepared: ``safety_factor`` x critical, or the
-    requested one, refused above the critical step unless forced."""
-    crit = critical_time_step(sim)
+    """The time step of a scene being prepared: ``safety_factor`` x critical (and no
+    more than a contact law's accuracy asks), or the requested one, refused above the
+    critical step unless forced and warned of above the accuracy limit."""
+    crit, accuracy = time_step_limits(sim)
     sim.dt_critical = crit
     if sim.requested_dt is None:
         if not math.isfinite(crit):
             raise TimeStepTooLarge("no stiffness in the scene to derive a time step from: give dt [s]")
-        return sim.safety_factor * crit
+        return min(sim.safety_factor * crit, accuracy)
     dt = float(sim.requested_dt)
+    if dt > accuracy:
+        warnings.warn(f"time step {dt:.4g} s is above {accuracy:.4g} s, the step that keeps the "
+                      "accuracy a contact law was asked for (restitution_tolerance); the "
+                      "automatic time step (dt: auto) respects it", stacklevel=2)
     if not dt > 0:
         raise TimeStepTooLarge(f"time step must be > 0 [s], got {dt}")
     if dt > crit and not sim.force_time_step:
@@ -108,10 +133,10 @@ def recheck_time_step(sim) -> None:
     """After the scene changed (particles, bonds or stiffer contacts added): a new
     critical step; an automatic time step follows it down, an explicit one above it is
     refused (:class:`TimeStepTooLarge`)."""
-    crit = critical_time_step(sim)
+    crit, accuracy = time_step_limits(sim)
     sim.dt_critical = crit
     if sim.requested_dt is None:
-        sim.dt = min(sim.dt, sim.safety_factor * crit)
+        sim.dt = min(sim.dt, sim.safety_factor * crit, accuracy)
     elif sim.dt > crit and not sim.force_time_step:
         raise TimeStepTooLarge(
             f"time step {sim.dt:.4g} s is above the critical time step {crit:.4g} s of the "

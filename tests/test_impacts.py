@@ -208,3 +208,36 @@ def test_oblique_sliding_impact_follows_the_impulse_relations_without_tension():
     v, w = _wall_impact(e, "full", dt, v=(vt, 0.0, -vn), mu=mu)
     assert v[2] == pytest.approx(e * vn, rel=0.01)  # the normal rebound is right...
     assert (vt - v[0]) / (mu * (1 + e) * vn) > 1.02  # ...the friction impulse too large
+
+
+@pytest.mark.parametrize("mode", ["no_tension", "full"])
+@pytest.mark.parametrize("e", [0.1, 0.5, 0.9])
+def test_restitution_tolerance_picks_a_time_step_that_holds_every_impact_within_it(mode, e):
+    """restitution_tolerance = 1 %: the automatic step is at most tol e / (1.5 (1 - e))
+    of 2/omega, and there every impact (eight start phases, mean and spread) rebounds
+    within 1 % of e."""
+    tol = 0.01
+    omega = math.sqrt(KN / sphere_mass(R, RHO))
+    p = linear(KN, mu=0.0, e=e)
+    p.update(dashpot=mode, restitution_tolerance=tol)
+    sim = make_sim([[0, 0, R + 1e-7]], R, RHO, [[0, 0, -0.3]], p)
+    sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    sim.prepare()
+    dt = sim.dt
+    assert dt <= tol * e / (1.5 * (1 - e)) * 2.0 / omega * (1 + 1e-12)
+    free = make_sim([[0, 0, R + 1e-7]], R, RHO, [[0, 0, -0.3]], linear(KN, mu=0.0, e=e))
+    free.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    free.prepare()
+    assert dt < free.dt  # the rule, not the stability bound, set it
+    err = np.array([_wall_impact(e, mode, dt, shift=ph * 0.3 * dt)[0][2] / 0.3 / e - 1.0
+                    for ph in np.linspace(0.0, 1.0, 8, endpoint=False)])
+    assert abs(err.mean()) + err.std() <= tol
+
+
+def test_an_explicit_step_above_the_restitution_rule_is_warned_of():
+    p = linear(KN, mu=0.0, e=0.5)
+    p["restitution_tolerance"] = 0.01
+    sim = make_sim([[0, 0, R + 1e-7]], R, RHO, [[0, 0, -0.3]], p, dt=1e-5)
+    sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    with pytest.warns(UserWarning, match="restitution_tolerance"):
+        sim.prepare()

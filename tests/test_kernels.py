@@ -82,7 +82,7 @@ def _naive_linear(pos, vel, omg, rad, inv_m, row, pairs, hist, dt):
     F = np.zeros((n, 3))
     T = np.zeros((n, 3))
     H = hist.copy()
-    mode, a, bb, mu, two_zeta, no_tension = row
+    mode, a, bb, mu, two_zeta, no_tension = row[:6]  # (row[6]: a time-step rule)
     for k, (i, j) in enumerate(pairs):
         d = pos[j] - pos[i]
         dist = np.linalg.norm(d)

@@ -44,7 +44,11 @@ start phases (their standard deviation), dt a fraction f of 2/omega (the default
 
 Every impact within 1 % (mean plus one deviation) needs f <= 0.005 at e = 0.1 to 0.3
 (about 300 steps per contact), f <= 0.02 at 0.5 and f <= 0.1 at 0.8; a packing's mean
-restitution is the phase average (the mean).
+restitution is the phase average (the mean).  ``restitution_tolerance: tol`` asks for it:
+an automatic time step then stays at or below ``f = tol e / (1.5 (1 - e))`` of 2/omega of
+the stiffest contact of the group pair, a bound above every cell of the table in both
+modes (mean plus deviation <= 1.5 f (1 - e) / e), conservative by 1.3x at e = 0.95 to 5x
+at e = 0.05 (e = 0.3, tol = 0.01: f = 0.0029, about 600 steps per contact).
 History per contact (6 values): the tangential spring vector, then ``k_n``, ``k_t`` and
 the dashpot coefficient ``c_n`` [N s/m], computed once when the contact is born (YADE's
 split: contact parameters are set at creation; the radii and masses of a contact do not
@@ -82,7 +86,9 @@ from dem_core.kernels.walls import wall_gap
 MODE_MODULUS = 0.0
 MODE_STIFFNESS = 1.0
 # coefficient row layout
-C_MODE, C_A, C_B, C_MU, C_TWO_ZETA, C_NO_TENSION = range(6)
+C_MODE, C_A, C_B, C_MU, C_TWO_ZETA, C_NO_TENSION, C_DT_FRACTION = range(7)
+#: the time-step rule of ``restitution_tolerance``: dt <= tol e / (RULE (1 - e)) x 2/omega
+RESTITUTION_RULE = 1.5
 # history layout
 H_KN, H_KS, H_CN = 3, 4, 5
 
@@ -104,6 +110,9 @@ class Params(BaseModel):
     dashpot: Literal["no_tension", "full"] = Field(
         "no_tension", description="no_tension: the normal force never pulls (PFC's default); "
         "full: the dashpot may pull as an impact ends (LAMMPS/LIGGGHTS hooke)")
+    restitution_tolerance: float | None = Field(
+        None, gt=0, le=0.5, description="relative error of e [-] each impact may have: an "
+        "automatic time step stays at or below tol e / (1.5 (1 - e)) x 2/omega (None: no limit)")
 
     @model_validator(mode="after")
     def _one_stiffness_form(self):
@@ -180,7 +189,7 @@ def no_tension_restitution(zeta: float) -> float:
 
 def pack(p: Params) -> np.ndarray:
     """Coefficient row of a group pair (done once at set-up)."""
-    row = np.zeros(6)
+    row = np.zeros(7)
     if p.effective_modulus is not None:
         row[C_MODE], row[C_A], row[C_B] = MODE_MODULUS, p.effective_modulus, p.stiffness_ratio
     else:
@@ -188,6 +197,9 @@ def pack(p: Params) -> np.ndarray:
     row[C_MU] = p.friction_coefficient
     row[C_TWO_ZETA] = 2.0 * damping_ratio(p.restitution_coefficient, p.dashpot)
     row[C_NO_TENSION] = 1.0 if p.dashpot == "no_tension" else 0.0
+    e = p.restitution_coefficient
+    if p.restitution_tolerance is not None and e < 1.0:
+        row[C_DT_FRACTION] = p.restitution_tolerance * e / (RESTITUTION_RULE * (1.0 - e))
     return row
 
 
@@ -424,6 +436,12 @@ def row_damping_ratio(row: np.ndarray) -> float:
     return 0.5 * float(row[C_TWO_ZETA])
 
 
+def row_accuracy_fraction(row: np.ndarray) -> float:
+    """The largest dt / (2/omega_n) that ``restitution_tolerance`` allows (inf: none)."""
+    f = float(row[C_DT_FRACTION])
+    return f if f > 0.0 else math.inf
+
+
 class LinearElastic:
     """Plugin object registered under ``linear_elastic`` (entry point group
     ``dem_core.contact_models``)."""
@@ -431,10 +449,11 @@ class LinearElastic:
     name = "linear_elastic"
     Params = Params
     history_width = 6
-    n_coefficients = 6
+    n_coefficients = 7
     pack = staticmethod(pack)
     stiffness = staticmethod(stiffness)
     damping_ratio = staticmethod(row_damping_ratio)
+    accuracy_fraction = staticmethod(row_accuracy_fraction)
     example = {"normal_stiffness": 1.0e5, "shear_stiffness": 8.0e4, "friction_coefficient": 0.5}
     provides_wall_stiffness = True  # the wall kernel adds k_n and the pressing force
     pair_kernel = pair_kernel
