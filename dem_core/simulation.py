@@ -405,7 +405,7 @@ class Simulation:
     # ------------------------------------------------------------------ measures
     @property
     def unbalanced_force_ratio(self) -> float:
-        """Mean |net force| on free bodies over mean |contact force| (last step) [-]."""
+        """Mean |net force| on free bodies / mean |contact force| [-] (inf: no contact force)."""
         s = self.summary
         if s[ki.S_N_FREE] == 0 or s[ki.S_ACTIVE] == 0 or s[ki.S_FORCE_SUM] == 0.0:
             return math.inf if s[ki.S_N_FREE] else 0.0
