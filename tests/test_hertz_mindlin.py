@@ -128,12 +128,14 @@ def test_chung_ooi_1_two_spheres(E, nu, rho):
     assert vel[1, 0] - vel[0, 0] == pytest.approx(v, rel=1e-4)
 
 
-def _sphere_on_plane(E, nu, rho, r, v, e=1.0, dt=None, gravity=(0.0, 0.0, 0.0), z=None, mu=0.0):
+def _sphere_on_plane(E, nu, rho, r, v, e=1.0, dt=None, gravity=(0.0, 0.0, 0.0), z=None, mu=0.0,
+                     dashpot="no_tension", vt=0.0):
     b = SceneBuilder()
-    b.add_spheres([[0.0, 0.0, r if z is None else z]], r, density=rho, velocity=[[0.0, 0.0, -v]])
+    b.add_spheres([[0.0, 0.0, r if z is None else z]], r, density=rho, velocity=[[vt, 0.0, -v]])
     sim = Simulation(b.build(), dt=dt, threads=1, gravity=gravity, record_body_forces=True)
     sim.add_contact_model("hertz_mindlin", dict(youngs_modulus=E, poissons_ratio=nu,
-                                                friction_coefficient=mu, restitution_coefficient=e))
+                                                friction_coefficient=mu, restitution_coefficient=e,
+                                                dashpot=dashpot))
     sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
     return sim
 
@@ -155,16 +157,43 @@ def test_chung_ooi_2_sphere_on_rigid_plane(E, nu, rho):
     assert sim.state.body_velocity[0, 2] == pytest.approx(v, rel=1e-4)
 
 
+@pytest.mark.parametrize("dashpot", ["no_tension", "full"])
 @pytest.mark.parametrize("e", [0.9, 0.5, 0.3])
-def test_chung_ooi_3_restitution(e):
-    """Test 3: the rebound speed / impact speed is the requested e within 1 % (the
-    LIGGGHTS-type dashpot gives e exactly in the continuum; measured ~3e-4 off at t_c/400)."""
+def test_chung_ooi_3_restitution(e, dashpot):
+    """Test 3: the rebound speed / impact speed is the requested e within 1 % with either
+    dashpot (each gives e exactly in the continuum: the full one by LIGGGHTS's constant, the
+    no-tension one by the integrated impact; measured ~3e-4 off at t_c/400)."""
     E, nu, rho, r, v = 3.8e11, 0.23, 4000.0, 0.0025, 3.9
     dt = hertz_impact(E, nu, rho, r, v, wall=True)[2] / STEPS_PER_CONTACT
-    sim = _sphere_on_plane(E, nu, rho, r, v, e=e, dt=dt, z=r + 5.5 * v * dt)
+    sim = _sphere_on_plane(E, nu, rho, r, v, e=e, dt=dt, z=r + 5.5 * v * dt, dashpot=dashpot)
     x = sim.state.body_position
     _record(sim, lambda: r - x[0, 2], 3 * STEPS_PER_CONTACT)
     assert sim.state.body_velocity[0, 2] / v == pytest.approx(e, rel=0.01)
+
+
+@pytest.mark.parametrize("dashpot", ["no_tension", "full"])
+def test_chung_ooi_6_sliding_oblique_impact_impulse(dashpot):
+    """Test 6's regime of gross sliding (aluminium oxide sphere on a rigid plane, 3.9 m/s
+    normal, tangential 8x that, mu = 0.3, e = 0.5): the sphere slides throughout, so the
+    tangential impulse is mu times the normal one, v_t' = v_t - mu (1 + e) v_n and
+    omega' = 5 mu (1 + e) v_n / (2 r).  Without tension within 1 %; the full dashpot pulls
+    at the end, the friction limit mu max(F_n, 0) sees only the larger push: about 3 %
+    high."""
+    E, nu, rho, r, vn, mu, e = 3.8e11, 0.23, 4000.0, 0.0025, 3.9, 0.3, 0.5
+    vt = 8.0 * vn
+    dt = hertz_impact(E, nu, rho, r, vn, wall=True)[2] / STEPS_PER_CONTACT
+    sim = _sphere_on_plane(E, nu, rho, r, vn, e=e, dt=dt, z=r + 5.5 * vn * dt, mu=mu,
+                           dashpot=dashpot, vt=vt)
+    x = sim.state.body_position
+    _record(sim, lambda: r - x[0, 2], 3 * STEPS_PER_CONTACT)
+    v, w = sim.state.body_velocity[0], sim.state.body_angular_velocity[0]
+    assert v[2] / vn == pytest.approx(e, rel=0.01)
+    jt = (vt - v[0]) / (mu * (1 + e) * vn)  # tangential impulse over the relation's
+    if dashpot == "no_tension":
+        assert jt == pytest.approx(1.0, rel=0.01)
+        assert w[1] == pytest.approx(2.5 * mu * (1 + e) * vn / r, rel=0.01)
+    else:
+        assert jt > 1.02
 
 
 @pytest.mark.parametrize("ratio", [0.5, 0.9, 1.1, 2.0])

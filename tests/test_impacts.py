@@ -141,8 +141,10 @@ def _wall_impact(e, mode, dt, shift=0.0, v=(0.0, 0.0, -0.3), mu=0.0, forces=None
 def test_no_tension_restitution_matches_the_equation_of_motion():
     """The closed form of e(zeta) with a force held >= 0 against the impact integrated
     (scipy, rtol 1e-10) to the moment the force reaches zero, under- and overdamped."""
-    from dem_plugins.contact.linear_elastic import damping_ratio, no_tension_restitution
     from scipy.integrate import solve_ivp
+
+    from dem_core.dashpot import linear_damping_ratio as damping_ratio
+    from dem_core.dashpot import no_tension_restitution
 
     for z in (0.05, 0.3, 0.7, 0.999, 1.0, 1.3, 4.0):
         def rhs(t, y, z=z):

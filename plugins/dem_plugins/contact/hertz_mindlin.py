@@ -5,13 +5,14 @@ spring, ``k_t = 8 G* sqrt(R* d)``, capped by Coulomb friction ``mu F_n``.  ``1/E
 (1 - nu2^2)/E2``, ``1/G* = (2 - nu1)/G1 + (2 - nu2)/G2`` (``G = E/(2 (1 + nu))``), ``R* = r1 r2/(r1 + r2)``.
 A wall is flat at the contact (R* = r) and rigid (its terms 0) unless given ``wall_youngs_modulus``
 and ``wall_poissons_ratio``: LIGGGHTS and YADE mix a wall's own material in like a particle's, so
-give the walls' values to rerun their scenes.  A coefficient of restitution e sets dashpots as
-LIGGGHTS's ``hertz`` does: ``beta = ln e / sqrt(ln^2 e + pi^2)``, ``c = -2 sqrt(5/6) beta sqrt(S m*)``
-[N s/m] with ``S = 2 E* sqrt(R* d)`` (normal) or ``k_t`` (tangential, while the contact sticks).  As
-there F_n is not clipped at 0 (the dashpot may pull as an impact ends): e is then exact, whatever
-the speed.
-History (6): the spring [m], ``2 E* sqrt(R*)``, ``8 G* sqrt(R*)`` [N/m^1.5], ``-2 sqrt(5/6) beta
-sqrt(m*)`` [kg^0.5], set when the contact is born (0: none).  The critical time step takes the
+give the walls' values to rerun their scenes.  A coefficient of restitution e sets dashpots
+``c sqrt(S m*)`` [N s/m] with ``S = 2 E* sqrt(R* d)`` (normal) or ``k_t`` (tangential, while the
+contact sticks), e exact whatever the speed: ``dashpot: no_tension`` (default) holds F_n >= 0
+and takes c from the impact integrated once (:func:`dem_core.dashpot.hertz_damping`); ``full``
+lets the dashpot pull as an impact ends, with LIGGGHTS's ``hertz`` constant ``c = -2 sqrt(5/6)
+beta``, ``beta = ln e / sqrt(ln^2 e + pi^2)``.
+History (6): the spring [m], ``2 E* sqrt(R*)``, ``8 G* sqrt(R*)`` [N/m^1.5], ``c sqrt(m*)``
+[kg^0.5], set when the contact is born (0: none).  The critical time step takes the
 stiffness at the overlap ``max_relative_overlap`` x the smaller radius, an upper bound while the
 overlaps stay below it (the run's max overlap statistic tells).
 """
@@ -19,17 +20,19 @@ overlaps stay below it (the run's max overlap statistic tells).
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numba
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dem_core.config import jit, pjit
+from dem_core.dashpot import hertz_damping
 from dem_core.kernels import pairs as kp
 from dem_core.kernels.walls import wall_gap
 
-C_E, C_G, C_EW, C_GW, C_MU, C_DAMP, C_OVERLAP = range(7)  # E*, G* [Pa] pair and wall, mu, c
-H_A, H_B, H_C = 3, 4, 5  # history: 2 E* sqrt(R*), 8 G* sqrt(R*), -2 sqrt(5/6) beta sqrt(m*)
+C_E, C_G, C_EW, C_GW, C_MU, C_DAMP, C_OVERLAP, C_NO_TENSION = range(8)  # E*, G* [Pa], mu, c, ...
+H_A, H_B, H_C = 3, 4, 5  # history: 2 E* sqrt(R*), 8 G* sqrt(R*), c sqrt(m*)
 
 
 class Params(BaseModel):
@@ -47,6 +50,9 @@ class Params(BaseModel):
     wall_poissons_ratio: float | None = Field(None, gt=-1, le=0.5, description="nu of walls [-]")
     friction_coefficient: float = Field(..., ge=0, description="Coulomb friction mu [-]")
     restitution_coefficient: float = Field(1.0, gt=0, le=1, description="e [-] (1: no dashpots)")
+    dashpot: Literal["no_tension", "full"] = Field(
+        "no_tension", description="no_tension: F_n never pulls (PFC's default); full: it may "
+        "as an impact ends (LIGGGHTS hertz)")
     max_relative_overlap: float = Field(0.05, gt=0, le=0.5, description="largest d / r [-] (time step)")
 
     @model_validator(mode="after")
@@ -69,9 +75,9 @@ def pack(p: Params) -> np.ndarray:
     e2, g2 = (e1, g1) if p.partner_youngs_modulus is None else _compliance(
         p.partner_youngs_modulus, p.partner_poissons_ratio)
     ew, gw = _compliance(p.wall_youngs_modulus, p.wall_poissons_ratio)
-    le = math.log(p.restitution_coefficient)
     return np.array([1 / (e1 + e2), 1 / (g1 + g2), 1 / (e1 + ew), 1 / (g1 + gw), p.friction_coefficient,
-                     -2 * math.sqrt(5 / 6) * le / math.sqrt(le * le + math.pi**2), p.max_relative_overlap])
+                     hertz_damping(p.restitution_coefficient, p.dashpot), p.max_relative_overlap,
+                     1.0 if p.dashpot == "no_tension" else 0.0])
 
 
 def stiffness(row: np.ndarray, r_i: float, r_j: float | None) -> tuple[float, float, float, float]:
@@ -97,19 +103,28 @@ def _contact(hist, k, d, e_star, g_star, damp, rs, inv_mass_sum):
 
 
 @jit(inline="always")
-def _law(mu, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
+def _law(mu, clip, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
     """Force [N] on particle i (v [m/s]: the partner's surface relative to i's), the new spring
     into ``hist[k, :3]`` unless dt = 0, and whether it slides."""
     sq, c = math.sqrt(d), hist[k, H_C]
     sn, kt = hist[k, H_A] * sq, hist[k, H_B] * sq  # S_n = 2 E* sqrt(R* d), k_t [N/m]
     vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
     fn = sn * d * (2.0 / 3.0) - c * math.sqrt(sn) * vn
+    if clip != 0.0 and fn < 0.0:  # no_tension
+        fn = 0.0
     vtx, vty, vtz = vx - vn * nx, vy - vn * ny, vz - vn * nz
     h0, h1, h2 = kp.tangential_spring(hist[k, 0], hist[k, 1], hist[k, 2], nx, ny, nz, vtx, vty, vtz, dt)
-    ftx, fty, ftz, h0, h1, h2, sliding = kp.coulomb_spring(h0, h1, h2, kt, mu * max(fn, 0.0))
-    if not sliding:
+    fmax = mu * max(fn, 0.0)
+    ftx, fty, ftz, h0, h1, h2, sliding = kp.coulomb_spring(h0, h1, h2, kt, fmax)
+    if not sliding:  # spring and dashpot together within mu F_n, or the contact slides
         ct = c * math.sqrt(kt)
         ftx, fty, ftz = ftx + ct * vtx, fty + ct * vty, ftz + ct * vtz
+        f2 = ftx * ftx + fty * fty + ftz * ftz
+        if f2 > fmax * fmax:
+            s = fmax / math.sqrt(f2)
+            ftx, fty, ftz, sliding = ftx * s, fty * s, ftz * s, True
+            if kt > 0.0:
+                h0, h1, h2 = ftx / kt, fty / kt, ftz / kt
     if dt > 0.0:
         hist[k, 0], hist[k, 1], hist[k, 2] = h0, h1, h2
     return -fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, sliding
@@ -133,7 +148,7 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             if _contact(hist, k, d, row[C_E], row[C_G], row[C_DAMP], ri * rj / (ri + rj), invm[i] + invm[j]):
                 li, lj = ri - 0.5 * d, rj - 0.5 * d
                 vx, vy, vz = kp.relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
-                fx, fy, fz, sl = _law(row[C_MU], hist, k, d, vx, vy, vz, nx, ny, nz, dt)
+                fx, fy, fz, sl = _law(row[C_MU], row[C_NO_TENSION], hist, k, d, vx, vy, vz, nx, ny, nz, dt)
                 kp.add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz)
                 acc = kp.count_contact(acc, fx, fy, fz, d / min(ri, rj), sl)
         kp.add_stats(stats, t, acc)
@@ -159,7 +174,7 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             if _contact(hist, k, -gap, row[C_EW], row[C_GW], row[C_DAMP], ri, invm[i]):
                 li = ri + 0.5 * gap
                 vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, li, wvel, wrate, w, nx, ny, nz)
-                fx, fy, fz, sl = _law(row[C_MU], hist, k, -gap, vx, vy, vz, nx, ny, nz, dt)
+                fx, fy, fz, sl = _law(row[C_MU], row[C_NO_TENSION], hist, k, -gap, vx, vy, vz, nx, ny, nz, dt)
                 kp.add_wall_force(force, torque, wforce, t, i, w, fx, fy, fz, li, nx, ny, nz)
                 kp.add_wall_stiffness(wstiff, t, w, hist[k, H_A] * math.sqrt(-gap), fx, fy, fz, nx, ny, nz)
                 acc = kp.count_contact(acc, fx, fy, fz, -gap / ri, sl)
@@ -177,7 +192,8 @@ def pair_forces(contacts, particles, table, model_of, model_id, out):
         d, nx, ny, nz = kp.sphere_pair(pos, rad, i, j)
         if model_of[grp[i], grp[j]] == model_id and hist[k, H_A] != 0.0 and d > 0.0:
             vx, vy, vz = kp.relative_velocity(vel, omg, i, j, rad[i] - 0.5 * d, rad[j] - 0.5 * d, nx, ny, nz)
-            out[k, 0], out[k, 1], out[k, 2], sl = _law(table[grp[i], grp[j], C_MU], hist, k, d, vx, vy, vz,
+            row = table[grp[i], grp[j]]
+            out[k, 0], out[k, 1], out[k, 2], sl = _law(row[C_MU], row[C_NO_TENSION], hist, k, d, vx, vy, vz,
                                                       nx, ny, nz, 0.0)
 
 
@@ -194,7 +210,8 @@ def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
         if model_of[grp[i], wgrp[w]] == model_id and hist[k, H_A] != 0.0 and gap < 0.0:
             li = rad[i] + 0.5 * gap
             vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, li, wvel, wrate, w, nx, ny, nz)
-            out[k, 0], out[k, 1], out[k, 2], sl = _law(table[grp[i], wgrp[w], C_MU], hist, k, -gap, vx, vy,
+            row = table[grp[i], wgrp[w]]
+            out[k, 0], out[k, 1], out[k, 2], sl = _law(row[C_MU], row[C_NO_TENSION], hist, k, -gap, vx, vy,
                                                       vz, nx, ny, nz, 0.0)
 
 
@@ -204,10 +221,10 @@ class HertzMindlin:
     name = "hertz_mindlin"
     Params = Params
     history_width = 6
-    n_coefficients = 7
+    n_coefficients = 8
     pack = staticmethod(pack)
     stiffness = staticmethod(stiffness)
-    damping_ratio = staticmethod(lambda row: 0.5 * float(row[C_DAMP]))  # zeta = -sqrt(5/6) beta
+    damping_ratio = staticmethod(lambda row: 0.5 * float(row[C_DAMP]))  # zeta = c / 2
     example = {"youngs_modulus": 1.0e7, "poissons_ratio": 0.25, "friction_coefficient": 0.5}
     provides_wall_stiffness = True  # the wall kernel adds S_n and the pressing force
     pair_kernel = pair_kernel

@@ -16,7 +16,7 @@ dashpot ``c_n = 2 zeta sqrt(k_n m_eff)`` is set by a coefficient of restitution 
   contact never pulls; the bodies part when the force reaches zero, before the overlap
   does, at ``omega_d t* = atan2(2 zeta s, 2 zeta^2 - 1)`` (``s = sqrt(1 - zeta^2)``), so
   ``e = exp(-zeta omega_d t* / s)`` for zeta < 1 (e = exp(-2) at critical damping) and
-  the overdamped roots' counterpart above it (:func:`no_tension_restitution`); zeta is
+  the overdamped roots' counterpart above it (:mod:`dem_core.dashpot`); zeta is
   that relation inverted (e = 0.3: zeta = 0.497).  The friction limit ``mu F_n`` then
   sees the whole normal impulse, so a sliding oblique impact's tangential impulse is
   mu m (1 + e) v_n, as the impulse relations say.
@@ -67,6 +67,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dem_core.config import jit, pjit
+from dem_core.dashpot import linear_damping_ratio
 from dem_core.kernels.pairs import (
     NO_STATS,
     add_pair_force,
@@ -135,58 +136,6 @@ class Params(BaseModel):
         return self
 
 
-def damping_ratio(restitution: float, dashpot: str = "full") -> float:
-    """zeta [-] of a linear spring-dashpot whose impact rebounds at ``restitution`` e
-    (1 -> 0) with the given ``dashpot`` mode (``full`` or ``no_tension``)."""
-    if restitution >= 1.0:
-        return 0.0
-    if dashpot == "full":
-        le = math.log(restitution)
-        return -le / math.sqrt(math.pi**2 + le * le)
-    # no_tension: e(zeta) falls from 1 (zeta = 0) to 0 (e ~ 1/(4 zeta^2) as zeta -> inf);
-    # bisection to round-off
-    lo, hi = 0.0, 1.0
-    while no_tension_restitution(hi) > restitution:
-        lo, hi = hi, 2.0 * hi
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if no_tension_restitution(mid) > restitution:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-15 * hi:
-            break
-    return 0.5 * (lo + hi)
-
-
-def no_tension_restitution(zeta: float) -> float:
-    """Restitution e [-] of a linear spring-dashpot impact whose normal force is held
-    at or above zero, for the damping ratio ``zeta`` [-] (the bodies part when
-    ``k u + c du/dt`` reaches zero; time in units of 1/omega)::
-
-        zeta < 1: s = sqrt(1 - zeta^2), phi = atan2(2 zeta s, 2 zeta^2 - 1),
-                  e = exp(-zeta phi / s)
-        zeta = 1: e = exp(-2)
-        zeta > 1: b = sqrt(zeta^2 - 1), r_1,2 = -zeta +- b, a = 2 zeta^2 - 1,
-                  t* = ln((a + 2 zeta b) / (a - 2 zeta b)) / (2 b),
-                  e = -(r_1 exp(r_1 t*) - r_2 exp(r_2 t*)) / (r_1 - r_2)
-    """
-    z = float(zeta)
-    if z <= 0.0:
-        return 1.0
-    if abs(z - 1.0) < 1e-9:
-        return math.exp(-2.0)
-    if z < 1.0:
-        s = math.sqrt(1.0 - z * z)
-        return math.exp(-z * math.atan2(2.0 * z * s, 2.0 * z * z - 1.0) / s)
-    b = math.sqrt(z * z - 1.0)
-    r1, r2 = -z + b, -z - b
-    a = 2.0 * z * z - 1.0
-    # a - 2 zeta b = 1 / (a + 2 zeta b): no cancellation at large zeta
-    ts = math.log((a + 2.0 * z * b) ** 2) / (2.0 * b)
-    return -(r1 * math.exp(r1 * ts) - r2 * math.exp(r2 * ts)) / (r1 - r2)
-
-
 def pack(p: Params) -> np.ndarray:
     """Coefficient row of a group pair (done once at set-up)."""
     row = np.zeros(7)
@@ -195,7 +144,7 @@ def pack(p: Params) -> np.ndarray:
     else:
         row[C_MODE], row[C_A], row[C_B] = MODE_STIFFNESS, p.normal_stiffness, p.shear_stiffness
     row[C_MU] = p.friction_coefficient
-    row[C_TWO_ZETA] = 2.0 * damping_ratio(p.restitution_coefficient, p.dashpot)
+    row[C_TWO_ZETA] = 2.0 * linear_damping_ratio(p.restitution_coefficient, p.dashpot)
     row[C_NO_TENSION] = 1.0 if p.dashpot == "no_tension" else 0.0
     e = p.restitution_coefficient
     if p.restitution_tolerance is not None and e < 1.0:
