@@ -4,7 +4,8 @@ monitor stops it (exit status 3) with a message naming the step, the body and th
 quantity; either way ``results.h5`` holds only finite numbers and says which it was.
 
 The scenes: a 64-sphere packing settling under gravity in a box at 1.0x, 1.5x and 3x its
-critical time step (``force_time_step``); rock next to rubber (a stiffness contrast of
+critical time step (``force_time_step``), at safety factors 0.1 and 0.9 with local damping
+0.1 and 0.7; rock next to rubber (a stiffness contrast of
 1e4 in one scene); a size ratio of 50; an impact at 100 m/s."""
 
 from __future__ import annotations
@@ -125,6 +126,17 @@ def test_time_step_at_and_beyond_critical(tmp_path, capsys, ratio, damping):
         assert "critical" in err  # says what to do about it
     if ratio == 3.0 and damping == 0.0:
         assert rc == EXIT_BLEW_UP
+
+
+@pytest.mark.parametrize("safety", [0.1, 0.9])
+@pytest.mark.parametrize("damping", [0.1, 0.7])
+def test_safety_factor_and_local_damping_at_their_extremes(tmp_path, capsys, safety, damping):
+    """The automatic step at 0.1x and 0.9x critical, local damping 0.1 and 0.7: the
+    packing settles and stays physical (0.9x is below the single-contact bound, and the
+    dashpot's reduction of it is in the estimate)."""
+    rc, ts, _ = _run(tmp_path, _packing(safety_factor=safety, local_damping=damping), capsys)
+    assert rc == EXIT_OK
+    _assert_stable(tmp_path, ts)
 
 
 @pytest.mark.parametrize("stiff", ["sphere", "wall"])
