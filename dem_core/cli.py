@@ -37,6 +37,8 @@ SUBCOMMANDS = {
                 "dem_core.analysis.cli:analyze_main"),
     "export": ("a run's snapshots as VTU/XDMF files for ParaView and OVITO",
                "dem_core.analysis.cli:export_main"),
+    "study": ("speed against accuracy: variants of a scenario over its knobs (STUDY.yaml)",
+              "dem_core.study:main"),
     "examples": ("copy the shipped scenarios and templates into a folder",
                  "dem_core.example_files:main"),
 }

@@ -1,0 +1,303 @@
+"""``demrun study STUDY.yaml``: speed against accuracy, measured over the knobs of a scene.
+
+A study file names a base scenario, the knobs (scenario keys, each with a list of
+values; every combination is a variant), the outputs to compare and, optionally, the
+reference variant::
+
+    scenario: two_sphere_impact.yaml        # relative to the study file
+    overrides: ["contacts.0.params.restitution_coefficient=0.5"]   # for every variant
+    knobs:
+      safety_factor: [0.01, 0.05, 0.2]
+    outputs: [time_series/kinetic_energy]   # a /results scalar, or a series' last value
+    reference: {safety_factor: 0.01}        # default: the variant with most element-steps
+
+Every variant is validated before anything runs, then runs as an independent run
+(``OUT/NN_key=value_.../``) through an executor (a local process pool by default); a study
+run again without ``--overwrite`` keeps the completed variants and continues the stopped
+ones from their checkpoints.  ``OUT/study.csv`` and ``OUT/results.h5`` (``/study/<column>``,
+units in the ``units`` attributes) hold one row per variant: its knob values, status, wall
+time [s], steps, particles, element-steps (particles x steps), every output and its
+relative error against the reference's value (absolute where the reference's is 0;
+columns ``NAME`` and ``error_NAME``, a series' ``time_series.NAME``),
+the largest of those errors, and whether the variant is on the Pareto front of cost
+(element-steps: the machine's speed and a fresh worker's kernel loading do not enter it)
+against that error; ``OUT/study.png`` draws error against cost with the front.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from dem_core.errors import InputError
+
+
+class Study(BaseModel):
+    """A study file (see the module docstring)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    scenario: str = Field(..., description="the base scenario, relative to the study file")
+    knobs: dict[str, list[Any]] = Field(..., min_length=1,
+                                        description="scenario key -> its values (every combination runs)")
+    outputs: list[str] = Field(..., min_length=1, description="/results names, or time_series/NAME")
+    reference: dict[str, Any] | None = Field(None, description="knob values of the reference variant")
+    overrides: list[str] = Field([], description="KEY=VALUE for every variant")
+
+    @field_validator("knobs")
+    @classmethod
+    def _values(cls, v):
+        for k, vals in v.items():
+            if not vals:
+                raise ValueError(f"knob {k!r} has no values: give a list of at least one")
+            if len({json.dumps(x) for x in vals}) != len(vals):
+                raise ValueError(f"knob {k!r} repeats a value")
+        return v
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file; errors name the file and the field."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise InputError(f"{path}: cannot read the study file: {exc}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: a study file is a mapping (scenario, knobs, outputs)")
+    from pydantic import ValidationError
+
+    try:
+        study = Study(**data)
+    except ValidationError as exc:
+        lines = [f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in exc.errors()]
+        raise InputError(f"{path}: " + "; ".join(lines)) from None
+    if study.reference is not None:
+        for k, v in study.reference.items():
+            if k not in study.knobs:
+                raise InputError(f"{path}: reference names {k!r}, which is not a knob")
+            if json.dumps(v) not in {json.dumps(x) for x in study.knobs[k]}:
+                raise InputError(f"{path}: reference {k}={v!r} is not one of the knob's values")
+    return study
+
+
+def variants(study: Study) -> list[dict]:
+    """Every combination of the knobs' values, in the order of the file."""
+    keys = list(study.knobs)
+    return [dict(zip(keys, combo, strict=True))
+            for combo in itertools.product(*(study.knobs[k] for k in keys))]
+
+
+def _folder(i: int, v: dict) -> str:
+    from dem_core.scenario.sweep import variant_dir
+
+    text = "_".join(f"{k.rsplit('.', 1)[-1]}={json.dumps(x)}" for k, x in v.items())
+    return variant_dir(i, "v", text)[:90]
+
+
+def _jobs(study: Study, scenario: Path, out: Path) -> list:
+    from dem_core.batch import RunJob
+    from dem_core.scenario import ScenarioError, check_file
+
+    jobs = []
+    for i, v in enumerate(variants(study)):
+        over = tuple(study.overrides) + ("sweep=null",) + tuple(
+            f"{k}={json.dumps(x)}" for k, x in v.items())
+        try:
+            check_file(scenario, list(over))
+        except ScenarioError as exc:
+            raise InputError(f"study variant {i} ({v}):\n{exc}") from None
+        jobs.append(RunJob(str(scenario), str(out / _folder(i, v)), over))
+    return jobs
+
+
+def _read_run(path: Path, outputs: list[str]) -> dict:
+    """Wall time, steps, particles and the outputs of one run's results.h5 (NaN if absent)."""
+    import h5py
+
+    row = {"wall_s": math.nan, "steps": math.nan, "particles": math.nan}
+    row.update({o: math.nan for o in outputs})
+    if not (path / "results.h5").exists():
+        return row
+    with h5py.File(path / "results.h5", "r") as h:
+        if "stages" in h:
+            row["wall_s"] = float(np.sum(h["stages/wall_s"][()]))
+            row["steps"] = float(np.sum(h["stages/steps"][()]))
+        for o in outputs:
+            name = o if o.startswith("time_series/") else f"results/{o}"
+            if name in h and h[name].shape and h[name].shape[0]:
+                v = np.asarray(h[name][()], dtype=float)
+                row[o] = float(v.reshape(len(v), -1)[-1].sum()) if v.ndim > 1 else float(v[-1])
+            elif name in h:
+                row[o] = float(h[name][()])
+    snaps = sorted((path / "snapshots").glob("snapshot_*.h5"))
+    if snaps:
+        with h5py.File(snaps[-1], "r") as s:
+            row["particles"] = float(s["radius"].shape[0])
+    return row
+
+
+def column(output: str) -> str:
+    """The table's column of an output: ``time_series/NAME`` is ``time_series.NAME``."""
+    return output.replace("/", ".")
+
+
+def pareto(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """True where no other variant is at most as costly and at most as wrong, and better
+    in one of the two (NaN never on the front)."""
+    ok = np.isfinite(cost) & np.isfinite(error)
+    front = np.zeros(len(cost), bool)
+    for i in np.flatnonzero(ok):
+        better = ok & (cost <= cost[i]) & (error <= error[i]) & ((cost < cost[i]) | (error < error[i]))
+        front[i] = not better.any()
+    return front
+
+
+def run_study(study_file: str | Path, out: str | Path, workers: int | None = None,
+              overwrite: bool = False, progress: bool = True, executor: str | None = None,
+              scheduler: str | None = None) -> dict:
+    """Run a study (see the module docstring); returns its table (column -> array)."""
+    from dem_core.batch import clear_run_folder, run_batch
+    from dem_core.executor import get_executor
+
+    study_file = Path(study_file)
+    study = load_study(study_file)
+    scenario = (study_file.parent / study.scenario).resolve()
+    if not scenario.is_file():
+        raise InputError(f"{study_file}: scenario {study.scenario!r} not found (looked for {scenario})")
+    out = Path(out)
+    if (out / "results.h5").exists() and not overwrite:
+        raise InputError(f"{out / 'results.h5'} exists: choose another --out directory, or pass "
+                         "--overwrite to replace it")
+    jobs = _jobs(study, scenario, out)
+    if overwrite:
+        for job in jobs:
+            clear_run_folder(job.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ex = get_executor(executor, workers, scheduler)
+    try:
+        print(f"study {study_file.name}: {len(jobs)} variants of {scenario.name} in {out} "
+              f"({ex.name} executor)")
+        outcomes = run_batch(jobs, ex, "variants", progress)
+    finally:
+        ex.close()
+    vs = variants(study)
+    rows = [_read_run(Path(j.out), study.outputs) for j in jobs]
+    table: dict[str, Any] = {"variant": np.arange(len(vs))}
+    for k in study.knobs:
+        table[k] = [json.dumps(v[k]) for v in vs]
+    table["status"] = [o.status for o in outcomes]
+    for c in ("wall_s", "steps", "particles"):
+        table[c] = np.array([r[c] for r in rows])
+    table["element_steps"] = table["particles"] * table["steps"]
+    if study.reference is not None:
+        ref = next(i for i, v in enumerate(vs)
+                   if all(json.dumps(v[k]) == json.dumps(x) for k, x in study.reference.items()))
+    else:
+        es = np.where(np.isfinite(table["element_steps"]), table["element_steps"], -1.0)
+        ref = int(np.argmax(es))
+    errors = []
+    for o in study.outputs:
+        val = np.array([r[o] for r in rows])
+        col = column(o)
+        table[col] = val
+        scale = abs(val[ref]) if np.isfinite(val[ref]) and val[ref] != 0.0 else 1.0
+        err = np.abs(val - val[ref]) / scale
+        table[f"error_{col}"] = err
+        errors.append(err)
+    table["max_error"] = np.max(np.vstack(errors), axis=0)
+    table["pareto"] = pareto(table["element_steps"], table["max_error"])
+    table["reference"] = np.arange(len(vs)) == ref
+    _write(out, table, study, study_file, scenario)
+    _plot(out / "study.png", table, ref)
+    print(f"reference: variant {ref} ({vs[ref]})")
+    for i, v in enumerate(vs):
+        mark = " *" if table["pareto"][i] else ""
+        print(f"  {i:2d} {v}: {table['status'][i]}, {table['wall_s'][i]:.3g} s, "
+              f"max error {table['max_error'][i]:.3g}{mark}")
+    print(f"written: {out / 'study.csv'}, {out / 'results.h5'}, {out / 'study.png'} "
+          "(* on the Pareto front)")
+    return table
+
+
+UNITS = {"wall_s": "s", "steps": "1", "particles": "1", "element_steps": "1", "max_error": "1"}
+
+
+def _write(out: Path, table: dict, study: Study, study_file: Path, scenario: Path) -> None:
+    import h5py
+
+    cols = list(table)
+    with open(out / "study.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for i in range(len(table["variant"])):
+            w.writerow([table[c][i] for c in cols])
+    tmp = out / "results.h5.tmp"
+    with h5py.File(tmp, "w") as h:
+        h.attrs["study"] = study_file.read_text(encoding="utf-8")
+        h.attrs["scenario"] = scenario.read_text(encoding="utf-8")
+        h.attrs["status"] = "completed" if all(s == "completed" for s in table["status"]) else "partial"
+        g = h.create_group("study")
+        for c in cols:
+            v = table[c]
+            d = g.create_dataset(c, data=np.asarray(v, dtype=h5py.string_dtype())
+                                 if isinstance(v, list) else np.asarray(v))
+            if c in UNITS or c.startswith("error_"):
+                d.attrs["units"] = UNITS.get(c, "1")
+    tmp.replace(out / "results.h5")
+
+
+def _plot(path: Path, table: dict, ref: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cost, err = table["element_steps"], table["max_error"]
+    ok = np.isfinite(cost) & np.isfinite(err)
+    floor = max(float(np.min(err[ok & (err > 0)])) / 10.0, 1e-16) if np.any(ok & (err > 0)) else 1e-16
+    y = np.where(err > 0, err, floor)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.scatter(cost[ok], y[ok], c="0.5", label="variants")
+    front = table["pareto"] & ok
+    order = np.argsort(cost[front])
+    ax.plot(cost[front][order], y[front][order], "o-", color="C3", label="Pareto front")
+    ax.scatter([cost[ref]], [y[ref]], marker="*", s=160, color="C0", label="reference", zorder=3)
+    for i in np.flatnonzero(ok):
+        ax.annotate(str(i), (cost[i], y[i]), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("cost [element-steps: particles x steps]")
+    ax.set_ylabel("largest relative error against the reference [-]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str]) -> int:
+    """``demrun study``."""
+    import argparse
+
+    from dem_core.argtypes import Formatter
+
+    p = argparse.ArgumentParser(prog="demrun study", formatter_class=Formatter,
+                                description=__doc__.split("\n\n")[0])
+    p.add_argument("study", help="the study file (YAML)")
+    p.add_argument("--out", help="results folder (default: STUDY's name without .yaml)")
+    p.add_argument("--workers", type=int, help="runs at once (default: the cores)")
+    p.add_argument("--executor", help="serial, processes (default) or dask")
+    p.add_argument("--scheduler", help="a Dask scheduler address, or 'local'")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier study's results")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    out = a.out or Path(a.study).with_suffix("").name
+    table = run_study(a.study, out, a.workers, a.overwrite, not a.no_progress, a.executor, a.scheduler)
+    return 0 if all(s == "completed" for s in table["status"]) else 1

@@ -1,0 +1,118 @@
+"""``demrun study``: variants over knobs, errors against the reference, the Pareto front,
+an interrupted study continued, bad study files refused before anything runs."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from dem_core.cli import main
+from dem_core.errors import InputError
+from dem_core.study import load_study, pareto, run_study
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "two_sphere_impact.yaml"
+SAFETY = [0.005, 0.02, 0.1, 0.3]
+
+
+def _study(tmp_path, **over) -> Path:
+    d = {"scenario": str(SCENARIO), "overrides": ["contacts.0.params.restitution_coefficient=0.5"],
+         "knobs": {"safety_factor": SAFETY}, "outputs": ["time_series/kinetic_energy"]}
+    d.update(over)
+    f = tmp_path / "study.yaml"
+    f.write_text(yaml.safe_dump(d))
+    return f
+
+
+def test_a_study_measures_the_error_of_each_time_step_against_the_finest(tmp_path, capsys):
+    """Two spheres (10 mm, 0.5 m/s each) at e = 0.5 over the time-step safety factor:
+    every variant runs and is read (four rows, four completed results files); the
+    reference is the most expensive (the finest step), its kinetic energy after the impact
+    e^2 of the initial within 0.1 % (the dashpot's own error at that step); the error
+    grows with the step (first order) and every variant is on the front (each cheaper one
+    is less accurate)."""
+    f = _study(tmp_path)
+    assert main(["study", str(f), "--out", str(tmp_path / "out"), "--workers", "1",
+                 "--no-progress"]) == 0
+    out = tmp_path / "out"
+    with h5py.File(out / "results.h5") as h:
+        t = {k: v[()] for k, v in h["study"].items()}
+        assert h.attrs["status"] == "completed"
+        assert h["study/wall_s"].attrs["units"] == "s"
+    assert len(t["variant"]) == 4 and all(s == b"completed" for s in t["status"])
+    runs = sorted(p for p in out.iterdir() if p.is_dir())
+    assert len(runs) == 4
+    for r in runs:
+        with h5py.File(r / "results.h5") as h:
+            assert h.attrs["status"] == "completed"
+    assert t["reference"].tolist() == [True, False, False, False]
+    assert np.all(np.diff(t["element_steps"]) < 0) and np.all(t["particles"] == 2)
+    m = 2500.0 * 4.0 / 3.0 * math.pi * 0.01**3
+    ke0 = 2 * 0.5 * m * 0.5**2
+    assert t["time_series.kinetic_energy"][0] == pytest.approx(0.25 * ke0, rel=1e-3)
+    err = t["max_error"]
+    assert err[0] == 0.0 and np.all(np.diff(err) > 0)
+    assert t["pareto"].all()
+    with open(out / "study.csv", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["max_error"]) for r in rows] == pytest.approx(err.tolist(), rel=1e-12)
+    assert (out / "study.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "Pareto" in capsys.readouterr().out
+
+
+def test_an_interrupted_study_keeps_its_completed_variants(tmp_path):
+    """The summary and one variant's folder removed (as a study killed while that variant
+    ran leaves it): run again, only that variant runs, the table is the same."""
+    f = _study(tmp_path, knobs={"safety_factor": [0.1, 0.3]})
+    out = tmp_path / "out"
+    first = run_study(f, out, workers=1, progress=False)
+    runs = sorted(p for p in out.iterdir() if p.is_dir())
+    kept = runs[0] / "results.h5"
+    stamp = kept.stat().st_mtime_ns
+    (out / "results.h5").unlink()
+    for p in sorted(runs[1].rglob("*"), reverse=True):
+        p.unlink() if p.is_file() else p.rmdir()
+    runs[1].rmdir()
+    again = run_study(f, out, workers=1, progress=False)
+    assert kept.stat().st_mtime_ns == stamp  # not run again
+    np.testing.assert_array_equal(again["time_series.kinetic_energy"], first["time_series.kinetic_energy"])
+    with pytest.raises(InputError, match="exists"):
+        run_study(f, out, workers=1, progress=False)
+
+
+def test_pareto_front():
+    cost = np.array([1.0, 2.0, 3.0, 2.0, np.nan])
+    err = np.array([0.5, 0.1, 0.0, 0.3, 0.0])
+    assert pareto(cost, err).tolist() == [True, True, True, False, False]
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"knobs": {"safety_factor": []}}, ["safety_factor", "no values"]),
+    ({"knobs": {"safety_factor": [0.1, 0.1]}}, ["repeats"]),
+    ({"knobs": {}}, ["knobs"]),
+    ({"outputs": []}, ["outputs"]),
+    ({"reference": {"local_damping": 0.1}}, ["not a knob"]),
+    ({"reference": {"safety_factor": 0.7}}, ["not one of"]),
+    ({"knob": {"safety_factor": [0.1]}}, ["knob"]),
+])
+def test_bad_study_files_are_refused_naming_the_field(tmp_path, over, words):
+    with pytest.raises(InputError) as err:
+        load_study(_study(tmp_path, **over))
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_a_variant_the_scenario_refuses_is_named_before_anything_runs(tmp_path):
+    f = _study(tmp_path, knobs={"safety_factor": [0.1, -1.0]})
+    with pytest.raises(InputError, match=r"variant 1 .*safety_factor"):
+        run_study(f, tmp_path / "out", workers=1, progress=False)
+    assert not (tmp_path / "out").exists()
+    f = _study(tmp_path, scenario="nowhere.yaml")
+    with pytest.raises(InputError, match="not found"):
+        run_study(f, tmp_path / "out2", workers=1, progress=False)
