@@ -149,6 +149,17 @@ def column(output: str) -> str:
     return output.replace("/", ".")
 
 
+def _names(path: Path) -> list[str]:
+    """The outputs a study can name in one run's results.h5."""
+    import h5py
+
+    if not (path / "results.h5").exists():
+        return ["nothing (no results.h5)"]
+    with h5py.File(path / "results.h5", "r") as h:
+        return ([k for k in h["results"]] if "results" in h else []) + \
+            [f"time_series/{k}" for k in h.get("time_series", {})]
+
+
 def pareto(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
     """True where no other variant is at most as costly and at most as wrong, and better
     in one of the two (NaN never on the front)."""
@@ -212,6 +223,11 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
         err = np.abs(val - val[ref]) / scale
         table[f"error_{col}"] = err
         errors.append(err)
+    missing = [o for o in study.outputs if not np.isfinite(table[column(o)]).any()]
+    if missing:
+        table["status"] = [st if st != "completed" else "no_output" for st in table["status"]]
+        print(f"study {study_file.name}: no run has {', '.join(missing)}; the reference's "
+              f"file has {', '.join(_names(Path(jobs[ref].out)))}")
     table["max_error"] = np.max(np.vstack(errors), axis=0)
     table["pareto"] = pareto(table["element_steps"], table["max_error"])
     table["reference"] = np.arange(len(vs)) == ref

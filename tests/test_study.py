@@ -116,3 +116,11 @@ def test_a_variant_the_scenario_refuses_is_named_before_anything_runs(tmp_path):
     f = _study(tmp_path, scenario="nowhere.yaml")
     with pytest.raises(InputError, match="not found"):
         run_study(f, tmp_path / "out2", workers=1, progress=False)
+
+
+def test_an_output_no_run_has_is_named_with_the_ones_there_are(tmp_path, capsys):
+    f = _study(tmp_path, knobs={"safety_factor": [0.3]}, outputs=["time_series/kinetc_energy"])
+    assert main(["study", str(f), "--out", str(tmp_path / "out"), "--workers", "1",
+                 "--no-progress"]) == 1
+    text = capsys.readouterr().out
+    assert "no run has time_series/kinetc_energy" in text and "time_series/kinetic_energy" in text
