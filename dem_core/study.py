@@ -9,6 +9,7 @@ reference variant::
     knobs:
       safety_factor: [0.01, 0.05, 0.2]
     outputs: [time_series/kinetic_energy]   # a /results scalar, or a series' last value
+                                            # (of a series with components: their sum)
     reference: {safety_factor: 0.01}        # default: the variant with most element-steps
 
 Every variant is validated before anything runs, then runs as an independent run
