@@ -11,31 +11,25 @@ import math
 from functools import lru_cache
 
 
-def _invert(e_of, e: float, hi: float = 1.0) -> float:
-    """The damping x >= 0 with e_of(x) = e, for e_of falling from 1 (x = 0) towards 0."""
-    lo = 0.0
+def _invert(e_of, e: float, lo: float) -> float:
+    """The damping x with e_of(x) = e, for e_of falling towards 0 and above e at ``lo``
+    (the full dashpot's damping: holding the force at or above zero needs more)."""
+    from scipy.optimize import brentq
+
+    hi = 2.0 * lo
     while e_of(hi) > e:
-        lo, hi = hi, 2.0 * hi
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if e_of(mid) > e:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-13 * hi:
-            break
-    return 0.5 * (lo + hi)
+        hi *= 2.0
+    return float(brentq(lambda x: e_of(x) - e, lo, hi, xtol=1e-15, rtol=1e-12))
 
 
-def linear_damping_ratio(restitution: float, dashpot: str = "full") -> float:
+def linear_damping_ratio(restitution: float, dashpot: str) -> float:
     """zeta [-] of a linear spring-dashpot (``c = 2 zeta sqrt(k m*)``) whose impact
     rebounds at ``restitution`` e; ``dashpot`` ``full`` or ``no_tension``."""
     if restitution >= 1.0:
         return 0.0
-    if dashpot == "full":
-        le = math.log(restitution)
-        return -le / math.sqrt(math.pi**2 + le * le)
-    return _invert(no_tension_restitution, restitution)
+    le = math.log(restitution)
+    full = -le / math.sqrt(math.pi**2 + le * le)
+    return full if dashpot == "full" else _invert(no_tension_restitution, restitution, full)
 
 
 def no_tension_restitution(zeta: float) -> float:
@@ -96,7 +90,7 @@ def hertz_restitution(g: float, no_tension: bool) -> float:
 
 
 @lru_cache(maxsize=64)
-def hertz_damping(restitution: float, dashpot: str = "full") -> float:
+def hertz_damping(restitution: float, dashpot: str) -> float:
     """The coefficient c [-] of ``hertz_mindlin``'s dashpot ``c sqrt(S m*)`` for the
     requested e: ``full`` as LIGGGHTS's ``hertz`` sets it, ``c = -2 sqrt(5/6) beta``,
     ``beta = ln e / sqrt(ln^2 e + pi^2)``; ``no_tension`` from :func:`hertz_restitution`
@@ -108,12 +102,4 @@ def hertz_damping(restitution: float, dashpot: str = "full") -> float:
     full = -2.0 * math.sqrt(5.0 / 6.0) * le / math.sqrt(le * le + math.pi**2)
     if dashpot == "full":
         return full
-    from scipy.optimize import brentq
-
-    def gap(c):
-        return hertz_restitution(math.sqrt(1.5) * c, True) - restitution
-
-    hi = 2.0 * full  # no tension needs more damping than the full dashpot's
-    while gap(hi) > 0.0:
-        hi *= 2.0
-    return float(brentq(gap, full, hi, xtol=1e-12, rtol=1e-10))
+    return _invert(lambda c: hertz_restitution(math.sqrt(1.5) * c, True), restitution, full)

@@ -100,7 +100,7 @@ def _folder(i: int, v: dict) -> str:
     from dem_core.scenario.sweep import variant_dir
 
     text = "_".join(f"{k.rsplit('.', 1)[-1]}={json.dumps(x)}" for k, x in v.items())
-    return variant_dir(i, "v", text)[:90]
+    return variant_dir(i, "v", text)
 
 
 def _jobs(study: Study, scenario: Path, out: Path) -> list:

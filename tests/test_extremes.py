@@ -82,23 +82,21 @@ def _run(tmp_path, d, capsys):
     return rc, series, err
 
 
-def _final_positions(tmp_path) -> np.ndarray:
+def _final(tmp_path) -> tuple[np.ndarray, float]:
+    """The last snapshot's particle positions [m] and total mass [kg]."""
     last = sorted((tmp_path / "out" / "snapshots").glob("snapshot_*.h5"))[-1]
     with h5py.File(last) as h:
-        return h["position"][()]
+        return h["position"][()], float(h["body_mass"][()].sum())
 
 
 def _assert_stable(tmp_path, ts, drop=0.05, top=0.1):
     """A completed run stayed physical: every particle inside the box, and the kinetic
     energy never above the potential energy of the whole packing falling ``drop`` [m]
     (nothing made energy from nothing)."""
-    x = _final_positions(tmp_path)
+    x, mass = _final(tmp_path)
     assert np.isfinite(x).all()
     assert (x[:, :2] > -1e-3).all() and (x[:, :2] < BOX + 1e-3).all() and (x[:, 2] > -1e-3).all()
     assert (x[:, 2] < top).all()
-    with h5py.File(tmp_path / "out" / "snapshots" / sorted(
-            p.name for p in (tmp_path / "out" / "snapshots").glob("snapshot_*.h5"))[-1]) as h:
-        mass = float(h["body_mass"][()].sum())
     assert np.asarray(ts["kinetic_energy"]).max() <= mass * 9.81 * drop
 
 
@@ -203,7 +201,7 @@ def test_impact_at_100_m_per_s(tmp_path, capsys):
     ke = np.asarray(ts["kinetic_energy"])
     ke0 = 0.5 * 2650.0 * 4.0 / 3.0 * math.pi * 0.005**3 * 100.0**2  # [J]
     if rc == EXIT_OK:
-        x = _final_positions(tmp_path)
+        x = _final(tmp_path)[0]
         assert x[0, 2] > 0.0  # it did not pass through the plate
         # about 11 steps per contact: e within 10 % (benchmarks/restitution_dt.py)
         assert math.sqrt(ke[-1] / ke0) == pytest.approx(0.5, rel=0.1)
