@@ -1,11 +1,59 @@
-"""Measures of a :class:`dem_core.Simulation` that allocate (for snapshots and the micro
-analysis, not for every step)."""
+"""Measures of a :class:`dem_core.Simulation`: the read-only ones of every step
+(:class:`SceneMeasures`, which the simulation inherits) and those that allocate (for
+snapshots and the micro analysis, not for every step)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from dem_core.kernels import integrate as ki
 from dem_core.kernels.walls import wall_normals
+
+
+class SceneMeasures:
+    """What a running :class:`dem_core.Simulation` reports of its last step and tables
+    (a base class of it: these read ``summary``, ``contacts`` and ``state``)."""
+
+    @property
+    def unbalanced_force_ratio(self) -> float:
+        """Mean |net force| on free bodies / mean |contact force| [-] (inf: no contact force)."""
+        s = self.summary
+        if s[ki.S_N_FREE] == 0 or s[ki.S_ACTIVE] == 0 or s[ki.S_FORCE_SUM] == 0.0:
+            return math.inf if s[ki.S_N_FREE] else 0.0
+        return (s[ki.S_UNBALANCED_SUM] / s[ki.S_N_FREE]) / (s[ki.S_FORCE_SUM] / s[ki.S_ACTIVE])
+
+    @property
+    def n_contacts(self) -> int:
+        """Force-carrying contacts in the last step (particle and wall)."""
+        return int(self.summary[ki.S_ACTIVE])
+
+    n_pairs = property(lambda self: self.contacts.n_pairs if self.prepared else 0,
+                       doc="Particle pairs in the neighbour list.")
+    n_wall_pairs = property(lambda self: self.contacts.n_wall_pairs if self.prepared else 0,
+                            doc="Particle-wall pairs in the neighbour list.")
+    n_rebuilds = property(lambda self: self.contacts.n_rebuilds if self.prepared else 0,
+                          doc="Neighbour builds so far.")
+
+    def particle_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pair_i, pair_j, history) of the current pair table (views)."""
+        return self.contacts.particle_pairs()
+
+    def wall_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(wall, particle, history) of the current wall-pair table (views)."""
+        return self.contacts.particle_wall_pairs()
+
+    def contact_forces(self) -> dict[str, np.ndarray]:
+        """Every force-carrying contact now, with its point, normal and force (see
+        :func:`contact_forces`)."""
+        return contact_forces(self)
+
+    def memory_bytes(self) -> dict[str, int]:
+        """Bytes held by state, contact tables, broad phase and force buffers."""
+        tabs, bp = self.contacts.nbytes()
+        return dict(state=self.state.nbytes(), contacts=tabs, broad_phase=bp,
+                    forces=self.force_buf.nbytes + self.torque_buf.nbytes)
 
 
 def forces_from_outside(pairs, force, nodes, n_particles: int) -> np.ndarray:

@@ -12,6 +12,7 @@ from dem_core.contacts import ContactTables
 from dem_core.interactions import Interactions
 from dem_core.kernels import integrate as ki
 from dem_core.kernels.pairs import N_CONTACT_STATS, ForceOutput, ParticleView
+from dem_core.measures import SceneMeasures
 from dem_core.monitor import ENERGY_CHECK_EVERY, Monitor, NumericalBlowUp  # noqa: F401 - re-exported
 from dem_core.state import State
 from dem_core.timestep import (  # noqa: F401 - TimeStepTooLarge re-exported
@@ -20,18 +21,13 @@ from dem_core.timestep import (  # noqa: F401 - TimeStepTooLarge re-exported
     critical_time_step,
     recheck_time_step,
 )
-from dem_core.walls import GEOMETRY, RESULTANTS, WallSet
+from dem_core.walls import WallSet, wall_aliases
 
 HOOKS = ("pre_force", "post_force", "post_integrate")
 
 
-def _wall_array(name: str) -> property:
-    return property(lambda self: getattr(self.walls, name),
-                    lambda self, v: setattr(self.walls, name, v),
-                    doc=f"``walls.{name}`` (see :class:`dem_core.walls.WallSet`)")
-
-
-class Simulation:
+@wall_aliases
+class Simulation(SceneMeasures):
     """A DEM scene and its stepping loop.
 
     Order of one step (:meth:`step`):
@@ -60,7 +56,10 @@ class Simulation:
     delegates: the walls to ``walls`` (:class:`dem_core.walls.WallSet`), contact models
     and bond sets to ``interactions`` (:class:`dem_core.interactions.Interactions`), the
     neighbour lists to ``contacts`` (:class:`dem_core.contacts.ContactTables`), the time
-    step to :mod:`dem_core.timestep` and the numerical checks to :mod:`dem_core.monitor`;
+    step to :mod:`dem_core.timestep`, the numerical checks to :mod:`dem_core.monitor`, the
+    integration of steps 5-6 to :func:`dem_core.kernels.integrate.advance` and what it
+    reports (``unbalanced_force_ratio``, ``n_contacts``, ...) to
+    :class:`dem_core.measures.SceneMeasures`;
     a checkpoint saves their state (:func:`dem_core.io.checkpoint.simulation_state`).
 
     Parameters
@@ -329,14 +328,11 @@ class Simulation:
         """Advance ``n`` time steps (see the class docstring for the order)."""
         if not self.prepared:
             self.prepare()
-        st = self.state
         dt = self.dt
         half_skin = 0.5 * self.skin
         summary = self.summary
         hooks_pre, hooks_post, hooks_int = (self.hooks[h] for h in HOOKS)
-        walls = self.walls
-        has_walls = walls.n > 0
-        monitor = self.monitor
+        walls, monitor = self.walls, self.monitor
         for _ in range(n):
             if self.needs_rebuild:
                 self.rebuild_neighbours()
@@ -347,36 +343,14 @@ class Simulation:
             for b in self.interactions.bindings:
                 if self.contacts.n_pairs:
                     b.model.pair_kernel(self.pair_view, pv, b.table, self.model_of, b.model_id, dt, out)
-                if has_walls and self.contacts.n_wall_pairs and b.model.wall_kernel is not None:
+                if walls.n and self.contacts.n_wall_pairs and b.model.wall_kernel is not None:
                     b.model.wall_kernel(self.wall_pair_view, pv, self.wall_view, b.table,
                                         self.model_of, b.model_id, dt, out)
             for b in self.interactions.bonds:
                 b.model.pair_kernel(b.view, pv, b.table, b.model_of, 0, dt, out)
             for h in hooks_post:
                 h(self)
-            if st.spheres_only:
-                ki.integrate_spheres(
-                    dt, self.gravity, self.local_damping, self.body_chunks, st.position,
-                    st.velocity, st.body_angular_momentum, st.angular_velocity,
-                    st.body_orientation, st.body_mass, st.body_inertia, st.fixed_dof,
-                    st.prescribed_velocity, st.prescribed_angular_velocity, st.attached_wall,
-                    walls.velocity, st.body_force, st.body_torque, st.radius,
-                    st.reference_position, self.force_buf, self.torque_buf, self.buf_lo,
-                    self.buf_hi, self.body_stats, self.record_body_forces)
-            else:
-                ki.integrate_bodies(
-                    dt, self.gravity, self.local_damping, self.body_chunks,
-                    st.body_start, st.body_position, st.body_velocity, st.body_angular_momentum,
-                    st.body_angular_velocity, st.body_orientation, st.body_mass, st.body_inertia,
-                    st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
-                    st.attached_wall, walls.velocity, st.body_force, st.body_torque,
-                    st.offset, st.radius, st.position, st.velocity, st.angular_velocity,
-                    st.reference_position, self.force_buf, self.torque_buf, self.buf_lo,
-                    self.buf_hi, self.body_stats, self.record_body_forces)
-            w = walls
-            ki.finish_step(dt, self.body_stats, self.contact_stats, w.force_buf, w.stiffness_buf,
-                           w.force, w.stiffness, w.normal_force, w.point, w.velocity, w.radius,
-                           w.radius_rate, w.displacement, summary)
+            ki.advance(self, self.state, walls, dt, summary)
             self.step_count += 1
             self.time += dt
             monitor.check_step(self)
@@ -401,50 +375,3 @@ class Simulation:
             if until is not None and until(self):
                 break
         return done
-
-    # ------------------------------------------------------------------ measures
-    @property
-    def unbalanced_force_ratio(self) -> float:
-        """Mean |net force| on free bodies / mean |contact force| [-] (inf: no contact force)."""
-        s = self.summary
-        if s[ki.S_N_FREE] == 0 or s[ki.S_ACTIVE] == 0 or s[ki.S_FORCE_SUM] == 0.0:
-            return math.inf if s[ki.S_N_FREE] else 0.0
-        return (s[ki.S_UNBALANCED_SUM] / s[ki.S_N_FREE]) / (s[ki.S_FORCE_SUM] / s[ki.S_ACTIVE])
-
-    @property
-    def n_contacts(self) -> int:
-        """Force-carrying contacts in the last step (particle and wall)."""
-        return int(self.summary[ki.S_ACTIVE])
-
-    n_pairs = property(lambda self: self.contacts.n_pairs if self.prepared else 0,
-                       doc="Particle pairs in the neighbour list.")
-    n_wall_pairs = property(lambda self: self.contacts.n_wall_pairs if self.prepared else 0,
-                            doc="Particle-wall pairs in the neighbour list.")
-    n_rebuilds = property(lambda self: self.contacts.n_rebuilds if self.prepared else 0,
-                          doc="Neighbour builds so far.")
-
-    def particle_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(pair_i, pair_j, history) of the current pair table (views)."""
-        return self.contacts.particle_pairs()
-
-    def wall_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(wall, particle, history) of the current wall-pair table (views)."""
-        return self.contacts.particle_wall_pairs()
-
-    def contact_forces(self) -> dict[str, np.ndarray]:
-        """Every force-carrying contact now, with its point, normal and force (see
-        :func:`dem_core.measures.contact_forces`)."""
-        from dem_core.measures import contact_forces
-
-        return contact_forces(self)
-
-    def memory_bytes(self) -> dict[str, int]:
-        """Bytes held by state, contact tables, broad phase and force buffers."""
-        tabs, bp = self.contacts.nbytes()
-        return dict(state=self.state.nbytes(), contacts=tabs, broad_phase=bp,
-                    forces=self.force_buf.nbytes + self.torque_buf.nbytes)
-
-# sim.wall_point, sim.wall_velocity, ...: the arrays of sim.walls under their long names
-for _name in GEOMETRY + RESULTANTS + ("force_buf", "stiffness_buf"):
-    setattr(Simulation, "wall_" + _name, _wall_array(_name))
-del _name

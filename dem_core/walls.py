@@ -139,3 +139,16 @@ class WallSet:
             self.allocate()
             for name, v in keep.items():
                 setattr(self, name, v)
+
+
+def wall_aliases(cls):
+    """Class decorator: ``sim.wall_point``, ``sim.wall_velocity``, ...: the arrays of
+    ``sim.walls`` (a :class:`WallSet`) under their long names, readable and assignable."""
+    def alias(name: str) -> property:
+        return property(lambda self: getattr(self.walls, name),
+                        lambda self, v: setattr(self.walls, name, v),
+                        doc=f"``walls.{name}`` (see :class:`dem_core.walls.WallSet`)")
+
+    for name in GEOMETRY + RESULTANTS + ("force_buf", "stiffness_buf"):
+        setattr(cls, "wall_" + name, alias(name))
+    return cls

@@ -168,7 +168,7 @@ def test_no_module_reads_the_simulations_private_fields(tmp_path):
 def test_the_simulation_keeps_the_step_and_delegates_the_rest():
     """Walls, interactions and contact tables live in modules of their own."""
     text = (ROOT / "dem_core" / "simulation.py").read_text(encoding="utf-8")
-    assert len(text.splitlines()) <= 450
+    assert len(text.splitlines()) <= 400
     _, edges, _ = _graph()
     assert {"dem_core.walls", "dem_core.interactions", "dem_core.contacts",
             "dem_core.monitor", "dem_core.timestep"} <= edges["dem_core.simulation"]

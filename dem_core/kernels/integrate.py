@@ -482,3 +482,30 @@ def integrate_spheres(
         stats[t, 2] = max_d2
         stats[t, 3] = max_step
         stats[t, 4] = n_bad
+
+
+def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
+    """Steps 5 and 6 of :meth:`dem_core.simulation.Simulation.step`: integrate the bodies
+    of ``st`` (its sphere-only path when every body is one sphere) and reduce the walls'
+    resultants and the step's statistics into ``summary``."""
+    if st.spheres_only:
+        integrate_spheres(
+            dt, sim.gravity, sim.local_damping, sim.body_chunks, st.position, st.velocity,
+            st.body_angular_momentum, st.angular_velocity, st.body_orientation, st.body_mass,
+            st.body_inertia, st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
+            st.attached_wall, walls.velocity, st.body_force, st.body_torque, st.radius,
+            st.reference_position, sim.force_buf, sim.torque_buf, sim.buf_lo, sim.buf_hi,
+            sim.body_stats, sim.record_body_forces)
+    else:
+        integrate_bodies(
+            dt, sim.gravity, sim.local_damping, sim.body_chunks, st.body_start, st.body_position,
+            st.body_velocity, st.body_angular_momentum, st.body_angular_velocity,
+            st.body_orientation, st.body_mass, st.body_inertia, st.fixed_dof,
+            st.prescribed_velocity, st.prescribed_angular_velocity, st.attached_wall,
+            walls.velocity, st.body_force, st.body_torque, st.offset, st.radius, st.position,
+            st.velocity, st.angular_velocity, st.reference_position, sim.force_buf,
+            sim.torque_buf, sim.buf_lo, sim.buf_hi, sim.body_stats, sim.record_body_forces)
+    w = walls
+    finish_step(dt, sim.body_stats, sim.contact_stats, w.force_buf, w.stiffness_buf, w.force,
+                w.stiffness, w.normal_force, w.point, w.velocity, w.radius, w.radius_rate,
+                w.displacement, summary)

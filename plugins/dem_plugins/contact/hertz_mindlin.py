@@ -22,14 +22,13 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-import numba
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from dem_core.config import jit, pjit
+from dem_core.config import jit
 from dem_core.dashpot import hertz_damping
 from dem_core.kernels import pairs as kp
-from dem_core.kernels.walls import wall_gap
+from dem_core.kernels.law_kernels import build
 
 C_E, C_G, C_EW, C_GW, C_MU, C_DAMP, C_OVERLAP, C_NO_TENSION = range(8)  # E*, G* [Pa], mu, c, ...
 H_A, H_B, H_C = 3, 4, 5  # history: 2 E* sqrt(R*), 8 G* sqrt(R*), c sqrt(m*)
@@ -90,27 +89,29 @@ def stiffness(row: np.ndarray, r_i: float, r_j: float | None) -> tuple[float, fl
 
 
 @jit(inline="always")
-def _contact(hist, k, d, e_star, g_star, damp, rs, inv_mass_sum):
-    """Pair k touches (overlap d [m]): sets a new contact's constants (R* [m], 1/m* [1/kg])."""
-    if d <= 0.0:
-        if hist[k, H_A] != 0.0:
+def begin(hist, k, d, row, wall, rs, inv_mass_sum, dt):
+    """Whether contact k (overlap d [m]) touches; a new one gets its constants (R* [m], 1/m*
+    [1/kg]), an ended one is forgotten; dt = 0 writes nothing (see law_kernels)."""
+    if dt == 0.0 or d <= 0.0:
+        if dt > 0.0 and hist[k, H_A] != 0.0:
             kp.clear_history(hist, k, 6)
-        return False
+        return d > 0.0 and hist[k, H_A] != 0.0
     if hist[k, H_A] == 0.0:
+        e_star, g_star = (row[C_EW], row[C_GW]) if wall else (row[C_E], row[C_G])
         hist[k, H_A], hist[k, H_B] = 2.0 * e_star * math.sqrt(rs), 8.0 * g_star * math.sqrt(rs)
-        hist[k, H_C] = damp / math.sqrt(inv_mass_sum) if inv_mass_sum > 0.0 else 0.0
+        hist[k, H_C] = row[C_DAMP] / math.sqrt(inv_mass_sum) if inv_mass_sum > 0.0 else 0.0
     return True
 
 
 @jit(inline="always")
-def _law(mu, clip, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
-    """Force [N] on particle i (v [m/s]: the partner's surface relative to i's), the new spring
-    into ``hist[k, :3]`` unless dt = 0, and whether it slides."""
-    sq, c = math.sqrt(d), hist[k, H_C]
+def force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
+    """Force [N] on particle i, whether it slides and S_n [N/m]; the new spring into
+    ``hist[k, :3]`` unless dt = 0 (see law_kernels)."""
+    sq, c, mu = math.sqrt(d), hist[k, H_C], row[C_MU]
     sn, kt = hist[k, H_A] * sq, hist[k, H_B] * sq  # S_n = 2 E* sqrt(R* d), k_t [N/m]
     vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
     fn = sn * d * (2.0 / 3.0) - c * math.sqrt(sn) * vn
-    if clip != 0.0 and fn < 0.0:  # no_tension
+    if row[C_NO_TENSION] != 0.0 and fn < 0.0:
         fn = 0.0
     vtx, vty, vtz = vx - vn * nx, vy - vn * ny, vz - vn * nz
     h0, h1, h2 = kp.tangential_spring(hist[k, 0], hist[k, 1], hist[k, 2], nx, ny, nz, vtx, vty, vtz, dt)
@@ -127,92 +128,10 @@ def _law(mu, clip, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
                 h0, h1, h2 = ftx / kt, fty / kt, ftz / kt
     if dt > 0.0:
         hist[k, 0], hist[k, 1], hist[k, 2] = h0, h1, h2
-    return -fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, sliding
+    return -fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, sliding, sn
 
 
-@pjit
-def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
-    """Particle-particle contacts (see :mod:`dem_core.kernels.pairs` for the contract)."""
-    pi_, pj_, hist, chunks = contacts  # every field unpacked before prange
-    pos, vel, omg, rad, grp, invm = particles
-    force, torque, stats = out.force, out.torque, out.stats
-    for t in numba.prange(chunks.shape[0] - 1):
-        acc = kp.NO_STATS
-        for k in range(chunks[t], chunks[t + 1]):
-            i, j = pi_[k], pj_[k]
-            if model_of[grp[i], grp[j]] != model_id:
-                continue
-            d, nx, ny, nz = kp.sphere_pair(pos, rad, i, j)
-            row = table[grp[i], grp[j]]
-            ri, rj = rad[i], rad[j]
-            if _contact(hist, k, d, row[C_E], row[C_G], row[C_DAMP], ri * rj / (ri + rj), invm[i] + invm[j]):
-                li, lj = ri - 0.5 * d, rj - 0.5 * d
-                vx, vy, vz = kp.relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
-                fx, fy, fz, sl = _law(row[C_MU], row[C_NO_TENSION], hist, k, d, vx, vy, vz, nx, ny, nz, dt)
-                kp.add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz)
-                acc = kp.count_contact(acc, fx, fy, fz, d / min(ri, rj), sl)
-        kp.add_stats(stats, t, acc)
-
-
-@pjit
-def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
-    """Particle-wall contacts; each wall's resultant, stiffness and pressing force summed."""
-    wl, pl, hist, chunks = contacts
-    pos, vel, omg, rad, grp, invm = particles
-    wkind, wpoint, waxis, wrad, wext, wvel, wrate, wgrp = walls
-    force, torque, wforce, wstiff, stats = out
-    for t in numba.prange(chunks.shape[0] - 1):
-        acc = kp.NO_STATS
-        for k in range(chunks[t], chunks[t + 1]):
-            w, i = wl[k], pl[k]
-            if model_of[grp[i], wgrp[w]] != model_id:
-                continue
-            ri = rad[i]
-            gap, nx, ny, nz = wall_gap(wkind[w], wpoint[w], waxis[w], wrad[w], wext[w], pos[i, 0], pos[i, 1],
-                                       pos[i, 2], ri)
-            row = table[grp[i], wgrp[w]]
-            if _contact(hist, k, -gap, row[C_EW], row[C_GW], row[C_DAMP], ri, invm[i]):
-                li = ri + 0.5 * gap
-                vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, li, wvel, wrate, w, nx, ny, nz)
-                fx, fy, fz, sl = _law(row[C_MU], row[C_NO_TENSION], hist, k, -gap, vx, vy, vz, nx, ny, nz, dt)
-                kp.add_wall_force(force, torque, wforce, t, i, w, fx, fy, fz, li, nx, ny, nz)
-                kp.add_wall_stiffness(wstiff, t, w, hist[k, H_A] * math.sqrt(-gap), fx, fy, fz, nx, ny, nz)
-                acc = kp.count_contact(acc, fx, fy, fz, -gap / ri, sl)
-        kp.add_stats(stats, t, acc)
-
-
-@jit
-def pair_forces(contacts, particles, table, model_of, model_id, out):
-    """Current force on i [N] of each touching pair of this model into ``out[k]`` (the stored
-    spring, not advanced); history is not changed.  For snapshots, not the stepping loop."""
-    pi_, pj_, hist = contacts.pair_i, contacts.pair_j, contacts.hist
-    pos, vel, omg, rad, grp, invm = particles
-    for k in range(out.shape[0]):
-        i, j = pi_[k], pj_[k]
-        d, nx, ny, nz = kp.sphere_pair(pos, rad, i, j)
-        if model_of[grp[i], grp[j]] == model_id and hist[k, H_A] != 0.0 and d > 0.0:
-            vx, vy, vz = kp.relative_velocity(vel, omg, i, j, rad[i] - 0.5 * d, rad[j] - 0.5 * d, nx, ny, nz)
-            row = table[grp[i], grp[j]]
-            out[k, 0], out[k, 1], out[k, 2], sl = _law(row[C_MU], row[C_NO_TENSION], hist, k, d, vx, vy, vz,
-                                                      nx, ny, nz, 0.0)
-
-
-@jit
-def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
-    """As :func:`pair_forces` for particle-wall pairs (force on the particle)."""
-    wl, pl, hist = contacts.wall, contacts.particle, contacts.hist
-    pos, vel, omg, rad, grp, invm = particles
-    wkind, wpoint, waxis, wrad, wext, wvel, wrate, wgrp = walls
-    for k in range(out.shape[0]):
-        w, i = wl[k], pl[k]
-        gap, nx, ny, nz = wall_gap(wkind[w], wpoint[w], waxis[w], wrad[w], wext[w],
-                                   pos[i, 0], pos[i, 1], pos[i, 2], rad[i])
-        if model_of[grp[i], wgrp[w]] == model_id and hist[k, H_A] != 0.0 and gap < 0.0:
-            li = rad[i] + 0.5 * gap
-            vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, li, wvel, wrate, w, nx, ny, nz)
-            row = table[grp[i], wgrp[w]]
-            out[k, 0], out[k, 1], out[k, 2], sl = _law(row[C_MU], row[C_NO_TENSION], hist, k, -gap, vx, vy,
-                                                      vz, nx, ny, nz, 0.0)
+pair_kernel, wall_kernel, pair_forces, wall_forces = build(__name__)
 
 
 class HertzMindlin:
@@ -226,7 +145,7 @@ class HertzMindlin:
     stiffness = staticmethod(stiffness)
     damping_ratio = staticmethod(lambda row: 0.5 * float(row[C_DAMP]))  # zeta = c / 2
     example = {"youngs_modulus": 1.0e7, "poissons_ratio": 0.25, "friction_coefficient": 0.5}
-    provides_wall_stiffness = True  # the wall kernel adds S_n and the pressing force
+    provides_wall_stiffness = True  # law_kernels' wall kernel adds S_n and the pressing force
     pair_kernel = pair_kernel
     wall_kernel = wall_kernel
     pair_forces = pair_forces
