@@ -285,6 +285,21 @@ class ContactTables:
     # ------------------------------------------------------------------ checkpoints
     SCALARS = ("n_pairs", "n_wall_pairs", "n_rebuilds")
 
+    def widen(self, width: int) -> None:
+        """Keep ``width`` history values per contact from now on (the energy account's
+        extra ones): existing values kept, the new columns zero."""
+        if width <= self.history_width:
+            return
+
+        def wider(h):
+            out = np.zeros((h.shape[0], width))
+            out[:, :h.shape[1]] = h
+            return out
+
+        self.tables = [t._replace(hist=wider(t.hist)) for t in self.tables]
+        self.wall_tables = [t._replace(hist=wider(t.hist)) for t in self.wall_tables]
+        self.history_width = int(width)
+
     def state(self) -> dict[str, np.ndarray]:
         """What the next step reads: the used parts of the current tables, the thread
         splits and the row statistics the next split is cut by."""
@@ -307,8 +322,9 @@ class ContactTables:
         if tab.pair_i.shape[0] < n:
             tab = PairTable.empty(int(n * 1.3) + 16, H)
         tab = self.tables[self.cur] = tab._replace(row_start=np.array(d["row_start"], np.int64))
-        tab.pair_i[:n], tab.pair_j[:n], tab.hist[:n] = d["pair_i"], d["pair_j"], d["hist"]
+        w = min(H, d["hist"].shape[1])  # (a checkpoint without the energy account's columns)
+        tab.pair_i[:n], tab.pair_j[:n], tab.hist[:n, :w] = d["pair_i"], d["pair_j"], d["hist"][:, :w]
         wt = self.wall_pairs
         if wt.wall.shape[0] < c:
             wt = self.wall_tables[self.wall_cur] = WallPairTable.empty(int(c * 1.3) + 16, H)
-        wt.wall[:c], wt.particle[:c], wt.hist[:c] = d["wall"], d["particle"], d["wall_hist"]
+        wt.wall[:c], wt.particle[:c], wt.hist[:c, :w] = d["wall"], d["particle"], d["wall_hist"][:, :w]

@@ -66,6 +66,10 @@ MEMBERS: dict[str, tuple[Member, ...]] = {
                "(contacts, particles, table, model_of, model_id, out): each contact's force "
                "[N], for snapshots and Simulation.contact_forces()"),
         Member("wall_forces", False, "kernel", "the same for particle-wall contacts"),
+        Member("accounts_energy", False, "value",
+               "bool: with the energy account open (out.stats has N_CONTACT_STATS_ENERGY "
+               "columns) the kernels add each contact's friction and dashpot dissipation "
+               "[J] and strain energy [J] (dem_core.kernels.pairs.count_energy)"),
         Member("damping_ratio", False, "callable",
                "(row) -> zeta [-]: the dashpot's critical-damping ratio (the critical time "
                "step is lowered by sqrt(1 + zeta^2) - zeta)"),

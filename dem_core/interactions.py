@@ -69,6 +69,17 @@ class Interactions:
         """History values per contact the contact tables keep (the widest model's)."""
         return max([1] + [b.model.history_width for b in self.bindings])
 
+    @property
+    def energy_history_width(self) -> int:
+        """The same while the energy account is open (each model's ``energy_history``
+        values more)."""
+        return max([1] + [b.model.history_width + getattr(b.model, "energy_history", 0)
+                          for b in self.bindings])
+
+    def table_width(self, energy: bool) -> int:
+        """The contact tables' history width with or without the energy account."""
+        return self.energy_history_width if energy else self.history_width
+
     def assign(self, model, params, between=None):
         """Use ``model`` (a registered name or plugin object) between the group pairs
         ``between`` (None: all); returns the model object."""

@@ -49,6 +49,13 @@ class SceneMeasures:
         :func:`contact_forces`)."""
         return contact_forces(self)
 
+    def energy(self) -> dict:
+        """The energy account now: each term [J], the balance and its relative error (see
+        :func:`dem_core.energy.terms`)."""
+        from dem_core.energy import terms
+
+        return terms(self)
+
     def memory_bytes(self) -> dict[str, int]:
         """Bytes held by state, contact tables, broad phase and force buffers."""
         tabs, bp = self.contacts.nbytes()

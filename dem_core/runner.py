@@ -403,6 +403,12 @@ def _execute(run, writer, out_dir: Path, text: str, source: str, resume, progres
     writer.set_result("final_time", last["time"], "s")
     writer.set_result("final_unbalanced_force_ratio", last["unbalanced_force_ratio"], "1")
     writer.set_result("final_contacts", last["contacts"], "1")
+    if "energy_balance" in writer.series:
+        from dem_core.energy import missing, run_error
+
+        writer.set_result("energy_balance_error", run_error(writer.series["energy_balance"],
+                                                            writer.series["energy_scale"]), "1")
+        writer.set_result("energy_account_complete", float(not missing(sim)), "1")
     try:
         writer.close("completed")
     except ResultsWriteError as exc:

@@ -7,11 +7,12 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dem_core import energy
 from dem_core.config import set_threads
 from dem_core.contacts import ContactTables
 from dem_core.interactions import Interactions
 from dem_core.kernels import integrate as ki
-from dem_core.kernels.pairs import N_CONTACT_STATS, ForceOutput, ParticleView
+from dem_core.kernels.pairs import N_CONTACT_STATS, N_CONTACT_STATS_ENERGY, ForceOutput, ParticleView
 from dem_core.measures import SceneMeasures
 from dem_core.monitor import ENERGY_CHECK_EVERY, Monitor, NumericalBlowUp  # noqa: F401 - re-exported
 from dem_core.state import State
@@ -79,6 +80,8 @@ class Simulation(SceneMeasures):
     record_body_forces: keep each body's net force and moment of the last step in
         ``state.body_force`` / ``state.body_torque`` [N, N m] (costs memory traffic every
         step, so off unless asked for; can be switched at any time).
+    track_energy: keep the energy account from the first step (:mod:`dem_core.energy`;
+        :meth:`account_energy` opens it later).
     """
 
     def __init__(self, state: State, *, dt: float | None = None, gravity=(0.0, 0.0, 0.0),
@@ -86,7 +89,7 @@ class Simulation(SceneMeasures):
                  threads: int | None = None, safety_factor: float = 0.25,
                  force_time_step: bool = False, max_overlap_ratio: float = 0.5,
                  max_step_ratio: float = 0.25, record_body_forces: bool = False,
-                 max_energy_gain: float = 0.2):
+                 max_energy_gain: float = 0.2, track_energy: bool = False):
         if not 0.0 <= local_damping < 1.0:
             raise ValueError(f"local_damping must be in [0, 1), got {local_damping}")
         if not np.all(np.isfinite(np.asarray(gravity, dtype=np.float64))):
@@ -121,6 +124,9 @@ class Simulation(SceneMeasures):
         self.prepared = False
         self.needs_rebuild = True
         self.summary = np.zeros(ki.N_SUMMARY)
+        self.track_energy = bool(track_energy)
+        self.energy_account, self.energy_reference = np.zeros(0), np.zeros(1)  # dem_core.energy
+        self.energy_sources: list = []  # handles whose ``work`` [J] the account adds
 
     # ------------------------------------------------------------------ set-up
     def add_wall(self, kind: str, point, axis, radius: float = 0.0, extent: float = math.inf,
@@ -155,11 +161,10 @@ class Simulation(SceneMeasures):
         """
         model = self.interactions.assign(model, params, between)
         if self.prepared:
-            if model.history_width > self.contacts.history_width:
-                raise ValueError(
-                    f"contact model {model.name!r} needs {model.history_width} history values "
-                    f"per contact but the running scene keeps {self.contacts.history_width}; "
-                    "add it before the first step")
+            if (need := self.interactions.table_width(self.track_energy)) > self.contacts.history_width:
+                raise ValueError(f"contact model {model.name!r} needs {need} history values per contact "
+                                 f"but the running scene keeps {self.contacts.history_width}; add it "
+                                 "before the first step")
             self.rebuild_coefficient_tables()
 
     def contact_params(self, g1: int, g2: int):
@@ -226,9 +231,23 @@ class Simulation(SceneMeasures):
         """Take ``state`` (a checkpoint of a scene that grew); empty contact tables."""
         self.state = state
         self._allocate_forces()
-        self.contacts = ContactTables(state, self.threads, self.skin, self.interactions.history_width)
+        self.contacts = ContactTables(state, self.threads, self.skin,
+                                      self.interactions.table_width(self.track_energy))
         self.interactions.build_exclusion(state.n_particles)
         self.refresh_views()
+
+    def account_energy(self) -> None:
+        """Open the energy account now, also on a running scene (:mod:`dem_core.energy`)."""
+        self.track_energy = True
+        if self.prepared:
+            self._allocate_forces()
+            self.contacts.widen(self.interactions.table_width(True))
+            self.refresh_views()
+            energy.start(self)
+
+    def add_energy_source(self, handle) -> None:
+        """A boundary whose hook applies forces keeps their work in ``handle.work`` [J]."""
+        self.energy_sources.append(handle)
 
     def recheck_time_step(self) -> None:
         """After the scene changed: see :func:`dem_core.timestep.recheck_time_step`."""
@@ -256,18 +275,22 @@ class Simulation(SceneMeasures):
         self.interactions.build_tables(self.n_groups)
         self.interactions.build_exclusion(st.n_particles)
         self._allocate_forces()
-        self.contacts = ContactTables(st, self.threads, self.skin, self.interactions.history_width)
+        self.contacts = ContactTables(st, self.threads, self.skin,
+                                      self.interactions.table_width(self.track_energy))
         self.prepared = True
+        if self.track_energy:
+            energy.start(self)
         self.dt = choose_time_step(self)
         self.rebuild_neighbours()
         self.monitor.check_energy(self)  # the energy monitor's first reference
 
     def _allocate_forces(self) -> None:
-        n, T = self.state.n_particles, self.threads
+        n, T, e = self.state.n_particles, self.threads, self.track_energy
         self.force_buf = np.zeros((T, n, 3))
         self.torque_buf = np.zeros((T, n, 3))
-        self.contact_stats = np.zeros((T, N_CONTACT_STATS))
+        self.contact_stats = np.zeros((T, N_CONTACT_STATS_ENERGY if e else N_CONTACT_STATS))
         self.body_stats = np.zeros((T, ki.N_BODY_STATS))
+        self.body_energy = np.zeros((T if e else 0, ki.N_BODY_ENERGY))  # dem_core.energy
         self.body_chunks = ki.even_chunks(self.state.n_bodies, T)
 
     def _scene_changed(self, exclusion: bool = False) -> None:

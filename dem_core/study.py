@@ -20,7 +20,9 @@ units in the ``units`` attributes) hold one row per variant: its knob values, st
 time [s], steps, particles, element-steps (particles x steps), every output and its
 relative error against the reference's value (absolute where the reference's is 0;
 columns ``NAME`` and ``error_NAME``, a series' ``time_series.NAME``),
-the largest of those errors, and whether the variant is on the Pareto front of cost
+the largest of those errors, the variant's energy balance error (``energy_balance_error``,
+:mod:`dem_core.energy`: the accuracy measure that needs no reference; ``energy: false``
+in the study file leaves the account off), and whether the variant is on the Pareto front of cost
 (element-steps: the machine's speed and a fresh worker's kernel loading do not enter it)
 against that error; ``OUT/study.png`` draws error against cost with the front.
 """
@@ -52,6 +54,8 @@ class Study(BaseModel):
     outputs: list[str] = Field(..., min_length=1, description="/results names, or time_series/NAME")
     reference: dict[str, Any] | None = Field(None, description="knob values of the reference variant")
     overrides: list[str] = Field([], description="KEY=VALUE for every variant")
+    energy: bool = Field(True, description="keep every variant's energy account and report its "
+                                           "balance error (outputs.energy)")
 
     @field_validator("knobs")
     @classmethod
@@ -109,7 +113,8 @@ def _jobs(study: Study, scenario: Path, out: Path) -> list:
 
     jobs = []
     for i, v in enumerate(variants(study)):
-        over = tuple(study.overrides) + ("sweep=null",) + tuple(
+        over = tuple(study.overrides) + ("sweep=null",) + (
+            ("outputs.energy=true",) if study.energy else ()) + tuple(
             f"{k}={json.dumps(x)}" for k, x in v.items())
         try:
             check_file(scenario, list(over))
@@ -123,11 +128,14 @@ def _read_run(path: Path, outputs: list[str]) -> dict:
     """Wall time, steps, particles and the outputs of one run's results.h5 (NaN if absent)."""
     import h5py
 
-    row = {"wall_s": math.nan, "steps": math.nan, "particles": math.nan}
+    row = {"wall_s": math.nan, "steps": math.nan, "particles": math.nan,
+           "energy_balance_error": math.nan}
     row.update({o: math.nan for o in outputs})
     if not (path / "results.h5").exists():
         return row
     with h5py.File(path / "results.h5", "r") as h:
+        if "results/energy_balance_error" in h:
+            row["energy_balance_error"] = float(h["results/energy_balance_error"][()])
         if "stages" in h:
             row["wall_s"] = float(np.sum(h["stages/wall_s"][()]))
             row["steps"] = float(np.sum(h["stages/steps"][()]))
@@ -206,7 +214,7 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
     for k in study.knobs:
         table[k] = [json.dumps(v[k]) for v in vs]
     table["status"] = [o.status for o in outcomes]
-    for c in ("wall_s", "steps", "particles"):
+    for c in ("wall_s", "steps", "particles", "energy_balance_error"):
         table[c] = np.array([r[c] for r in rows])
     table["element_steps"] = table["particles"] * table["steps"]
     if study.reference is not None:
@@ -238,13 +246,15 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
     for i, v in enumerate(vs):
         mark = " *" if table["pareto"][i] else ""
         print(f"  {i:2d} {v}: {table['status'][i]}, {table['wall_s'][i]:.3g} s, "
-              f"max error {table['max_error'][i]:.3g}{mark}")
+              f"max error {table['max_error'][i]:.3g}, energy balance "
+              f"{table['energy_balance_error'][i]:.3g}{mark}")
     print(f"written: {out / 'study.csv'}, {out / 'results.h5'}, {out / 'study.png'} "
           "(* on the Pareto front)")
     return table
 
 
-UNITS = {"wall_s": "s", "steps": "1", "particles": "1", "element_steps": "1", "max_error": "1"}
+UNITS = {"wall_s": "s", "steps": "1", "particles": "1", "element_steps": "1", "max_error": "1",
+         "energy_balance_error": "1"}
 
 
 def _write(out: Path, table: dict, study: Study, study_file: Path, scenario: Path) -> None:

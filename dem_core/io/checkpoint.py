@@ -38,7 +38,8 @@ def simulation_state(sim) -> dict[str, dict]:
         sim.prepare()
     return dict(state={k: v for k, v in vars(sim.state).items() if isinstance(v, np.ndarray)},
                 simulation=dict(gravity=sim.gravity, summary=sim.summary, buf_lo=sim.buf_lo,
-                                buf_hi=sim.buf_hi),
+                                buf_hi=sim.buf_hi, energy_account=sim.energy_account,
+                                energy_reference=sim.energy_reference),
                 walls=sim.walls.state(), contacts=sim.contacts.state(),
                 bonds=sim.interactions.state())
 
@@ -235,6 +236,12 @@ def read_simulation(f, sim, path: str = "", resize: bool = False) -> None:
             arr[...] = data
     for name in ("gravity", "summary", "buf_lo", "buf_hi"):
         getattr(sim, name)[...] = f["simulation"][name][()]
+    account = f["simulation"].get("energy_account")
+    if account is not None and account.shape[0]:  # the energy account goes on
+        if sim.energy_account.shape != account.shape:
+            sim.account_energy()
+        sim.energy_account[...] = account[()]
+        sim.energy_reference[...] = f["simulation"]["energy_reference"][()]
 
     def group(name):
         return {k: v[()] for k, v in f[name].items()}

@@ -34,6 +34,12 @@ from dem_core.config import jit, pjit
 from dem_core.kernels.rotation import quat_advance, quat_rotate, world_inertia_solve
 
 N_BODY_STATS = 5
+#: the energy account's per-thread sums of the integrators, (threads, N_BODY_ENERGY): the two
+#: halves of this step's work of gravity, of the dissipation by local damping (>= 0) and of
+#: the work of the constraints (fixed, prescribed, attached bodies) [J] (see :func:`_work`),
+#: and the kinetic energy at the step's time [J]
+N_BODY_ENERGY = 7  # columns of the integrators' energy sums: the halves (a, b) of gravity,
+#: damping and constraints, and the kinetic energy
 
 
 @jit(inline="always")
@@ -108,6 +114,35 @@ def _net_force(b, m, gx, gy, gz, fx, fy, fz, mx, my, mz, record, body_force, bod
     return fx, fy, fz
 
 
+@jit(inline="always")
+def _work(m, gx, gy, gz, dt, u, f, v0, vfree, v1, um, mm, w0, lfree, l1, w1):
+    """One body's share of the energy account in this step [J]: the halves ``(a, b)`` of
+    the work of gravity, of the energy local damping dissipates (>= 0) and of the work of
+    the constraints, and its kinetic energy
+    at the step's time, ``K = m v0 . v1 / 2 + w0 . L1 / 2`` (``v0``, ``v1`` the old and new
+    half-step velocities, ``w0``, ``w1`` angular; ``u``/``um`` the force and moment before
+    damping, ``f``/``mm`` after, ``vfree``/``lfree`` before the constraints set theirs).
+    A force F of this step gives ``a = F . v0 dt / 2`` and ``b = F . v1 dt / 2``: this
+    step's ``a`` plus the last step's ``b`` is the trapezoidal rule ``(F_n + F_(n-1)) / 2 .
+    v0 dt`` over the last displacement, under which the change of K is the work of every
+    force exactly (and, with the strain energy at the step's positions, a linear spring
+    conserves K plus its energy exactly) (tuples of 3)."""
+    gv0 = gx * v0[0] + gy * v0[1] + gz * v0[2]
+    gv1 = gx * v1[0] + gy * v1[1] + gz * v1[2]
+    dx, dy, dz = f[0] - u[0], f[1] - u[1], f[2] - u[2]
+    mx, my, mz = mm[0] - um[0], mm[1] - um[1], mm[2] - um[2]
+    jx, jy, jz = m * (v1[0] - vfree[0]), m * (v1[1] - vfree[1]), m * (v1[2] - vfree[2])
+    kx, ky, kz = l1[0] - lfree[0], l1[1] - lfree[1], l1[2] - lfree[2]
+    h = 0.5 * dt
+    return (h * m * gv0, h * m * gv1,
+            -h * (dx * v0[0] + dy * v0[1] + dz * v0[2] + mx * w0[0] + my * w0[1] + mz * w0[2]),
+            -h * (dx * v1[0] + dy * v1[1] + dz * v1[2] + mx * w1[0] + my * w1[1] + mz * w1[2]),
+            0.5 * (jx * v0[0] + jy * v0[1] + jz * v0[2] + kx * w0[0] + ky * w0[1] + kz * w0[2]),
+            0.5 * (jx * v1[0] + jy * v1[1] + jz * v1[2] + kx * w1[0] + ky * w1[1] + kz * w1[2]),
+            0.5 * (m * (v0[0] * v1[0] + v0[1] * v1[1] + v0[2] * v1[2])
+                   + w0[0] * l1[0] + w0[1] * l1[1] + w0[2] * l1[2]))
+
+
 @pjit
 def integrate_bodies(
     dt, gravity, alpha, chunks,
@@ -115,9 +150,11 @@ def integrate_bodies(
     body_orientation, body_mass, body_inertia, fixed_dof, prescribed_velocity,
     prescribed_angular_velocity, attached_wall, wall_velocity, body_force, body_torque,
     offset, radius, position, velocity, angular_velocity, reference_position,
-    force_buf, torque_buf, buf_lo, buf_hi, stats, record_forces,
+    force_buf, torque_buf, buf_lo, buf_hi, stats, record_forces, energy=None,
 ):
-    """Advance every body by one time step ``dt`` [s] (see module docstring)."""
+    """Advance every body by one time step ``dt`` [s] (see module docstring).  ``energy``:
+    None, or the (threads, 7) sums of the energy account (:func:`_work`) this step writes
+    (a separate compilation: a scene without the account runs none of its code)."""
     n_threads = force_buf.shape[0]
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
     for t in numba.prange(chunks.shape[0] - 1):
@@ -126,6 +163,7 @@ def integrate_bodies(
         max_d2 = 0.0
         max_step = 0.0
         n_bad = 0.0
+        ga = gb = da = db = ca = cb = ek = 0.0  # the energy account's sums (see _work)
         for b in range(chunks[t], chunks[t + 1]):
             p0 = body_start[b]
             p1 = body_start[b + 1]
@@ -180,12 +218,16 @@ def integrate_bodies(
             wx = body_angular_velocity[b, 0]
             wy = body_angular_velocity[b, 1]
             wz = body_angular_velocity[b, 2]
+            if energy is not None:
+                u, um, v0, w0 = (fx, fy, fz), (mx, my, mz), (vx, vy, vz), (wx, wy, wz)
             fx, fy, fz, mx, my, mz = _damped(fx, fy, fz, mx, my, mz, vx, vy, vz, wx, wy, wz, alpha)
             # --- translation ---
             inv_m = 1.0 / m
-            vx, vy, vz = _constrain_translation(
-                dof, b, vx + dt * fx * inv_m, vy + dt * fy * inv_m, vz + dt * fz * inv_m,
-                attached_wall, wall_velocity, prescribed_velocity)
+            vx, vy, vz = vx + dt * fx * inv_m, vy + dt * fy * inv_m, vz + dt * fz * inv_m
+            if energy is not None:
+                vfree = (vx, vy, vz)
+            vx, vy, vz = _constrain_translation(dof, b, vx, vy, vz, attached_wall, wall_velocity,
+                                                prescribed_velocity)
             bx += dt * vx
             by += dt * vy
             bz += dt * vz
@@ -217,6 +259,8 @@ def integrate_bodies(
                 for _ in range(3):
                     hw, hx, hy, hz = quat_advance(qw, qx, qy, qz, wx, wy, wz, 0.5 * dt)
                     wx, wy, wz = world_inertia_solve(hw, hx, hy, hz, i1, i2, i3, lx, ly, lz)
+            if energy is not None:
+                lfree = (lx, ly, lz)
             if dof & 0b111000:
                 wx, wy, wz = _constrain_rotation(dof, b, wx, wy, wz, prescribed_angular_velocity)
                 if isotropic:
@@ -226,6 +270,18 @@ def integrate_bodies(
                 else:
                     sx, sy, sz = quat_rotate(qw, -qx, -qy, -qz, wx, wy, wz)
                     lx, ly, lz = quat_rotate(qw, qx, qy, qz, sx * i1, sy * i2, sz * i3)
+            if energy is not None:  # (pruned at compile time without the account)
+                if math.isfinite(m):
+                    e0, e1, e2, e3, e4, e5, e6 = _work(m, gx, gy, gz, dt, u, (fx, fy, fz), v0, vfree,
+                                                       (vx, vy, vz), um, (mx, my, mz), w0, lfree,
+                                                       (lx, ly, lz), (wx, wy, wz))
+                    ga += e0
+                    gb += e1
+                    da += e2
+                    db += e3
+                    ca += e4
+                    cb += e5
+                    ek += e6
             body_angular_momentum[b, 0] = lx
             body_angular_momentum[b, 1] = ly
             body_angular_momentum[b, 2] = lz
@@ -281,6 +337,9 @@ def integrate_bodies(
         stats[t, 2] = max_d2
         stats[t, 3] = max_step
         stats[t, 4] = n_bad
+        if energy is not None:
+            energy[t, 0], energy[t, 1], energy[t, 2], energy[t, 3] = ga, gb, da, db
+            energy[t, 4], energy[t, 5], energy[t, 6] = ca, cb, ek
 
 
 @jit
@@ -313,14 +372,54 @@ S_UNBALANCED_SUM, S_N_FREE, S_MAX_DISP2, S_MAX_STEP, S_N_BAD = range(5)
 S_FORCE_SUM, S_ACTIVE, S_MAX_OVERLAP, S_SLIDING = range(5, 9)
 S_WALL_DISP = 9
 N_SUMMARY = 10
+#: the running energy account (``Simulation.energy_account``) [J]: cumulative dissipation by
+#: friction, dashpots and local damping (>= 0), cumulative work done on the particles by
+#: gravity, by the constraints and by moving walls, and the contacts' strain energy now
+E_FRICTION, E_DASHPOT, E_DAMPING, E_GRAVITY, E_CONSTRAINT, E_WALLS, E_STRAIN = range(7)
+E_KINETIC = 7  # the kinetic energy at the last step's time (see _work)
+N_ENERGY = 8
+#: after the terms: the strain and kinetic energy the account starts with, whether it has,
+#: and the second halves of the last step's work of gravity, damping, constraints, walls
+E_STRAIN0, E_KINETIC0, E_STARTED, P_PENDING = 8, 9, 10, 11
+N_ACCOUNT = 15
 
 
 @jit
 def finish_step(dt, body_stats, contact_stats, wall_force_buf, wall_stiffness_buf,
                 wall_force, wall_stiffness, wall_normal_force, wall_point, wall_velocity, wall_radius,
-                wall_radius_rate, wall_displacement, summary):
+                wall_radius_rate, wall_displacement, summary, energy, body_energy):
     """Reduce per-thread statistics and wall resultants, zero the buffers, move the walls
-    by one step of their velocity, and fill ``summary`` (see ``S_*``)."""
+    by one step of their velocity, and fill ``summary`` (see ``S_*``); with an ``energy``
+    account (length ``N_ACCOUNT``, else empty) add this step's terms to it (see ``E_*``)
+    from the contacts' statistics and the integrators' ``body_energy``:
+    a wall does the work ``-(F_w . v_w + N_w rate_w) dt`` on the particles (F_w the force on
+    the wall, N_w the normal force pressing it, rate_w a cylinder's radius rate), taken by
+    the trapezoidal rule as the bodies' work (:func:`_work`)."""
+    track = energy.shape[0] > 0
+    started = track and energy[E_STARTED] != 0.0
+    if track:
+        for e in range(4):  # the last step's second halves (see _work)
+            if started:
+                energy[(E_GRAVITY, E_DAMPING, E_CONSTRAINT, E_WALLS)[e]] += energy[P_PENDING + e]
+            energy[P_PENDING + e] = 0.0
+        energy[E_KINETIC] = 0.0
+        for t in range(body_energy.shape[0]):
+            for e in range(3):
+                if started:
+                    energy[(E_GRAVITY, E_DAMPING, E_CONSTRAINT)[e]] += body_energy[t, 2 * e]
+                energy[P_PENDING + e] += body_energy[t, 2 * e + 1]
+            energy[E_KINETIC] += body_energy[t, 6]
+        if contact_stats.shape[1] > 4:
+            energy[E_STRAIN] = 0.0
+            for t in range(contact_stats.shape[0]):
+                if started:  # (the first step's dissipation belongs to the step before)
+                    energy[E_FRICTION] += contact_stats[t, 4]
+                    energy[E_DASHPOT] += contact_stats[t, 5]
+                energy[E_STRAIN] += contact_stats[t, 6]
+        if not started:  # the energy the account starts with
+            energy[E_STRAIN0] = energy[E_STRAIN]
+            energy[E_KINETIC0] = energy[E_KINETIC]
+            energy[E_STARTED] = 1.0
     for c in range(N_SUMMARY):
         summary[c] = 0.0
     for t in range(body_stats.shape[0]):
@@ -362,6 +461,11 @@ def finish_step(dt, body_stats, contact_stats, wall_force_buf, wall_stiffness_bu
         vy = wall_velocity[w, 1]
         vz = wall_velocity[w, 2]
         rr = wall_radius_rate[w]
+        if track:  # the trapezoidal rule, as for the bodies (_work)
+            half = -0.5 * dt * (fx * vx + fy * vy + fz * vz + fn * rr)
+            if started:
+                energy[E_WALLS] += half
+            energy[P_PENDING + 3] += half
         wall_point[w, 0] += dt * vx
         wall_point[w, 1] += dt * vy
         wall_point[w, 2] += dt * vz
@@ -375,7 +479,7 @@ def integrate_spheres(
     dt, gravity, alpha, chunks, position, velocity, angular_momentum, angular_velocity,
     orientation, mass, inertia, fixed_dof, prescribed_velocity, prescribed_angular_velocity,
     attached_wall, wall_velocity, body_force, body_torque, radius, reference_position,
-    force_buf, torque_buf, buf_lo, buf_hi, stats, record_forces,
+    force_buf, torque_buf, buf_lo, buf_hi, stats, record_forces, energy=None,
 ):
     """:func:`integrate_bodies` for scenes whose bodies are all single spheres (body and
     particle arrays are then the same memory): no pebble placement, no lever arms.
@@ -389,6 +493,7 @@ def integrate_spheres(
         max_d2 = 0.0
         max_step = 0.0
         n_bad = 0.0
+        ga = gb = da = db = ca = cb = ek = 0.0  # the energy account's sums (see _work)
         for b in range(chunks[t], chunks[t + 1]):
             fx = 0.0
             fy = 0.0
@@ -423,6 +528,8 @@ def integrate_spheres(
             lx = angular_momentum[b, 0]
             ly = angular_momentum[b, 1]
             lz = angular_momentum[b, 2]
+            if energy is not None:
+                u, um, v0, w0 = (fx, fy, fz), (mx, my, mz), (vx, vy, vz), (lx * inv_i, ly * inv_i, lz * inv_i)
             fx, fy, fz, mx, my, mz = _damped(fx, fy, fz, mx, my, mz, vx, vy, vz,
                                              lx * inv_i, ly * inv_i, lz * inv_i, alpha)
             inv_m = 1.0 / m
@@ -435,6 +542,8 @@ def integrate_spheres(
             wx = lx * inv_i
             wy = ly * inv_i
             wz = lz * inv_i
+            if energy is not None:
+                vfree, lfree = (vx, vy, vz), (lx, ly, lz)
             if dof != 0:
                 vx, vy, vz = _constrain_translation(dof, b, vx, vy, vz, attached_wall,
                                                     wall_velocity, prescribed_velocity)
@@ -443,6 +552,18 @@ def integrate_spheres(
                     lx = wx * inertia[b, 0]
                     ly = wy * inertia[b, 0]
                     lz = wz * inertia[b, 0]
+            if energy is not None:  # (pruned at compile time without the account)
+                if math.isfinite(m):
+                    e0, e1, e2, e3, e4, e5, e6 = _work(m, gx, gy, gz, dt, u, (fx, fy, fz), v0, vfree,
+                                                       (vx, vy, vz), um, (mx, my, mz), w0, lfree,
+                                                       (lx, ly, lz), (wx, wy, wz))
+                    ga += e0
+                    gb += e1
+                    da += e2
+                    db += e3
+                    ca += e4
+                    cb += e5
+                    ek += e6
             px = position[b, 0] + dt * vx
             py = position[b, 1] + dt * vy
             pz = position[b, 2] + dt * vz
@@ -482,12 +603,16 @@ def integrate_spheres(
         stats[t, 2] = max_d2
         stats[t, 3] = max_step
         stats[t, 4] = n_bad
+        if energy is not None:
+            energy[t, 0], energy[t, 1], energy[t, 2], energy[t, 3] = ga, gb, da, db
+            energy[t, 4], energy[t, 5], energy[t, 6] = ca, cb, ek
 
 
 def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
     """Steps 5 and 6 of :meth:`dem_core.simulation.Simulation.step`: integrate the bodies
     of ``st`` (its sphere-only path when every body is one sphere) and reduce the walls'
     resultants and the step's statistics into ``summary``."""
+    e = sim.body_energy if sim.track_energy else None
     if st.spheres_only:
         integrate_spheres(
             dt, sim.gravity, sim.local_damping, sim.body_chunks, st.position, st.velocity,
@@ -495,7 +620,7 @@ def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
             st.body_inertia, st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
             st.attached_wall, walls.velocity, st.body_force, st.body_torque, st.radius,
             st.reference_position, sim.force_buf, sim.torque_buf, sim.buf_lo, sim.buf_hi,
-            sim.body_stats, sim.record_body_forces)
+            sim.body_stats, sim.record_body_forces, e)
     else:
         integrate_bodies(
             dt, sim.gravity, sim.local_damping, sim.body_chunks, st.body_start, st.body_position,
@@ -504,8 +629,8 @@ def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
             st.prescribed_velocity, st.prescribed_angular_velocity, st.attached_wall,
             walls.velocity, st.body_force, st.body_torque, st.offset, st.radius, st.position,
             st.velocity, st.angular_velocity, st.reference_position, sim.force_buf,
-            sim.torque_buf, sim.buf_lo, sim.buf_hi, sim.body_stats, sim.record_body_forces)
+            sim.torque_buf, sim.buf_lo, sim.buf_hi, sim.body_stats, sim.record_body_forces, e)
     w = walls
     finish_step(dt, sim.body_stats, sim.contact_stats, w.force_buf, w.stiffness_buf, w.force,
                 w.stiffness, w.normal_force, w.point, w.velocity, w.radius, w.radius_rate,
-                w.displacement, summary)
+                w.displacement, summary, sim.energy_account, sim.body_energy)

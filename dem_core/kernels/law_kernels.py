@@ -10,10 +10,13 @@ A law module that defines two inline functions (``@jit(inline="always")``)::
         the particle's radius against a wall; inv_mass_sum = 1/m* [1/kg]).  With dt = 0
         (snapshots) it writes nothing and answers whether the contact is touching and
         was born at a step.
-    force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt) -> (fx, fy, fz, sliding, k_n)
+    force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt) -> (fx, fy, fz, sliding, k_n, fr, dp, se)
         the force on particle i [N] (v [m/s]: the partner's surface relative to i's, n the
-        unit normal from i to the partner), whether it is at the Coulomb limit, and its
-        normal stiffness [N/m] (servo walls); advances its history unless dt = 0.
+        unit normal from i to the partner), whether it is at the Coulomb limit, its
+        normal stiffness [N/m] (servo walls) and its friction and dashpot dissipation of
+        this step and strain energy stored now [J] (flat, not a nested tuple), e.g. from
+        :func:`dem_core.kernels.pairs.count_energy` (the law then declares
+        ``accounts_energy = True``; else return zeros); advances its history unless dt = 0.
 
 gets ``pair_kernel, wall_kernel, pair_forces, wall_forces = build(__name__)`` at the end
 of the module, with the signatures of :mod:`dem_core.kernels.pairs` and the statistics
@@ -53,8 +56,9 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
     pi_, pj_, hist, chunks = contacts
     pos, vel, omg, rad, grp, invm = particles
     force, torque, stats = out.force, out.torque, out.stats
+    energy = stats.shape[1] > kp.N_CONTACT_STATS  # the simulation accounts energy
     for t in numba.prange(chunks.shape[0] - 1):
-        acc = kp.NO_STATS
+        acc, eacc = kp.NO_STATS, kp.NO_ENERGY
         for k in range(chunks[t], chunks[t + 1]):
             i, j = pi_[k], pj_[k]
             if model_of[grp[i], grp[j]] != model_id:
@@ -65,10 +69,14 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             if law.begin(hist, k, d, row, False, ri * rj / (ri + rj), invm[i] + invm[j], dt):
                 li, lj = ri - 0.5 * d, rj - 0.5 * d
                 vx, vy, vz = kp.relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
-                fx, fy, fz, sl, kn = law.force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt)
+                fx, fy, fz, sl, kn, fr, dp, se = law.force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt)
                 kp.add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz)
                 acc = kp.count_contact(acc, fx, fy, fz, d / min(ri, rj), sl)
+                if energy:
+                    eacc = (eacc[0] + fr, eacc[1] + dp, eacc[2] + se)
         kp.add_stats(stats, t, acc)
+        if energy:
+            kp.add_energy(stats, t, eacc)
 
 
 @pjit
@@ -78,8 +86,9 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
     pos, vel, omg, rad, grp, invm = particles
     wkind, wpoint, waxis, wrad, wext, wvel, wrate, wgrp = walls
     force, torque, wforce, wstiff, stats = out
+    energy = stats.shape[1] > kp.N_CONTACT_STATS
     for t in numba.prange(chunks.shape[0] - 1):
-        acc = kp.NO_STATS
+        acc, eacc = kp.NO_STATS, kp.NO_ENERGY
         for k in range(chunks[t], chunks[t + 1]):
             w, i = wl[k], pl[k]
             if model_of[grp[i], wgrp[w]] != model_id:
@@ -91,11 +100,15 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             if law.begin(hist, k, -gap, row, True, ri, invm[i], dt):
                 li = ri + 0.5 * gap
                 vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, li, wvel, wrate, w, nx, ny, nz)
-                fx, fy, fz, sl, kn = law.force(row, hist, k, -gap, vx, vy, vz, nx, ny, nz, dt)
+                fx, fy, fz, sl, kn, fr, dp, se = law.force(row, hist, k, -gap, vx, vy, vz, nx, ny, nz, dt)
                 kp.add_wall_force(force, torque, wforce, t, i, w, fx, fy, fz, li, nx, ny, nz)
                 kp.add_wall_stiffness(wstiff, t, w, kn, fx, fy, fz, nx, ny, nz)
                 acc = kp.count_contact(acc, fx, fy, fz, -gap / ri, sl)
+                if energy:
+                    eacc = (eacc[0] + fr, eacc[1] + dp, eacc[2] + se)
         kp.add_stats(stats, t, acc)
+        if energy:
+            kp.add_energy(stats, t, eacc)
 
 
 @jit
@@ -112,8 +125,8 @@ def pair_forces(contacts, particles, table, model_of, model_id, out):
         ri, rj = rad[i], rad[j]
         if law.begin(hist, k, d, row, False, ri * rj / (ri + rj), invm[i] + invm[j], 0.0):
             vx, vy, vz = kp.relative_velocity(vel, omg, i, j, ri - 0.5 * d, rj - 0.5 * d, nx, ny, nz)
-            out[k, 0], out[k, 1], out[k, 2], sl, kn = law.force(row, hist, k, d, vx, vy, vz,
-                                                                nx, ny, nz, 0.0)
+            out[k, 0], out[k, 1], out[k, 2], sl, kn, fr, dp, se = law.force(row, hist, k, d, vx, vy,
+                                                                            vz, nx, ny, nz, 0.0)
 
 
 @jit
@@ -133,8 +146,8 @@ def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
         if law.begin(hist, k, -gap, row, True, ri, invm[i], 0.0):
             vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, ri + 0.5 * gap, wvel, wrate, w,
                                                    nx, ny, nz)
-            out[k, 0], out[k, 1], out[k, 2], sl, kn = law.force(row, hist, k, -gap, vx, vy, vz,
-                                                                nx, ny, nz, 0.0)
+            out[k, 0], out[k, 1], out[k, 2], sl, kn, fr, dp, se = law.force(row, hist, k, -gap, vx,
+                                                                            vy, vz, nx, ny, nz, 0.0)
 '''
 
 _KERNELS = ("pair_kernel", "wall_kernel", "pair_forces", "wall_forces")

@@ -52,6 +52,11 @@ STAT_ACTIVE = 1  # number of force-carrying contacts
 STAT_MAX_OVERLAP = 2  # max overlap / smaller radius [-]
 STAT_SLIDING = 3  # number of contacts at the Coulomb limit
 N_CONTACT_STATS = 4
+#: energy columns, present only while the simulation accounts energy (``stats.shape[1]`` is
+#: then ``N_CONTACT_STATS_ENERGY``): friction and dashpot dissipation of this step, and the
+#: strain energy stored now [J] (see :func:`count_energy`)
+STAT_FRICTION, STAT_DASHPOT, STAT_STRAIN = 4, 5, 6
+N_CONTACT_STATS_ENERGY = 7
 
 PairView = namedtuple("PairView", ["pair_i", "pair_j", "hist", "chunks"])
 WallPairView = namedtuple("WallPairView", ["wall", "particle", "hist", "chunks"])
@@ -267,3 +272,50 @@ def add_stats(stats, t, acc):
     stats[t, STAT_ACTIVE] += acc[1]
     stats[t, STAT_MAX_OVERLAP] = max(stats[t, STAT_MAX_OVERLAP], acc[2])
     stats[t, STAT_SLIDING] += acc[3]
+
+
+#: a thread's energy sums before its first contact (see :func:`count_energy`)
+NO_ENERGY = (0.0, 0.0, 0.0)
+
+
+@jit(inline="always")
+def slip_work(t0, t1, t2, h0, h1, h2, vtx, vty, vtz, kt, dt):
+    """Energy [J] a tangential spring of stiffness kt [N/m] lost to friction in one step:
+    the trial spring ``t`` (the old one turned into the tangent plane plus ``vt dt``) was cut
+    back to ``h`` [m].  The spring's force, by the trapezoidal rule between the old spring
+    and the new, times the slip ``t - h``: ``kt (t - vt dt + h) . (t - h) / 2`` (0 while the
+    contact sticks; in steady sliding ``mu F_n`` times the slip)."""
+    sx, sy, sz = t0 - h0, t1 - h1, t2 - h2
+    return 0.5 * kt * ((t0 - vtx * dt + h0) * sx + (t1 - vty * dt + h1) * sy + (t2 - vtz * dt + h2) * sz)
+
+
+@jit(inline="always")
+def count_energy(eacc, fn, fn_elastic, fd_before, vn, normal_strain, ft2, kt, friction,
+                 tangential_dashpot, dt):
+    """A thread's energy sums ``eacc`` = (friction [J], dashpot [J], strain [J]) with one
+    more contact, for a law of a normal spring and dashpot and a Coulomb-capped tangential
+    spring (call it only when ``stats.shape[1] == N_CONTACT_STATS_ENERGY``):
+
+    * dashpot: the normal dashpot force ``F_n - F_n,elastic`` now and ``fd_before`` [N] of the
+      step before (0 for a new contact; the law keeps it in its history) by the trapezoidal
+      rule over this step's approach ``-v_n dt`` (v_n < 0 approaching), the rule under which
+      the elastic spring's work is its energy change exactly (a one-sided rule is off by
+      about ``zeta omega dt (1 - e^2)`` of the impact's energy); with a dashpot without
+      tension the clamped force releases the spring's energy here; plus the tangential
+      dashpot's ``tangential_dashpot`` [J] of this step;
+    * friction: ``friction`` [J], the slip's work of this step (:func:`slip_work`);
+    * strain: ``normal_strain`` [J] (the law's normal spring energy) plus ``|F_t|^2 / 2 k_t``
+      (``ft2`` = |F_t|^2 of the tangential spring, k_t [N/m])."""
+    fr, dp, se = eacc
+    dp += 0.5 * ((fn - fn_elastic) + fd_before) * (-vn) * dt + tangential_dashpot
+    if kt > 0.0:
+        se += 0.5 * ft2 / kt
+    return fr + friction, dp, se + normal_strain
+
+
+@jit(inline="always")
+def add_energy(stats, t, eacc):
+    """Add a thread's energy sums (:func:`count_energy`) to ``stats[t]``."""
+    stats[t, STAT_FRICTION] += eacc[0]
+    stats[t, STAT_DASHPOT] += eacc[1]
+    stats[t, STAT_STRAIN] += eacc[2]

@@ -551,6 +551,11 @@ class OutputSpec(_Strict):
     snapshot_every: int = Field(0, ge=0, description="steps between snapshots (0: stage ends only)")
     contact_forces: bool = Field(False, description="store every force-carrying contact (pair, "
                                                     "point [m], normal, force [N]) in snapshots")
+    energy: bool = Field(False, description="keep the energy account (work of gravity, walls, "
+                                            "boundaries; dissipation by friction, dashpots, "
+                                            "damping; kinetic and strain energy; their balance) "
+                                            "as energy_* time series and /results "
+                                            "energy_balance_error")
     flush_seconds: float = Field(10.0, gt=0, description="longest wall time between file writes [s]")
     checkpoint_every: int = Field(10000, ge=0, description="steps between checkpoints (0: only "
                                                           "when a run is stopped); a run that "

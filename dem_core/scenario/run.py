@@ -50,6 +50,11 @@ class Run:
         for h in self._sources():
             if hasattr(h, "series"):
                 out.update(h.series(self.sim))
+        if self.sim.energy_account.shape[0]:
+            from dem_core.energy import UNITS
+
+            terms = self.sim.energy()
+            out.update({f"energy_{k}": (terms[k], u) for k, u in UNITS.items()})
         return out
 
     def describe(self) -> dict:
@@ -265,7 +270,7 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
                          gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
                          skin=sc.skin, safety_factor=sc.safety_factor,
                          max_overlap_ratio=sc.max_overlap_ratio,
-                         force_time_step=sc.force_time_step)
+                         force_time_step=sc.force_time_step, track_energy=sc.outputs.energy)
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     run = Run(sc, sim, plugin_params)

@@ -118,6 +118,7 @@ class Membrane(BoundaryHandleBase):
         #: (the membrane's own hoop stiffness carries part of the applied load)
         self.applied_pressure = float(params.confining_pressure)
         self._split = None  # race-free split of the triangles (threads > 1)
+        self.work = 0.0  # of the pressure on the particles since the energy account opened [J]
 
     @property
     def target_pressure(self) -> float:
@@ -129,10 +130,11 @@ class Membrane(BoundaryHandleBase):
         return self.triangles.astype(np.int64) + self.first
 
     def state(self) -> dict:
-        return {"applied_pressure": self.applied_pressure}
+        return {"applied_pressure": self.applied_pressure, "work": self.work}
 
     def restore(self, d: dict) -> None:
         self.applied_pressure = float(d["applied_pressure"])
+        self.work = float(d.get("work", 0.0))
 
     # ---------------------------------------------------------------- per step
     def apply_pressure(self, sim) -> None:
@@ -140,6 +142,9 @@ class Membrane(BoundaryHandleBase):
         if self.applied_pressure == 0.0:
             return
         pos, out = sim.state.position[self.sl], sim.force_buf[0][self.sl]
+        if sim.track_energy:  # the pressure's work at the nodes' half-step velocities
+            self.work += sim.dt * ml.pressure_power(pos, sim.state.velocity[self.sl], self.triangles,
+                                                    self.applied_pressure)
         if sim.threads == 1:
             ml.pressure_forces(pos, self.triangles, self.applied_pressure, out)
             return
@@ -346,6 +351,7 @@ def setup(sim, params: Params, context: SetupContext) -> Membrane:
         st.set_fixed(bodies, dof=DOF_ALL, velocity=(0.0, 0.0, 0.0), wall=wall)
     handle = Membrane(sim, params, first, lat, (plates[0], plates[1]))
     sim.add_hook("post_force", handle.apply_pressure)
+    sim.add_energy_source(handle)
     return handle
 
 

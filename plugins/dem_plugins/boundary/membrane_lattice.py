@@ -382,6 +382,19 @@ def pressure_forces(position, triangles, pressure, out_force):
         _add_pressure(position, triangles, t, c, out_force)
 
 
+@jit
+def pressure_power(position, velocity, triangles, pressure):
+    """Power [W] of the nodal forces of :func:`pressure_forces` at the nodes' velocities
+    [m/s] (for the energy account)."""
+    c = -pressure / 6.0
+    p = 0.0
+    for t in range(triangles.shape[0]):
+        sx, sy, sz = _doubled_area(position, triangles, t)
+        for q in (triangles[t, 0], triangles[t, 1], triangles[t, 2]):
+            p += c * (sx * velocity[q, 0] + sy * velocity[q, 1] + sz * velocity[q, 2])
+    return p
+
+
 def thread_split(triangles: np.ndarray, n: int, threads: int) -> tuple[np.ndarray, np.ndarray,
                                                                        np.ndarray]:
     """Race-free split of the triangles for :func:`pressure_forces_threads`: the triangles

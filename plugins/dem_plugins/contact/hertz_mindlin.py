@@ -12,7 +12,8 @@ and takes c from the impact integrated once (:func:`dem_core.dashpot.hertz_dampi
 lets the dashpot pull as an impact ends, with LIGGGHTS's ``hertz`` constant ``c = -2 sqrt(5/6)
 beta``, ``beta = ln e / sqrt(ln^2 e + pi^2)``.
 History (6): the spring [m], ``2 E* sqrt(R*)``, ``8 G* sqrt(R*)`` [N/m^1.5], ``c sqrt(m*)``
-[kg^0.5], set when the contact is born (0: none).  The critical time step takes the
+[kg^0.5], set when the contact is born (0: none); with the energy account open the last
+step's normal dashpot force [N].  The critical time step takes the
 stiffness at the overlap ``max_relative_overlap`` x the smaller radius, an upper bound while the
 overlaps stay below it (the run's max overlap statistic tells).
 """
@@ -31,7 +32,7 @@ from dem_core.kernels import pairs as kp
 from dem_core.kernels.law_kernels import build
 
 C_E, C_G, C_EW, C_GW, C_MU, C_DAMP, C_OVERLAP, C_NO_TENSION = range(8)  # E*, G* [Pa], mu, c, ...
-H_A, H_B, H_C = 3, 4, 5  # history: 2 E* sqrt(R*), 8 G* sqrt(R*), c sqrt(m*)
+H_A, H_B, H_C, H_FD = 3, 4, 5, 6  # history: 2 E* sqrt(R*), 8 G* sqrt(R*), c sqrt(m*), F_d
 
 
 class Params(BaseModel):
@@ -94,7 +95,7 @@ def begin(hist, k, d, row, wall, rs, inv_mass_sum, dt):
     [1/kg]), an ended one is forgotten; dt = 0 writes nothing (see law_kernels)."""
     if dt == 0.0 or d <= 0.0:
         if dt > 0.0 and hist[k, H_A] != 0.0:
-            kp.clear_history(hist, k, 6)
+            kp.clear_history(hist, k, hist.shape[1])
         return d > 0.0 and hist[k, H_A] != 0.0
     if hist[k, H_A] == 0.0:
         e_star, g_star = (row[C_EW], row[C_GW]) if wall else (row[C_E], row[C_G])
@@ -105,30 +106,40 @@ def begin(hist, k, d, row, wall, rs, inv_mass_sum, dt):
 
 @jit(inline="always")
 def force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
-    """Force [N] on particle i, whether it slides and S_n [N/m]; the new spring into
-    ``hist[k, :3]`` unless dt = 0 (see law_kernels)."""
+    """Force [N] on particle i, whether it slides, S_n [N/m] and this step's (friction,
+    dashpot [J], strain energy now [J]); the new spring into ``hist[k, :3]`` unless dt = 0."""
     sq, c, mu = math.sqrt(d), hist[k, H_C], row[C_MU]
     sn, kt = hist[k, H_A] * sq, hist[k, H_B] * sq  # S_n = 2 E* sqrt(R* d), k_t [N/m]
     vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
-    fn = sn * d * (2.0 / 3.0) - c * math.sqrt(sn) * vn
+    fe = sn * d * (2.0 / 3.0)
+    fn = fe - c * math.sqrt(sn) * vn
     if row[C_NO_TENSION] != 0.0 and fn < 0.0:
         fn = 0.0
     vtx, vty, vtz = vx - vn * nx, vy - vn * ny, vz - vn * nz
     h0, h1, h2 = kp.tangential_spring(hist[k, 0], hist[k, 1], hist[k, 2], nx, ny, nz, vtx, vty, vtz, dt)
     fmax = mu * max(fn, 0.0)
+    t0, t1, t2 = h0, h1, h2  # the trial spring (energy)
     ftx, fty, ftz, h0, h1, h2, sliding = kp.coulomb_spring(h0, h1, h2, kt, fmax)
+    tdash = 0.0
     if not sliding:  # spring and dashpot together within mu F_n, or the contact slides
         ct = c * math.sqrt(kt)
         ftx, fty, ftz = ftx + ct * vtx, fty + ct * vty, ftz + ct * vtz
         f2 = ftx * ftx + fty * fty + ftz * ftz
+        tdash = ct * (vtx * vtx + vty * vty + vtz * vtz) * dt
         if f2 > fmax * fmax:
             s = fmax / math.sqrt(f2)
-            ftx, fty, ftz, sliding = ftx * s, fty * s, ftz * s, True
+            ftx, fty, ftz, sliding, tdash = ftx * s, fty * s, ftz * s, True, 0.0
             if kt > 0.0:
                 h0, h1, h2 = ftx / kt, fty / kt, ftz / kt
+    fd = hist[k, H_FD] if hist.shape[1] > H_FD else 0.0
+    slip = kp.slip_work(t0, t1, t2, h0, h1, h2, vtx, vty, vtz, kt, dt) if sliding else 0.0
+    fr, dp, se = kp.count_energy(kp.NO_ENERGY, fn, fe, fd, vn, 0.4 * fe * d,
+                                 kt * kt * (h0 * h0 + h1 * h1 + h2 * h2), kt, slip, tdash, dt)
     if dt > 0.0:
         hist[k, 0], hist[k, 1], hist[k, 2] = h0, h1, h2
-    return -fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, sliding, sn
+        if hist.shape[1] > H_FD:  # the energy account is open
+            hist[k, H_FD] = fn - fe
+    return -fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, sliding, sn, fr, dp, se
 
 
 pair_kernel, wall_kernel, pair_forces, wall_forces = build(__name__)
@@ -140,12 +151,14 @@ class HertzMindlin:
     name = "hertz_mindlin"
     Params = Params
     history_width = 6
+    energy_history = 1  # the last step's normal dashpot force, kept while the account is open
     n_coefficients = 8
     pack = staticmethod(pack)
     stiffness = staticmethod(stiffness)
     damping_ratio = staticmethod(lambda row: 0.5 * float(row[C_DAMP]))  # zeta = c / 2
     example = {"youngs_modulus": 1.0e7, "poissons_ratio": 0.25, "friction_coefficient": 0.5}
     provides_wall_stiffness = True  # law_kernels' wall kernel adds S_n and the pressing force
+    accounts_energy = True  # and friction, dashpot and strain energy
     pair_kernel = pair_kernel
     wall_kernel = wall_kernel
     pair_forces = pair_forces

@@ -50,7 +50,8 @@ the stiffest contact of the group pair, a bound above every cell of the table in
 modes (mean plus deviation <= 1.5 f (1 - e) / e), conservative by 1.3x at e = 0.95 to 5x
 at e = 0.05 (e = 0.3, tol = 0.01: f = 0.0029, about 600 steps per contact).
 History per contact (6 values): the tangential spring vector, then ``k_n``, ``k_t`` and
-the dashpot coefficient ``c_n`` [N s/m], computed once when the contact is born (YADE's
+the dashpot coefficient ``c_n`` [N s/m], computed once when the contact is born, and with
+the energy account open a seventh, the normal dashpot force of the last step [N] (YADE's
 split: contact parameters are set at creation; the radii and masses of a contact do not
 change while it lasts).  ``k_n = 0`` marks a pair that is not in contact.  The friction
 coefficient is read from the table every step, so changing it between stages acts at once
@@ -69,7 +70,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from dem_core.config import jit, pjit
 from dem_core.dashpot import linear_damping_ratio
 from dem_core.kernels.pairs import (
+    N_CONTACT_STATS,
+    NO_ENERGY,
     NO_STATS,
+    add_energy,
     add_pair_force,
     add_stats,
     add_wall_force,
@@ -77,7 +81,9 @@ from dem_core.kernels.pairs import (
     clear_history,
     coulomb_spring,
     count_contact,
+    count_energy,
     relative_velocity,
+    slip_work,
     sphere_pair,
     tangential_spring,
     wall_relative_velocity,
@@ -91,7 +97,7 @@ C_MODE, C_A, C_B, C_MU, C_TWO_ZETA, C_NO_TENSION, C_DT_FRACTION = range(7)
 #: the time-step rule of ``restitution_tolerance``: dt <= tol e / (RULE (1 - e)) x 2/omega
 RESTITUTION_RULE = 1.5
 # history layout
-H_KN, H_KS, H_CN = 3, 4, 5
+H_KN, H_KS, H_CN, H_FD = 3, 4, 5, 6
 
 
 class Params(BaseModel):
@@ -181,9 +187,17 @@ def _law(mu, kn, ks, cn, clip, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt):
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
-    h0, h1, h2 = tangential_spring(h0, h1, h2, nx, ny, nz, vtx, vty, vtz, dt)
-    ftx, fty, ftz, h0, h1, h2, sliding = coulomb_spring(h0, h1, h2, ks, mu * max(fn, 0.0))
-    return (-fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, h0, h1, h2, sliding)
+    t0, t1, t2 = tangential_spring(h0, h1, h2, nx, ny, nz, vtx, vty, vtz, dt)
+    ftx, fty, ftz, h0, h1, h2, sliding = coulomb_spring(t0, t1, t2, ks, mu * max(fn, 0.0))
+    slip = slip_work(t0, t1, t2, h0, h1, h2, vtx, vty, vtz, ks, dt) if sliding else 0.0  # (energy)
+    return (-fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, h0, h1, h2, sliding, fn, vn, slip)
+
+
+@jit(inline="always")
+def _energy(eacc, kn, ks, ov, fn, fd_before, vn, h0, h1, h2, slip, dt):
+    """One contact's dissipation and strain energy into ``eacc`` (dem_core.kernels.pairs)."""
+    return count_energy(eacc, fn, kn * ov, fd_before, vn, 0.5 * kn * ov * ov,
+                        ks * ks * (h0 * h0 + h1 * h1 + h2 * h2), ks, slip, 0.0, dt)
 
 
 @pjit
@@ -202,9 +216,11 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
     force = out.force
     torque = out.torque
     stats = out.stats
+    energy = stats.shape[1] > N_CONTACT_STATS  # the simulation accounts energy
     # (fields unpacked before prange: see dem_core.kernels.pairs)
     for t in numba.prange(chunks.shape[0] - 1):
         acc = NO_STATS
+        eacc = NO_ENERGY
         for k in range(chunks[t], chunks[t + 1]):
             i = pi_[k]
             j = pj_[k]
@@ -215,7 +231,7 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             ov, nx, ny, nz = sphere_pair(pos, rad, i, j)
             if ov <= 0.0:
                 if hist[k, H_KN] != 0.0:  # the contact ends: forget it
-                    clear_history(hist, k, 6)
+                    clear_history(hist, k, hist.shape[1])
                 continue
             ri = rad[i]
             rj = rad[j]
@@ -233,15 +249,20 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             li = ri - 0.5 * ov
             lj = rj - 0.5 * ov
             vx, vy, vz = relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
-            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gj, C_MU], kn, ks, cn,
-                                             table[gi, gj, C_NO_TENSION], ov, vx, vy, vz,
-                                             nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
+            fx, fy, fz, h0, h1, h2, sl, fn, vn, slip = _law(
+                table[gi, gj, C_MU], kn, ks, cn, table[gi, gj, C_NO_TENSION], ov, vx, vy, vz,
+                nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
             hist[k, 0] = h0
             hist[k, 1] = h1
             hist[k, 2] = h2
             add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz)
             acc = count_contact(acc, fx, fy, fz, ov / min(ri, rj), sl)
+            if energy:
+                eacc = _energy(eacc, kn, ks, ov, fn, hist[k, H_FD], vn, h0, h1, h2, slip, dt)
+                hist[k, H_FD] = fn - kn * ov
         add_stats(stats, t, acc)
+        if energy:
+            add_energy(stats, t, eacc)
 
 
 @pjit
@@ -270,8 +291,10 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
     wforce = out.wall_force
     wstiff = out.wall_stiffness
     stats = out.stats
+    energy = stats.shape[1] > N_CONTACT_STATS
     for t in numba.prange(chunks.shape[0] - 1):
         acc = NO_STATS
+        eacc = NO_ENERGY
         for k in range(chunks[t], chunks[t + 1]):
             w = wl[k]
             i = pl[k]
@@ -284,7 +307,7 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
                                        pos[i, 0], pos[i, 1], pos[i, 2], ri)
             if gap >= 0.0:
                 if hist[k, H_KN] != 0.0:
-                    clear_history(hist, k, 6)
+                    clear_history(hist, k, hist.shape[1])
                 continue
             ov = -gap
             kn = hist[k, H_KN]
@@ -300,16 +323,21 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             cn = hist[k, H_CN]
             li = ri - 0.5 * ov
             vx, vy, vz = wall_relative_velocity(vel, wv, i, li, wvel, wrate, w, nx, ny, nz)
-            fx, fy, fz, h0, h1, h2, sl = _law(table[gi, gw, C_MU], kn, ks, cn,
-                                             table[gi, gw, C_NO_TENSION], ov, vx, vy, vz,
-                                             nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
+            fx, fy, fz, h0, h1, h2, sl, fn, vn, slip = _law(
+                table[gi, gw, C_MU], kn, ks, cn, table[gi, gw, C_NO_TENSION], ov, vx, vy, vz,
+                nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
             hist[k, 0] = h0
             hist[k, 1] = h1
             hist[k, 2] = h2
             add_wall_force(force, torque, wforce, t, i, w, fx, fy, fz, li, nx, ny, nz)
             add_wall_stiffness(wstiff, t, w, kn, fx, fy, fz, nx, ny, nz)
             acc = count_contact(acc, fx, fy, fz, ov / ri, sl)
+            if energy:
+                eacc = _energy(eacc, kn, ks, ov, fn, hist[k, H_FD], vn, h0, h1, h2, slip, dt)
+                hist[k, H_FD] = fn - kn * ov
         add_stats(stats, t, acc)
+        if energy:
+            add_energy(stats, t, eacc)
 
 
 @jit
@@ -398,6 +426,7 @@ class LinearElastic:
     name = "linear_elastic"
     Params = Params
     history_width = 6
+    energy_history = 1  # the last step's normal dashpot force, kept while the account is open
     n_coefficients = 7
     pack = staticmethod(pack)
     stiffness = staticmethod(stiffness)
@@ -405,6 +434,7 @@ class LinearElastic:
     accuracy_fraction = staticmethod(row_accuracy_fraction)
     example = {"normal_stiffness": 1.0e5, "shear_stiffness": 8.0e4, "friction_coefficient": 0.5}
     provides_wall_stiffness = True  # the wall kernel adds k_n and the pressing force
+    accounts_energy = True  # its kernels add friction, dashpot and strain energy
     pair_kernel = pair_kernel
     wall_kernel = wall_kernel
     pair_forces = pair_forces
