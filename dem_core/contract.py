@@ -70,6 +70,9 @@ MEMBERS: dict[str, tuple[Member, ...]] = {
                "bool: with the energy account open (out.stats has N_CONTACT_STATS_ENERGY "
                "columns) the kernels add each contact's friction and dashpot dissipation "
                "[J] and strain energy [J] (dem_core.kernels.pairs.count_energy)"),
+        Member("energy_history", False, "int",
+               "history values the law keeps after its history_width ones while the energy "
+               "account is open (the contact tables are that much wider only then)"),
         Member("damping_ratio", False, "callable",
                "(row) -> zeta [-]: the dashpot's critical-damping ratio (the critical time "
                "step is lowered by sqrt(1 + zeta^2) - zeta)"),

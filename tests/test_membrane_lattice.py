@@ -631,10 +631,21 @@ def test_cylinder_under_external_pressure(tube):
         before = buf.sum(axis=0)
         ml.pressure_forces(s.state.position, lat.triangles, sigma, buf)
         net[:] = buf.sum(axis=0) - before
+        pressure.work += s.dt * ml.pressure_power(s.state.position, s.state.velocity, lat.triangles, sigma)
 
+    pressure.work = 0.0  # a hook that reports its work to the energy account
     sim.add_hook("post_force", pressure)
+    sim.add_energy_source(pressure)
+    sim.account_energy()
     sim.step(6000)
     assert sim.unbalanced_force_ratio < 1e-6
+    # the pressure's work went into the bonds and local damping, half each (Clapeyron: a
+    # linear structure under a constant load stores half the load's work; measured: the
+    # balance 3e-6 of the work)
+    acct = sim.energy()
+    assert acct["complete"] and acct["work_boundaries"] > 0.0
+    assert abs(acct["balance"]) < 1e-4 * acct["scale"]
+    assert acct["strain_bonds"] == pytest.approx(0.5 * acct["work_boundaries"], rel=0.01)
     assert np.abs(net).max() < 1e-9 * sigma * 2 * math.pi * lat.radius * lat.height
     K = lat.ring.max() + 1
     central = (lat.ring >= K // 3) & (lat.ring <= K - 1 - K // 3)

@@ -65,14 +65,20 @@ def test_flat_faced_clast_on_a_plate_slips_at_tan_alpha(tmp_path):
 
 def test_membrane_piece_on_a_plate_slips_at_tan_alpha(tmp_path):
     """The shipped membrane-wall test, one angle, a 15 x 15 mm piece: the bonded sheet on
-    a flat plate slides as a block (within one friction step, 1 degree)."""
+    a flat plate slides as a block (within one friction step, 1 degree), and its energy
+    account closes: gravity's work went to friction and damping (measured balance 2e-12)."""
     out = tmp_path / "mw"
-    small = ["--set", "boundaries.0.params.length=0.015", "--set", "boundaries.0.params.width=0.015"]
+    small = ["--set", "boundaries.0.params.length=0.015", "--set", "boundaries.0.params.width=0.015",
+             "--set", "outputs.energy=true"]
     assert main([str(MEMBRANE_WALL), "--no-progress", "--out", str(out), "--set", "sweep=null"]
                 + small) == 0
     with h5py.File(out / "results.h5") as f:
         mu = float(f["results/friction_coefficient"][()])
         a = float(f["results/slope_angle"][()])
+        assert f["results/energy_account_complete"][()] == 1.0
+        assert f["results/energy_balance_error"][()] < 1e-3
+        ts = f["time_series"]
+        assert ts["energy_dissipated_friction"][-1] > 0.5 * ts["energy_work_gravity"][-1] > 0.0
     assert math.tan(math.radians(a)) - 0.01 - 1e-9 <= mu < math.tan(math.radians(a))
 
 
