@@ -11,6 +11,7 @@ every kernel source, so an edited helper never leaves a stale inlined copy behin
 
 from __future__ import annotations
 
+import operator
 import os
 
 import numba
@@ -165,3 +166,52 @@ def set_threads(n: int | None) -> int:
         numba.set_num_threads(n)
     _refresh_parallel()
     return numba.get_num_threads()
+
+
+def entry_point(kernel, args: tuple):
+    """The compiled function of ``kernel`` (a numba dispatcher or a :class:`ThreadedKernel`,
+    whose variant is chosen by the threads set now) for the types of ``args``, compiled or
+    loaded from the cache if needed, callable without numba's type dispatch.
+
+    Numba resolves the type of every argument on every call, in Python for tuples: a
+    kernel taking the views of :mod:`dem_core.kernels.pairs` (namedtuples of arrays) spends
+    about 17 us per call on it (measured on a 340-particle scene whose kernels work for a
+    few us).  The entry point skips it; its caller must pass arguments of the same types
+    (dtype, dimensions, layout) on every call, as :class:`BoundCalls` ensures."""
+    disp = kernel
+    if isinstance(kernel, ThreadedKernel):
+        p = _parallel_now if _parallel_now is not None else _refresh_parallel()
+        disp = kernel.parallel if p else kernel.serial
+    elif not hasattr(kernel, "overloads"):  # not a numba function (a Python wrapper): as it is
+        return kernel
+    sig = tuple(numba.typeof(a) for a in args)
+    if sig not in disp.overloads:
+        disp.compile(sig)
+    return disp.overloads[sig].entry_point
+
+
+class BoundCalls:
+    """A simulation's kernel calls, each bound to its compiled function (:func:`entry_point`)
+    for the arguments it was last called with: ``calls(key, kernel, *args)``.  A call whose
+    arguments are the very same objects as the last one's (checked by identity, about 1 us
+    for 30 arguments) goes straight to the compiled function; any other argument (a new
+    array, a view re-made, a number assigned again) binds again, so a type can never
+    change under a bound function.  ``DEM_CHECKED_DISPATCH=1`` calls through numba's type
+    dispatch every time instead (for debugging a plugin)."""
+
+    CHECKED = os.environ.get("DEM_CHECKED_DISPATCH", "0") == "1"
+
+    def __init__(self):
+        self._bound: dict = {}
+
+    def clear(self) -> None:
+        """Forget every binding (and the arguments it holds)."""
+        self._bound.clear()
+
+    def __call__(self, key, kernel, *args):
+        if self.CHECKED:
+            return kernel(*args)
+        bound = self._bound.get(key)
+        if bound is None or len(bound[1]) != len(args) or not all(map(operator.is_, bound[1], args)):
+            bound = self._bound[key] = (entry_point(kernel, args), args)
+        return bound[0](*args)

@@ -60,6 +60,22 @@ class Interactions:
         self.bond_start = np.zeros(1, dtype=np.int64)
         self.bond_partner = np.zeros(1, dtype=np.int32)
 
+    def apply(self, sim, dt: float) -> None:
+        """Step 3 of :meth:`dem_core.simulation.Simulation.step`: each contact model's pair
+        kernel over the particle pairs and its wall kernel over the particle-wall pairs,
+        then each bond set's kernel over its bonds, through the simulation's bound calls
+        (:class:`dem_core.config.BoundCalls`)."""
+        calls, pv, out, tabs = sim.calls, sim.particle_view, sim.force_output, sim.contacts
+        for k, b in enumerate(self.bindings):
+            if tabs.n_pairs:
+                calls(("pairs", k), b.model.pair_kernel, sim.pair_view, pv, b.table, self.model_of,
+                      b.model_id, dt, out)
+            if sim.walls.n and tabs.n_wall_pairs and b.model.wall_kernel is not None:
+                calls(("walls", k), b.model.wall_kernel, sim.wall_pair_view, pv, sim.wall_view, b.table,
+                      self.model_of, b.model_id, dt, out)
+        for k, b in enumerate(self.bonds):
+            calls(("bonds", k), b.model.pair_kernel, b.view, pv, b.table, b.model_of, 0, dt, out)
+
     @property
     def empty(self) -> bool:
         return not self.bindings and not self.bonds

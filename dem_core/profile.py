@@ -85,14 +85,16 @@ class Profile:
         self.undo.append(lambda: vars(sim).pop("step", None))
 
     def _timed(self, fn, label):
-        t, calls = self.t, self.calls
+        from dem_core.config import BoundCalls
+
+        t, calls, bound = self.t, self.calls, BoundCalls()  # a kernel is timed as the step calls it
 
         def wrapper(*a, **kw):
             calls[label] += 1
             first = self.first_apart and calls[label] == 1
             t0 = time.perf_counter()
             try:
-                return fn(*a, **kw)
+                return fn(*a, **kw) if kw or not a else bound(id(a[0]), fn, *a)
             finally:
                 t[FIRST if first else label] += time.perf_counter() - t0
         return wrapper

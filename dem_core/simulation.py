@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dem_core import energy
-from dem_core.config import set_threads
+from dem_core.config import BoundCalls, set_threads
 from dem_core.contacts import ContactTables
 from dem_core.interactions import Interactions
 from dem_core.kernels import integrate as ki
@@ -40,7 +40,8 @@ class Simulation(SceneMeasures):
        ``force_buf[0]`` / ``torque_buf[0]``;
     3. contact forces: for each contact model, its pair kernel over the particle pair
        table and its wall kernel over the particle-wall table; then each bond set's kernel
-       over its persistent pair list (forces per thread, no races);
+       over its persistent pair list (forces per thread, no races;
+       :meth:`dem_core.interactions.Interactions.apply`);
     4. ``post_force`` hooks (e.g. membrane pressure as nodal forces);
     5. body integration: per-body reduction, gravity, local damping, leapfrog,
        constraints, pebble placement (:func:`dem_core.kernels.integrate.integrate_bodies`);
@@ -124,6 +125,7 @@ class Simulation(SceneMeasures):
         self.prepared = False
         self.needs_rebuild = True
         self.summary = np.zeros(ki.N_SUMMARY)
+        self.calls = BoundCalls()  # the step's kernels, bound to their arguments' types
         self.track_energy = bool(track_energy)
         self.energy_account, self.energy_reference = np.zeros(0), np.zeros(1)  # dem_core.energy
         self.energy_sources: list = []  # handles whose ``work`` [J] the account adds
@@ -345,6 +347,7 @@ class Simulation(SceneMeasures):
         w = self.walls
         self.force_output = ForceOutput(self.force_buf, self.torque_buf, w.force_buf, w.stiffness_buf,
                                 self.contact_stats)
+        self.calls.clear()  # the arguments were re-made
 
     # ------------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> None:
@@ -361,16 +364,7 @@ class Simulation(SceneMeasures):
                 self.rebuild_neighbours()
             for h in hooks_pre:
                 h(self)
-            pv = self.particle_view
-            out = self.force_output
-            for b in self.interactions.bindings:
-                if self.contacts.n_pairs:
-                    b.model.pair_kernel(self.pair_view, pv, b.table, self.model_of, b.model_id, dt, out)
-                if walls.n and self.contacts.n_wall_pairs and b.model.wall_kernel is not None:
-                    b.model.wall_kernel(self.wall_pair_view, pv, self.wall_view, b.table,
-                                        self.model_of, b.model_id, dt, out)
-            for b in self.interactions.bonds:
-                b.model.pair_kernel(b.view, pv, b.table, b.model_of, 0, dt, out)
+            self.interactions.apply(self, dt)
             for h in hooks_post:
                 h(self)
             ki.advance(self, self.state, walls, dt, summary)

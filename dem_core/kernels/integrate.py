@@ -613,8 +613,9 @@ def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
     of ``st`` (its sphere-only path when every body is one sphere) and reduce the walls'
     resultants and the step's statistics into ``summary``."""
     e = sim.body_energy if sim.track_energy else None
+    calls = sim.calls  # bound kernels (dem_core.config.BoundCalls)
     if st.spheres_only:
-        integrate_spheres(
+        calls(integrate_spheres, integrate_spheres,
             dt, sim.gravity, sim.local_damping, sim.body_chunks, st.position, st.velocity,
             st.body_angular_momentum, st.angular_velocity, st.body_orientation, st.body_mass,
             st.body_inertia, st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
@@ -622,7 +623,7 @@ def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
             st.reference_position, sim.force_buf, sim.torque_buf, sim.buf_lo, sim.buf_hi,
             sim.body_stats, sim.record_body_forces, e)
     else:
-        integrate_bodies(
+        calls(integrate_bodies, integrate_bodies,
             dt, sim.gravity, sim.local_damping, sim.body_chunks, st.body_start, st.body_position,
             st.body_velocity, st.body_angular_momentum, st.body_angular_velocity,
             st.body_orientation, st.body_mass, st.body_inertia, st.fixed_dof,
@@ -631,6 +632,6 @@ def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
             st.velocity, st.angular_velocity, st.reference_position, sim.force_buf,
             sim.torque_buf, sim.buf_lo, sim.buf_hi, sim.body_stats, sim.record_body_forces, e)
     w = walls
-    finish_step(dt, sim.body_stats, sim.contact_stats, w.force_buf, w.stiffness_buf, w.force,
-                w.stiffness, w.normal_force, w.point, w.velocity, w.radius, w.radius_rate,
-                w.displacement, summary, sim.energy_account, sim.body_energy)
+    calls(finish_step, finish_step, dt, sim.body_stats, sim.contact_stats, w.force_buf,
+          w.stiffness_buf, w.force, w.stiffness, w.normal_force, w.point, w.velocity, w.radius,
+          w.radius_rate, w.displacement, summary, sim.energy_account, sim.body_energy)
