@@ -127,6 +127,11 @@ class ThreadedKernel:
         return f"<ThreadedKernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
 
 
+def parallel_now() -> bool:
+    """Whether the kernels run on more than one thread now (a ThreadedKernel's variant)."""
+    return _parallel_now if _parallel_now is not None else _refresh_parallel()
+
+
 def _refresh_parallel() -> bool:
     global _parallel_now
     _parallel_now = numba.get_num_threads() > 1
@@ -180,8 +185,7 @@ def entry_point(kernel, args: tuple):
     (dtype, dimensions, layout) on every call, as :class:`BoundCalls` ensures."""
     disp = kernel
     if isinstance(kernel, ThreadedKernel):
-        p = _parallel_now if _parallel_now is not None else _refresh_parallel()
-        disp = kernel.parallel if p else kernel.serial
+        disp = kernel.parallel if parallel_now() else kernel.serial
     elif not hasattr(kernel, "overloads"):  # not a numba function (a Python wrapper): as it is
         return kernel
     sig = tuple(numba.typeof(a) for a in args)

@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dem_core import energy
+from dem_core import energy, fused
 from dem_core.config import BoundCalls, set_threads
 from dem_core.contacts import ContactTables
 from dem_core.interactions import Interactions
@@ -83,6 +83,7 @@ class Simulation(SceneMeasures):
         step, so off unless asked for; can be switched at any time).
     track_energy: keep the energy account from the first step (:mod:`dem_core.energy`;
         :meth:`account_energy` opens it later).
+    fuse_steps: run many steps per kernel call when the scene allows (:mod:`dem_core.fused`).
     """
 
     def __init__(self, state: State, *, dt: float | None = None, gravity=(0.0, 0.0, 0.0),
@@ -90,7 +91,7 @@ class Simulation(SceneMeasures):
                  threads: int | None = None, safety_factor: float = 0.25,
                  force_time_step: bool = False, max_overlap_ratio: float = 0.5,
                  max_step_ratio: float = 0.25, record_body_forces: bool = False,
-                 max_energy_gain: float = 0.2, track_energy: bool = False):
+                 max_energy_gain: float = 0.2, track_energy: bool = False, fuse_steps: bool = False):
         if not 0.0 <= local_damping < 1.0:
             raise ValueError(f"local_damping must be in [0, 1), got {local_damping}")
         if not np.all(np.isfinite(np.asarray(gravity, dtype=np.float64))):
@@ -126,6 +127,7 @@ class Simulation(SceneMeasures):
         self.needs_rebuild = True
         self.summary = np.zeros(ki.N_SUMMARY)
         self.calls = BoundCalls()  # the step's kernels, bound to their arguments' types
+        self.fuse_steps, self.fused_clock = bool(fuse_steps), np.zeros(2)  # dem_core.fused
         self.track_energy = bool(track_energy)
         self.energy_account, self.energy_reference = np.zeros(0), np.zeros(1)  # dem_core.energy
         self.energy_sources: list = []  # handles whose ``work`` [J] the account adds
@@ -354,6 +356,8 @@ class Simulation(SceneMeasures):
         """Advance ``n`` time steps (see the class docstring for the order)."""
         if not self.prepared:
             self.prepare()
+        if self.fuse_steps and fused.eligible(self):
+            return fused.step(self, n)
         dt = self.dt
         half_skin = 0.5 * self.skin
         summary = self.summary

@@ -153,7 +153,7 @@ def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
 _KERNELS = ("pair_kernel", "wall_kernel", "pair_forces", "wall_forces")
 
 
-def _folder() -> Path:
+def generated_folder() -> Path:
     """Where generated kernels live: beside the numba cache (its folder is named by the
     hash of the core's kernel sources), else a private temporary folder."""
     base = numba.config.CACHE_DIR
@@ -179,7 +179,7 @@ def build(module: str) -> tuple:
     source = Path(inspect.getsourcefile(law)).read_bytes()
     text = _TEMPLATE.format(module=module)
     digest = hashlib.sha256(source + text.encode()).hexdigest()[:16]
-    path = _folder() / f"{module.replace('.', '_')}_{digest}.py"
+    path = generated_folder() / f"{module.replace('.', '_')}_{digest}.py"
     if not path.exists() or path.read_text(encoding="utf-8") != text:
         tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
         tmp.write_text(text, encoding="utf-8")

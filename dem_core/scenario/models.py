@@ -619,6 +619,10 @@ class Scenario(_Strict):
     time_step: float | Literal["auto"] = Field("auto", description="[s] or 'auto'")
     safety_factor: float = Field(0.25, gt=0, le=1)
     force_time_step: bool = False
+    fuse_steps: bool = Field(False, description="run many steps per kernel call when the scene "
+                                                "has nothing that acts between steps "
+                                                "(dem_core.fused: 2-5x for scenes of a few "
+                                                "clumps; compiled once per scene kind, ~20 s)")
     gravity: Vector = Field((0.0, 0.0, 0.0), description="[m/s^2]")
     _g = field_validator("gravity")(lambda cls, v: _gravity(v))
     local_damping: float = Field(0.0, ge=0, lt=1, description="Cundall alpha [-]")

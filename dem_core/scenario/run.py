@@ -270,7 +270,8 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
                          gravity=sc.gravity, local_damping=sc.local_damping, threads=sc.threads,
                          skin=sc.skin, safety_factor=sc.safety_factor,
                          max_overlap_ratio=sc.max_overlap_ratio,
-                         force_time_step=sc.force_time_step, track_energy=sc.outputs.energy)
+                         force_time_step=sc.force_time_step, track_energy=sc.outputs.energy,
+                         fuse_steps=sc.fuse_steps)
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     run = Run(sc, sim, plugin_params)

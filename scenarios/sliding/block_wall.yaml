@@ -8,6 +8,7 @@ name: sliding_block_wall
 groups: [block, plate]
 gravity: [0.0, 0.0, -9.81]
 local_damping: 0.7
+fuse_steps: true  # many steps per kernel call (nothing acts between steps here)
 particles:
   - {kind: explicit, group: block, positions: [[0.0, 0.0, 0.01]], radius: 0.01, density: 2710.0}
 boundaries:

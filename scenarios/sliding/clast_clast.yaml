@@ -9,6 +9,7 @@ name: sliding_clast_clast
 groups: [lower, upper]
 gravity: [0.0, 0.0, -9.81]
 local_damping: 0.7
+fuse_steps: true  # many steps per kernel call (nothing acts between steps here)
 particles:
   - {kind: clump, group: lower, template: ../templates/low_res_E34.clump.h5, size: 0.1,
      density: 2710.0, position: [0.0, 0.0, 0.0], face: up}

@@ -7,6 +7,7 @@ name: sliding_clast_wall
 groups: [clast, plate]
 gravity: [0.0, 0.0, -9.81]
 local_damping: 0.7
+fuse_steps: true  # many steps per kernel call (nothing acts between steps here)
 particles:
   - {kind: clump, group: clast, template: ../templates/low_res_E34.clump.h5, size: 0.05,
      density: 2710.0, position: [0.0, 0.0, 0.0], face: down}
