@@ -115,8 +115,9 @@ def _net_force(b, m, gx, gy, gz, fx, fy, fz, mx, my, mz, record, body_force, bod
 
 
 @jit(inline="always")
-def _work(m, gx, gy, gz, dt, u, f, v0, vfree, v1, um, mm, w0, lfree, l1, w1):
-    """One body's share of the energy account in this step [J]: the halves ``(a, b)`` of
+def _work(acc, m, gx, gy, gz, dt, u, f, v0, vfree, v1, um, mm, w0, lfree, l1, w1):
+    """``acc`` plus one body's share of the energy account in this step [J] (nothing for a
+    body of infinite mass): the halves ``(a, b)`` of
     the work of gravity, of the energy local damping dissipates (>= 0) and of the work of
     the constraints, and its kinetic energy
     at the step's time, ``K = m v0 . v1 / 2 + w0 . L1 / 2`` (``v0``, ``v1`` the old and new
@@ -134,13 +135,17 @@ def _work(m, gx, gy, gz, dt, u, f, v0, vfree, v1, um, mm, w0, lfree, l1, w1):
     jx, jy, jz = m * (v1[0] - vfree[0]), m * (v1[1] - vfree[1]), m * (v1[2] - vfree[2])
     kx, ky, kz = l1[0] - lfree[0], l1[1] - lfree[1], l1[2] - lfree[2]
     h = 0.5 * dt
-    return (h * m * gv0, h * m * gv1,
+    if not math.isfinite(m):
+        return acc
+    e = (h * m * gv0, h * m * gv1,
             -h * (dx * v0[0] + dy * v0[1] + dz * v0[2] + mx * w0[0] + my * w0[1] + mz * w0[2]),
             -h * (dx * v1[0] + dy * v1[1] + dz * v1[2] + mx * w1[0] + my * w1[1] + mz * w1[2]),
             0.5 * (jx * v0[0] + jy * v0[1] + jz * v0[2] + kx * w0[0] + ky * w0[1] + kz * w0[2]),
             0.5 * (jx * v1[0] + jy * v1[1] + jz * v1[2] + kx * w1[0] + ky * w1[1] + kz * w1[2]),
             0.5 * (m * (v0[0] * v1[0] + v0[1] * v1[1] + v0[2] * v1[2])
                    + w0[0] * l1[0] + w0[1] * l1[1] + w0[2] * l1[2]))
+    return (acc[0] + e[0], acc[1] + e[1], acc[2] + e[2], acc[3] + e[3], acc[4] + e[4],
+            acc[5] + e[5], acc[6] + e[6])
 
 
 @pjit
@@ -163,7 +168,7 @@ def integrate_bodies(
         max_d2 = 0.0
         max_step = 0.0
         n_bad = 0.0
-        ga = gb = da = db = ca = cb = ek = 0.0  # the energy account's sums (see _work)
+        acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the energy account's sums (see _work)
         for b in range(chunks[t], chunks[t + 1]):
             p0 = body_start[b]
             p1 = body_start[b + 1]
@@ -218,14 +223,15 @@ def integrate_bodies(
             wx = body_angular_velocity[b, 0]
             wy = body_angular_velocity[b, 1]
             wz = body_angular_velocity[b, 2]
-            if energy is not None:
-                u, um, v0, w0 = (fx, fy, fz), (mx, my, mz), (vx, vy, vz), (wx, wy, wz)
+            if energy is not None:  # (flat: numba's parfor analysis trips on tuples of tuples)
+                ux, uy, uz, umx, umy, umz = fx, fy, fz, mx, my, mz
+                v0x, v0y, v0z, w0x, w0y, w0z = vx, vy, vz, wx, wy, wz
             fx, fy, fz, mx, my, mz = _damped(fx, fy, fz, mx, my, mz, vx, vy, vz, wx, wy, wz, alpha)
             # --- translation ---
             inv_m = 1.0 / m
             vx, vy, vz = vx + dt * fx * inv_m, vy + dt * fy * inv_m, vz + dt * fz * inv_m
             if energy is not None:
-                vfree = (vx, vy, vz)
+                vfx, vfy, vfz = vx, vy, vz
             vx, vy, vz = _constrain_translation(dof, b, vx, vy, vz, attached_wall, wall_velocity,
                                                 prescribed_velocity)
             bx += dt * vx
@@ -260,7 +266,7 @@ def integrate_bodies(
                     hw, hx, hy, hz = quat_advance(qw, qx, qy, qz, wx, wy, wz, 0.5 * dt)
                     wx, wy, wz = world_inertia_solve(hw, hx, hy, hz, i1, i2, i3, lx, ly, lz)
             if energy is not None:
-                lfree = (lx, ly, lz)
+                lfx, lfy, lfz = lx, ly, lz
             if dof & 0b111000:
                 wx, wy, wz = _constrain_rotation(dof, b, wx, wy, wz, prescribed_angular_velocity)
                 if isotropic:
@@ -271,17 +277,9 @@ def integrate_bodies(
                     sx, sy, sz = quat_rotate(qw, -qx, -qy, -qz, wx, wy, wz)
                     lx, ly, lz = quat_rotate(qw, qx, qy, qz, sx * i1, sy * i2, sz * i3)
             if energy is not None:  # (pruned at compile time without the account)
-                if math.isfinite(m):
-                    e0, e1, e2, e3, e4, e5, e6 = _work(m, gx, gy, gz, dt, u, (fx, fy, fz), v0, vfree,
-                                                       (vx, vy, vz), um, (mx, my, mz), w0, lfree,
-                                                       (lx, ly, lz), (wx, wy, wz))
-                    ga += e0
-                    gb += e1
-                    da += e2
-                    db += e3
-                    ca += e4
-                    cb += e5
-                    ek += e6
+                acc = _work(acc, m, gx, gy, gz, dt, (ux, uy, uz), (fx, fy, fz), (v0x, v0y, v0z),
+                            (vfx, vfy, vfz), (vx, vy, vz), (umx, umy, umz), (mx, my, mz),
+                            (w0x, w0y, w0z), (lfx, lfy, lfz), (lx, ly, lz), (wx, wy, wz))
             body_angular_momentum[b, 0] = lx
             body_angular_momentum[b, 1] = ly
             body_angular_momentum[b, 2] = lz
@@ -338,8 +336,8 @@ def integrate_bodies(
         stats[t, 3] = max_step
         stats[t, 4] = n_bad
         if energy is not None:
-            energy[t, 0], energy[t, 1], energy[t, 2], energy[t, 3] = ga, gb, da, db
-            energy[t, 4], energy[t, 5], energy[t, 6] = ca, cb, ek
+            for c in range(N_BODY_ENERGY):
+                energy[t, c] = acc[c]
 
 
 @jit
@@ -493,7 +491,7 @@ def integrate_spheres(
         max_d2 = 0.0
         max_step = 0.0
         n_bad = 0.0
-        ga = gb = da = db = ca = cb = ek = 0.0  # the energy account's sums (see _work)
+        acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the energy account's sums (see _work)
         for b in range(chunks[t], chunks[t + 1]):
             fx = 0.0
             fy = 0.0
@@ -528,8 +526,9 @@ def integrate_spheres(
             lx = angular_momentum[b, 0]
             ly = angular_momentum[b, 1]
             lz = angular_momentum[b, 2]
-            if energy is not None:
-                u, um, v0, w0 = (fx, fy, fz), (mx, my, mz), (vx, vy, vz), (lx * inv_i, ly * inv_i, lz * inv_i)
+            if energy is not None:  # (flat: numba's parfor analysis trips on tuples of tuples)
+                ux, uy, uz, umx, umy, umz = fx, fy, fz, mx, my, mz
+                v0x, v0y, v0z, w0x, w0y, w0z = vx, vy, vz, lx * inv_i, ly * inv_i, lz * inv_i
             fx, fy, fz, mx, my, mz = _damped(fx, fy, fz, mx, my, mz, vx, vy, vz,
                                              lx * inv_i, ly * inv_i, lz * inv_i, alpha)
             inv_m = 1.0 / m
@@ -543,7 +542,7 @@ def integrate_spheres(
             wy = ly * inv_i
             wz = lz * inv_i
             if energy is not None:
-                vfree, lfree = (vx, vy, vz), (lx, ly, lz)
+                vfx, vfy, vfz, lfx, lfy, lfz = vx, vy, vz, lx, ly, lz
             if dof != 0:
                 vx, vy, vz = _constrain_translation(dof, b, vx, vy, vz, attached_wall,
                                                     wall_velocity, prescribed_velocity)
@@ -553,17 +552,9 @@ def integrate_spheres(
                     ly = wy * inertia[b, 0]
                     lz = wz * inertia[b, 0]
             if energy is not None:  # (pruned at compile time without the account)
-                if math.isfinite(m):
-                    e0, e1, e2, e3, e4, e5, e6 = _work(m, gx, gy, gz, dt, u, (fx, fy, fz), v0, vfree,
-                                                       (vx, vy, vz), um, (mx, my, mz), w0, lfree,
-                                                       (lx, ly, lz), (wx, wy, wz))
-                    ga += e0
-                    gb += e1
-                    da += e2
-                    db += e3
-                    ca += e4
-                    cb += e5
-                    ek += e6
+                acc = _work(acc, m, gx, gy, gz, dt, (ux, uy, uz), (fx, fy, fz), (v0x, v0y, v0z),
+                            (vfx, vfy, vfz), (vx, vy, vz), (umx, umy, umz), (mx, my, mz),
+                            (w0x, w0y, w0z), (lfx, lfy, lfz), (lx, ly, lz), (wx, wy, wz))
             px = position[b, 0] + dt * vx
             py = position[b, 1] + dt * vy
             pz = position[b, 2] + dt * vz
@@ -604,8 +595,8 @@ def integrate_spheres(
         stats[t, 3] = max_step
         stats[t, 4] = n_bad
         if energy is not None:
-            energy[t, 0], energy[t, 1], energy[t, 2], energy[t, 3] = ga, gb, da, db
-            energy[t, 4], energy[t, 5], energy[t, 6] = ca, cb, ek
+            for c in range(N_BODY_ENERGY):
+                energy[t, c] = acc[c]
 
 
 def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
