@@ -124,3 +124,16 @@ def test_an_output_no_run_has_is_named_with_the_ones_there_are(tmp_path, capsys)
                  "--no-progress"]) == 1
     text = capsys.readouterr().out
     assert "no run has time_series/kinetc_energy" in text and "time_series/kinetic_energy" in text
+
+
+def test_the_shipped_studies_load_and_every_variant_validates(tmp_path):
+    from dem_core.study import _jobs, load_study, variants
+
+    root = Path(__file__).resolve().parents[1] / "scenarios" / "studies"
+    files = sorted(root.glob("*.yaml"))
+    assert files
+    for f in files:
+        study = load_study(f)
+        jobs = _jobs(study, (f.parent / study.scenario).resolve(), tmp_path / f.stem)
+        assert len(jobs) == len(variants(study)) > 1
+        assert all("outputs.energy=true" in j.overrides for j in jobs)
