@@ -258,26 +258,34 @@ def test_a_scenario_records_the_account(tmp_path):
         assert len(ts["energy_balance"]) == len(ts["step"])
 
 
-@pytest.mark.parametrize("law", ["linear_elastic", "hertz_mindlin"])
-def test_the_account_on_two_threads_is_the_same(law):
+def test_the_account_on_two_threads_is_the_same():
     """The parallel kernels keep the same account (sums per thread, fixed order: equal to
-    round-off of the balance's size)."""
+    round-off of the balance's size), both laws in one scene (hertz_mindlin between the
+    second group's spheres, linear_elastic for the rest)."""
     out = []
     for threads in (1, 2):
         b = SceneBuilder()
         rng = np.random.default_rng(4)
-        xy = rng.uniform(-0.02, 0.02, (12, 2))
-        b.add_spheres(np.c_[xy, np.linspace(0.01, 0.12, 12)], R * 0.5, density=RHO)
+        xy = rng.uniform(-0.002, 0.002, (12, 2))  # a loose column, 0.1 mm gaps
+        b.add_spheres(np.c_[xy, 0.0051 + 0.0101 * np.arange(12)], R * 0.5, density=RHO,
+                      group=[0] * 6 + [1] * 6)
         sim = Simulation(b.build(), threads=threads, gravity=(0, 0, -9.81), local_damping=0.1,
                          safety_factor=0.1, track_energy=True)
-        sim.add_contact_model(law, dict(LINEAR if law == "linear_elastic" else HERTZ,
-                                        friction_coefficient=0.4, restitution_coefficient=0.5))
+        sim.add_contact_model("linear_elastic", dict(LINEAR, friction_coefficient=0.4,
+                                                     restitution_coefficient=0.5))
+        sim.add_contact_model("hertz_mindlin", dict(HERTZ, friction_coefficient=0.4,
+                                                    restitution_coefficient=0.5), between=[(1, 1)])
         sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
-        sim.add_wall("cylinder", (0, 0, 0), (0, 0, 1), radius=0.03)
-        sim.step(3000)
+        sim.add_wall("cylinder", (0, 0, 0), (0, 0, 1), radius=0.012)
+        hertz = 0
+        for _ in range(30):
+            sim.step(100)
+            g = sim.state.group[sim.contact_forces()["contact_pairs"]]
+            hertz = max(hertz, int(np.sum(g.min(axis=1) == 1)))
+        assert hertz > 0  # both laws at work
         out.append(sim.energy())
     a, b2 = out
-    assert a["dissipated_friction"] > 0 and a["dissipated_dashpot"] > 0
+    assert a["complete"] and a["dissipated_friction"] > 0 and a["dissipated_dashpot"] > 0
     for k in ("kinetic", "work_gravity", "dissipated_friction", "dissipated_dashpot", "dissipated_damping"):
         assert b2[k] == pytest.approx(a[k], rel=1e-9, abs=1e-12 * a["scale"])
     assert abs(a["balance_error"]) < 0.01
