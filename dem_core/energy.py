@@ -24,9 +24,12 @@ needs no reference run.  ``balance_error`` divides it by ``scale``, the energy t
 through the scene (the initial kinetic and strain energy plus the absolute work of every
 source); a run's ``energy_balance_error`` result is the largest |balance| of its records
 over their largest scale.
-Not counted, so they appear in the balance: the energy a breaking bond releases, and the
+Not counted, so they appear in the balance: the energy a breaking bond releases, the
 work of forces added by a plugin that does not report it (``complete`` is then false and
-``missing`` names the plugin).
+``missing`` names the plugin), and changes a protocol makes outside the dynamics:
+particles added or removed, a wall set to a new position rather than moved by its
+velocity (in the README's triaxial the two layers' compaction shows as two steps of
+1e-4 of the energy through the run in the balance).
 """
 
 from __future__ import annotations
