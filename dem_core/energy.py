@@ -67,9 +67,10 @@ def bond_energy(sim) -> float:
     return total
 
 
-def missing(sim) -> list[str]:
-    """What the account cannot see: contact laws that do not account energy, and owners
-    of force hooks that do not report their work."""
+def missing(sim, bonds: float | None = None) -> list[str]:
+    """What the account cannot see: contact laws that do not account energy, owners of
+    force hooks that do not report their work, bond laws without ``elastic_energy``
+    (``bonds``: :func:`bond_energy` if already computed)."""
     out = [f"contact law {b.model.name!r}" for b in sim.interactions.bindings
            if not getattr(b.model, "accounts_energy", False)]
     sources = {id(s) for s in sim.energy_sources}
@@ -78,7 +79,7 @@ def missing(sim) -> list[str]:
             owner = getattr(h, "__self__", h)
             if id(owner) not in sources:
                 out.append(f"{when} hook {getattr(h, '__qualname__', repr(h))}")
-    if math.isnan(bond_energy(sim)):
+    if math.isnan(bond_energy(sim) if bonds is None else bonds):
         out.append("a bond law without elastic_energy")
     return out
 
@@ -108,7 +109,7 @@ def terms(sim) -> dict[str, float]:
     scale = ke0 + strain0 + (bonds0 if sim.interactions.bonds else 0.0) + sum(abs(w) for w in works)
     t["scale"] = scale
     t["balance_error"] = t["balance"] / scale if scale > 0.0 else 0.0
-    gaps = missing(sim)
+    gaps = missing(sim, t["strain_bonds"])
     t["complete"], t["missing"] = not gaps, gaps
     return t
 

@@ -362,7 +362,7 @@ class Simulation(SceneMeasures):
         half_skin = 0.5 * self.skin
         summary = self.summary
         hooks_pre, hooks_post, hooks_int = (self.hooks[h] for h in HOOKS)
-        walls, monitor = self.walls, self.monitor
+        monitor = self.monitor
         for _ in range(n):
             if self.needs_rebuild:
                 self.rebuild_neighbours()
@@ -371,7 +371,7 @@ class Simulation(SceneMeasures):
             self.interactions.apply(self, dt)
             for h in hooks_post:
                 h(self)
-            ki.advance(self, self.state, walls, dt, summary)
+            ki.advance(self, dt)
             self.step_count += 1
             self.time += dt
             monitor.check_step(self)

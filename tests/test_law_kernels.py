@@ -29,7 +29,7 @@ def begin(hist, k, d, row, wall, rs, inv_mass_sum, dt):
 
 
 @jit(inline="always")
-def force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
+def force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt, energy):
     fn = SCALE * row[0] * d
     return -fn * nx, -fn * ny, -fn * nz, False, SCALE * row[0], 0.0, 0.0, 0.0
 

@@ -599,30 +599,42 @@ def integrate_spheres(
                 energy[t, c] = acc[c]
 
 
-def advance(sim, st, walls, dt: float, summary: np.ndarray) -> None:
-    """Steps 5 and 6 of :meth:`dem_core.simulation.Simulation.step`: integrate the bodies
-    of ``st`` (its sphere-only path when every body is one sphere) and reduce the walls'
-    resultants and the step's statistics into ``summary``."""
+def step_arguments(sim) -> tuple[tuple, tuple]:
+    """The arguments after ``dt`` of the integrator the scene uses (:func:`integrate_spheres`
+    when every body is one sphere, else :func:`integrate_bodies`) and of :func:`finish_step`,
+    for :func:`advance` and the fused steps (:mod:`dem_core.fused`)."""
+    st, w = sim.state, sim.walls
     e = sim.body_energy if sim.track_energy else None
-    calls = sim.calls  # bound kernels (dem_core.config.BoundCalls)
+    damping, record = float(sim.local_damping), bool(sim.record_body_forces)
     if st.spheres_only:
-        calls(integrate_spheres, integrate_spheres,
-            dt, sim.gravity, sim.local_damping, sim.body_chunks, st.position, st.velocity,
-            st.body_angular_momentum, st.angular_velocity, st.body_orientation, st.body_mass,
-            st.body_inertia, st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
-            st.attached_wall, walls.velocity, st.body_force, st.body_torque, st.radius,
-            st.reference_position, sim.force_buf, sim.torque_buf, sim.buf_lo, sim.buf_hi,
-            sim.body_stats, sim.record_body_forces, e)
+        integ = (sim.gravity, damping, sim.body_chunks, st.position, st.velocity,
+                 st.body_angular_momentum, st.angular_velocity, st.body_orientation, st.body_mass,
+                 st.body_inertia, st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
+                 st.attached_wall, w.velocity, st.body_force, st.body_torque, st.radius,
+                 st.reference_position, sim.force_buf, sim.torque_buf, sim.buf_lo, sim.buf_hi,
+                 sim.body_stats, record, e)
     else:
-        calls(integrate_bodies, integrate_bodies,
-            dt, sim.gravity, sim.local_damping, sim.body_chunks, st.body_start, st.body_position,
-            st.body_velocity, st.body_angular_momentum, st.body_angular_velocity,
-            st.body_orientation, st.body_mass, st.body_inertia, st.fixed_dof,
-            st.prescribed_velocity, st.prescribed_angular_velocity, st.attached_wall,
-            walls.velocity, st.body_force, st.body_torque, st.offset, st.radius, st.position,
-            st.velocity, st.angular_velocity, st.reference_position, sim.force_buf,
-            sim.torque_buf, sim.buf_lo, sim.buf_hi, sim.body_stats, sim.record_body_forces, e)
-    w = walls
-    calls(finish_step, finish_step, dt, sim.body_stats, sim.contact_stats, w.force_buf,
-          w.stiffness_buf, w.force, w.stiffness, w.normal_force, w.point, w.velocity, w.radius,
-          w.radius_rate, w.displacement, summary, sim.energy_account, sim.body_energy)
+        integ = (sim.gravity, damping, sim.body_chunks, st.body_start, st.body_position,
+                 st.body_velocity, st.body_angular_momentum, st.body_angular_velocity,
+                 st.body_orientation, st.body_mass, st.body_inertia, st.fixed_dof,
+                 st.prescribed_velocity, st.prescribed_angular_velocity, st.attached_wall,
+                 w.velocity, st.body_force, st.body_torque, st.offset, st.radius, st.position,
+                 st.velocity, st.angular_velocity, st.reference_position, sim.force_buf,
+                 sim.torque_buf, sim.buf_lo, sim.buf_hi, sim.body_stats, record, e)
+    fin = (sim.body_stats, sim.contact_stats, w.force_buf, w.stiffness_buf, w.force, w.stiffness,
+           w.normal_force, w.point, w.velocity, w.radius, w.radius_rate, w.displacement,
+           sim.summary, sim.energy_account, sim.body_energy)
+    return integ, fin
+
+
+#: the index of ``summary`` in :func:`step_arguments`' arguments of finish_step
+FINISH_SUMMARY = 12
+
+
+def advance(sim, dt: float) -> None:
+    """Steps 5 and 6 of :meth:`dem_core.simulation.Simulation.step`: integrate the bodies
+    and reduce the walls' resultants and the step's statistics into ``sim.summary``."""
+    integ, fin = step_arguments(sim)
+    kernel = integrate_spheres if sim.state.spheres_only else integrate_bodies
+    sim.calls(kernel, kernel, dt, *integ)  # bound kernels (dem_core.config.BoundCalls)
+    sim.calls(finish_step, finish_step, dt, *fin)

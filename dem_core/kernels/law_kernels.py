@@ -10,13 +10,14 @@ A law module that defines two inline functions (``@jit(inline="always")``)::
         the particle's radius against a wall; inv_mass_sum = 1/m* [1/kg]).  With dt = 0
         (snapshots) it writes nothing and answers whether the contact is touching and
         was born at a step.
-    force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt) -> (fx, fy, fz, sliding, k_n, fr, dp, se)
+    force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt, energy) -> (fx, fy, fz, sliding, k_n, fr, dp, se)
         the force on particle i [N] (v [m/s]: the partner's surface relative to i's, n the
         unit normal from i to the partner), whether it is at the Coulomb limit, its
         normal stiffness [N/m] (servo walls) and its friction and dashpot dissipation of
         this step and strain energy stored now [J] (flat, not a nested tuple), e.g. from
-        :func:`dem_core.kernels.pairs.count_energy` (the law then declares
-        ``accounts_energy = True``; else return zeros); advances its history unless dt = 0.
+        :func:`dem_core.kernels.pairs.count_energy`, when ``energy`` is true (the energy
+        account is open; the law declares ``accounts_energy = True``), else zeros;
+        advances its history unless dt = 0.
 
 gets ``pair_kernel, wall_kernel, pair_forces, wall_forces = build(__name__)`` at the end
 of the module, with the signatures of :mod:`dem_core.kernels.pairs` and the statistics
@@ -69,7 +70,8 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             if law.begin(hist, k, d, row, False, ri * rj / (ri + rj), invm[i] + invm[j], dt):
                 li, lj = ri - 0.5 * d, rj - 0.5 * d
                 vx, vy, vz = kp.relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
-                fx, fy, fz, sl, kn, fr, dp, se = law.force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt)
+                fx, fy, fz, sl, kn, fr, dp, se = law.force(row, hist, k, d, vx, vy, vz, nx, ny, nz,
+                                                           dt, energy)
                 kp.add_pair_force(force, torque, t, i, j, fx, fy, fz, li, lj, nx, ny, nz)
                 acc = kp.count_contact(acc, fx, fy, fz, d / min(ri, rj), sl)
                 if energy:
@@ -100,7 +102,8 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             if law.begin(hist, k, -gap, row, True, ri, invm[i], dt):
                 li = ri + 0.5 * gap
                 vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, li, wvel, wrate, w, nx, ny, nz)
-                fx, fy, fz, sl, kn, fr, dp, se = law.force(row, hist, k, -gap, vx, vy, vz, nx, ny, nz, dt)
+                fx, fy, fz, sl, kn, fr, dp, se = law.force(row, hist, k, -gap, vx, vy, vz, nx, ny, nz,
+                                                           dt, energy)
                 kp.add_wall_force(force, torque, wforce, t, i, w, fx, fy, fz, li, nx, ny, nz)
                 kp.add_wall_stiffness(wstiff, t, w, kn, fx, fy, fz, nx, ny, nz)
                 acc = kp.count_contact(acc, fx, fy, fz, -gap / ri, sl)
@@ -126,7 +129,7 @@ def pair_forces(contacts, particles, table, model_of, model_id, out):
         if law.begin(hist, k, d, row, False, ri * rj / (ri + rj), invm[i] + invm[j], 0.0):
             vx, vy, vz = kp.relative_velocity(vel, omg, i, j, ri - 0.5 * d, rj - 0.5 * d, nx, ny, nz)
             out[k, 0], out[k, 1], out[k, 2], sl, kn, fr, dp, se = law.force(row, hist, k, d, vx, vy,
-                                                                            vz, nx, ny, nz, 0.0)
+                                                                            vz, nx, ny, nz, 0.0, False)
 
 
 @jit
@@ -147,7 +150,7 @@ def wall_forces(contacts, particles, walls, table, model_of, model_id, out):
             vx, vy, vz = kp.wall_relative_velocity(vel, omg, i, ri + 0.5 * gap, wvel, wrate, w,
                                                    nx, ny, nz)
             out[k, 0], out[k, 1], out[k, 2], sl, kn, fr, dp, se = law.force(row, hist, k, -gap, vx,
-                                                                            vy, vz, nx, ny, nz, 0.0)
+                                                                            vy, vz, nx, ny, nz, 0.0, False)
 '''
 
 _KERNELS = ("pair_kernel", "wall_kernel", "pair_forces", "wall_forces")

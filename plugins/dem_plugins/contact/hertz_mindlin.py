@@ -105,9 +105,10 @@ def begin(hist, k, d, row, wall, rs, inv_mass_sum, dt):
 
 
 @jit(inline="always")
-def force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
-    """Force [N] on particle i, whether it slides, S_n [N/m] and this step's (friction,
-    dashpot [J], strain energy now [J]); the new spring into ``hist[k, :3]`` unless dt = 0."""
+def force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt, energy):
+    """Force [N] on particle i, whether it slides, S_n [N/m] and, with ``energy``, this
+    step's friction and dashpot work and the strain energy now [J] (else zeros); the new
+    spring into ``hist[k, :3]`` unless dt = 0."""
     sq, c, mu = math.sqrt(d), hist[k, H_C], row[C_MU]
     sn, kt = hist[k, H_A] * sq, hist[k, H_B] * sq  # S_n = 2 E* sqrt(R* d), k_t [N/m]
     vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
@@ -131,14 +132,15 @@ def force(row, hist, k, d, vx, vy, vz, nx, ny, nz, dt):
             ftx, fty, ftz, sliding, tdash = ftx * s, fty * s, ftz * s, True, 0.0
             if kt > 0.0:
                 h0, h1, h2 = ftx / kt, fty / kt, ftz / kt
-    fd = hist[k, H_FD] if hist.shape[1] > H_FD else 0.0
-    slip = kp.slip_work(t0, t1, t2, h0, h1, h2, vtx, vty, vtz, kt, dt) if sliding else 0.0
-    fr, dp, se = kp.count_energy(kp.NO_ENERGY, fn, fe, fd, vn, 0.4 * fe * d,
-                                 kt * kt * (h0 * h0 + h1 * h1 + h2 * h2), kt, slip, tdash, dt)
+    fr, dp, se = kp.NO_ENERGY
+    if energy:  # (the account's column H_FD exists)
+        slip = kp.slip_work(t0, t1, t2, h0, h1, h2, vtx, vty, vtz, kt, dt) if sliding else 0.0
+        fr, dp, se = kp.count_energy(kp.NO_ENERGY, fn, fe, hist[k, H_FD], vn, 0.4 * fe * d,
+                                     kt * kt * (h0 * h0 + h1 * h1 + h2 * h2), kt, slip, tdash, dt)
+        if dt > 0.0:
+            hist[k, H_FD] = fn - fe
     if dt > 0.0:
         hist[k, 0], hist[k, 1], hist[k, 2] = h0, h1, h2
-        if hist.shape[1] > H_FD:  # the energy account is open
-            hist[k, H_FD] = fn - fe
     return -fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, sliding, sn, fr, dp, se
 
 

@@ -177,9 +177,9 @@ def _stiffness(mode, a, b, ri, rj):
 
 
 @jit(inline="always")
-def _law(mu, kn, ks, cn, clip, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt):
+def _law(mu, kn, ks, cn, clip, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt, energy):
     """Force on particle i (j pushes i along -n) and the new spring (h0, h1, h2);
-    ``clip`` != 0: the normal force never pulls."""
+    ``clip`` != 0: the normal force never pulls; with ``energy`` also the slip's work."""
     vn = vx * nx + vy * ny + vz * nz  # < 0: approaching
     fn = kn * overlap - cn * vn
     if clip != 0.0 and fn < 0.0:
@@ -189,7 +189,7 @@ def _law(mu, kn, ks, cn, clip, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt):
     vtz = vz - vn * nz
     t0, t1, t2 = tangential_spring(h0, h1, h2, nx, ny, nz, vtx, vty, vtz, dt)
     ftx, fty, ftz, h0, h1, h2, sliding = coulomb_spring(t0, t1, t2, ks, mu * max(fn, 0.0))
-    slip = slip_work(t0, t1, t2, h0, h1, h2, vtx, vty, vtz, ks, dt) if sliding else 0.0  # (energy)
+    slip = slip_work(t0, t1, t2, h0, h1, h2, vtx, vty, vtz, ks, dt) if energy and sliding else 0.0
     return (-fn * nx + ftx, -fn * ny + fty, -fn * nz + ftz, h0, h1, h2, sliding, fn, vn, slip)
 
 
@@ -251,7 +251,7 @@ def pair_kernel(contacts, particles, table, model_of, model_id, dt, out):
             vx, vy, vz = relative_velocity(vel, omg, i, j, li, lj, nx, ny, nz)
             fx, fy, fz, h0, h1, h2, sl, fn, vn, slip = _law(
                 table[gi, gj, C_MU], kn, ks, cn, table[gi, gj, C_NO_TENSION], ov, vx, vy, vz,
-                nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
+                nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt, energy)
             hist[k, 0] = h0
             hist[k, 1] = h1
             hist[k, 2] = h2
@@ -325,7 +325,7 @@ def wall_kernel(contacts, particles, walls, table, model_of, model_id, dt, out):
             vx, vy, vz = wall_relative_velocity(vel, wv, i, li, wvel, wrate, w, nx, ny, nz)
             fx, fy, fz, h0, h1, h2, sl, fn, vn, slip = _law(
                 table[gi, gw, C_MU], kn, ks, cn, table[gi, gw, C_NO_TENSION], ov, vx, vy, vz,
-                nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
+                nx, ny, nz, hist[k, 0], hist[k, 1], hist[k, 2], dt, energy)
             hist[k, 0] = h0
             hist[k, 1] = h1
             hist[k, 2] = h2
