@@ -6,7 +6,7 @@ the projected wall time of one confining pressure, preparation included.
 Usage::
 
     python benchmarks/triaxial_cost.py [--scenario scenarios/triaxial_paper.yaml]
-        [--steps 2000] [--threads 1 2] [--growth 18] [--relax 300]
+        [--steps 2000] [--threads 1 2] [--specimen FILE.npz] [--set KEY=VALUE ...]
 
 What is timed, per thread count (each phase after 20 untimed steps that compile and warm):
 
@@ -14,16 +14,20 @@ What is timed, per thread count (each phase after 20 untimed steps that compile 
   the compaction plate on it (the last layer's compaction);
 * **consolidation** and **shear**: the whole specimen (every layer's clasts, at about the
   design void ratio) inside the membrane at sigma_c, the plates servo-held (consolidation),
-  then moving at the shear's speed. The dense specimen is made once, untimed, by radius
-  expansion: every layer's clasts placed at ``--shrink`` (0.55) of their size in the
-  specimen's cylinder, under a lid at the specimen's height, then grown back in
-  ``--growth`` increments, each followed by ``--relax`` steps without friction or
-  gravity at ``--soften`` (0.01) of the clasts' moduli and a time step as much longer
-  (PFC's radius expansion), then the moduli and the step restored; the lid raised by 3 %
-  (to 1.3 x the height at most) while the largest overlap exceeds 0.3 of a pebble
-  radius; a few clumps end interlocked (pebbles overlapping by about a radius), harmless
-  to the cost, so the timed scenes' monitor allows overlaps to 2 radii. The
-  protocol's own preparation of three layers is what the projection below prices.
+  then moving at the shear's speed.
+
+The dense specimen is made once, untimed, as the protocol makes a layer but in one go and
+soft: every layer's clasts placed without overlaps at full size in a cylinder
+``--loose`` (2.2) times the specimen's height, settled under gravity without friction
+at ``--soften`` (0.01) of the clasts' moduli and a time step as much longer (the lid
+following the highest clast down), compacted by the lid at 0.5 m/s to the design height
+(or until it carries ``--max-stress``, 20 kPa), then stiffened back to the real moduli in
+four steps, ``--relax`` steps each, and its velocities zeroed.  The protocol's own
+preparation of three layers is what the projection below prices.
+
+``--set KEY=VALUE`` changes the scenario as ``demrun --set`` does, e.g. selective mass
+scaling (:mod:`dem_core.mass_scaling`): ``--set "mass_scaling={time_step_gain: 3, groups:
+[clasts]}"``; the shear's inertia number (Eq. 19) is printed with the scaled masses.
 
 Projection (one pressure), each phase its steps times its measured cost per step:
 
@@ -37,11 +41,8 @@ Projection (one pressure), each phase its steps times its measured cost per step
   there, so the mean cost is (layers + 1) / (2 layers) of the whole specimen's (the cost
   per step is proportional to the pebbles).
 
-The neighbour lists: the radius expansion leaves overlaps that the stiff clasts release
-in the timed steps (a few clasts at tens of m/s), so the lists are rebuilt every few
-steps, far more often than in a specimen made by the protocol; each phase prints how
-often, and the projection also prints its total without the neighbour lists, a lower
-bound.
+The neighbour lists: each phase prints how often they were built in its timed steps; the
+projection also prints its total without them, a lower bound.
 
 The breakdown: each kernel call of the step loop timed by :mod:`dem_core.profile` (contact
 laws, bonds, the membrane's pressure, integration, neighbour lists, the rest); the contact-law time is split
@@ -70,12 +71,17 @@ REDUCED_PREP_TIME_PER_LAYER, REDUCED_LAYER = 1.05, 0.07
 REDUCED_CONSOLIDATION_TIME, REDUCED_HEIGHT = 0.10, 0.14
 
 
+#: scenario overrides (``--set KEY=VALUE``) of every scene built
+OVERRIDES: list[str] = []
+
+
 def _build(path: Path, threads: int, pressure: float):
     from dem_core.scenario import check_file
     from dem_core.scenario.run import build
 
     sc, params = check_file(path, ["sweep=null", f"threads={threads}",
-                                   f"protocol.params.confining_pressure={pressure!r}"])
+                                   f"protocol.params.confining_pressure={pressure!r}",
+                                   *OVERRIDES])
     return build(sc, params, str(path))
 
 
@@ -96,22 +102,6 @@ def _counts(params) -> dict:
             "solid_volume": vs * pr.layers}
 
 
-def _grow(sim, first_particle: int, factor: float) -> None:
-    """Scale every clast from ``first_particle`` on about its centre of mass."""
-    st = sim.state
-    p = slice(first_particle, st.n_particles)
-    b = np.unique(np.repeat(np.arange(st.n_bodies), np.diff(st.body_start))[p])
-    st.offset[p] *= factor
-    st.radius[p] *= factor
-    st.body_mass[b] *= factor**3
-    st.body_inertia[b] *= factor**5
-    for a in (st.body_velocity, st.body_angular_velocity, st.body_angular_momentum):
-        a[b] = 0.0
-    st.refresh_particles()
-    sim.replace_state(st)  # contact tables (and their broad phase) for the new radii
-    sim.rebuild_neighbours()
-
-
 def _load_specimen(file: Path, key: str):
     """(State, top) kept by :func:`dense_specimen` in ``file``, or None."""
     from dem_core.state import State
@@ -127,8 +117,8 @@ def _load_specimen(file: Path, key: str):
 def dense_specimen(path: Path, args):
     """The whole specimen near its design void ratio (module doc): returns its State and
     the top of the specimen [m]; kept in ``--specimen`` (an .npz) for the next run with
-    the same scenario and growth settings."""
-    key = f"{path}|{args.shrink}|{args.growth}|{args.relax}|{args.soften}"
+    the same scenario and settings."""
+    key = f"{path}|settle|{args.loose}|{args.relax}|{args.soften}|{args.max_stress}"
     if args.specimen is not None and (got := _load_specimen(args.specimen, key)) is not None:
         print(f"dense specimen: {got[0].n_bodies} clasts from {args.specimen}")
         return got
@@ -141,69 +131,71 @@ def dense_specimen(path: Path, args):
     params = handle.params
     pr = params.preparation
     c = _counts(params)
-    shrink = args.shrink
-    # the lid at the design height: raised below while the grown clasts jam under it
-    lid = pr.height
-    pl = place_clumps(params._templates, c["sizes"] * shrink,
+    z0, top = pr.z_bottom, pr.z_bottom + args.loose * pr.height
+    pl = place_clumps(params._templates, c["sizes"],
                       dict(shape="cylinder", center=(0.0, 0.0), radius=pr.radius,
-                           z_min=pr.z_bottom, z_max=pr.z_bottom + lid),
+                           z_min=z0, z_max=top),
                       seed=pr.seed, attempts=params.clasts.attempts, template_choice=c["choice"])
     if pl.n_placed < c["clasts"]:
-        raise SystemExit(f"only {pl.n_placed} of {c['clasts']} clasts found room at {shrink} "
-                         "of their size: lower the shrink factor")
+        raise SystemExit(f"only {pl.n_placed} of {c['clasts']} clasts found room in "
+                         f"{args.loose} x the specimen's height: raise --loose")
     b = SceneBuilder()
     add_placement(b, params._templates, pl, params.clasts.density, int(params.clast_group))
     sim.add_state(b.build(), keep_bodies=0)
     g = int(params.clast_group)
-    sim.set_contact_params(g, g, friction_coefficient=0.0)
-    # soft while they grow (an increment's overlaps would fling stiff clasts apart)
     steel = int(sim.wall_group[0])
+    sim.set_contact_params(g, g, friction_coefficient=0.0)
+    sim.set_contact_params(g, steel, friction_coefficient=0.0)
     stiff = {pair: float(sim.contact_params(*pair)[1].effective_modulus)
              for pair in ((g, g), (g, steel))}
-    for pair, e_c in stiff.items():
-        sim.set_contact_params(*pair, effective_modulus=e_c * args.soften)
-    dt = sim.dt  # the soft contacts' critical step is 1 / sqrt(soften) times longer
-    sim.dt = dt * 0.8 / math.sqrt(args.soften)
-    sim.gravity[:] = 0.0
+    dt = sim.dt
+
+    def soften(factor: float) -> None:  # the critical step goes with 1 / sqrt(modulus)
+        for pair, e_c in stiff.items():
+            sim.set_contact_params(*pair, effective_modulus=e_c * factor)
+        sim.dt = dt / math.sqrt(factor)
+
+    soften(args.soften)
     sim.local_damping = 0.7
-    handle._move_wall(sim, handle._w("compaction_plate"), pr.z_bottom + lid)
-    # each increment overlaps and injects energy: the monitor looks away while they grow
-    limit, sim.max_overlap_ratio = sim.max_overlap_ratio, 5.0
-    step_limit, sim.max_step_ratio = sim.max_step_ratio, 1.0
-    sim.monitor.check_energy = lambda sim: None
-    step = (1.0 / shrink) ** (1.0 / args.growth)
+    lid = handle._h("compaction_plate")
+    w = lid.index
+    gap = 0.05 * float(np.median(sim.state.radius))
+    # the fall: the lid follows the highest clast down, out of reach
+    fall = 1.2 * math.sqrt(2.0 * (top - z0) / abs(float(sim.gravity[2])))
+    while sim.time < fall:
+        handle._move_wall(sim, w, handle._top(sim) + gap)
+        sim.step(args.relax)
+    # the compaction: the lid down at 0.5 m/s to the design height, or until it carries
+    # max_stress
+    lid.set_velocity((0.0, 0.0, -0.5))
+    area = math.pi * pr.radius**2
+    while sim.wall_point[w, 2] > z0 + pr.height:
+        sim.step(args.relax // 10 or 1)
+        if float(sim.wall_normal_force[w]) / area > args.max_stress:
+            break
+    lid.fix()
+    sim.step(args.relax)
+    print(f"  settled and compacted: {time.perf_counter() - t0:.0f} s", flush=True)
+    for factor in np.geomspace(args.soften, 1.0, 5)[1:]:
+        soften(float(factor))
+        sim.step(args.relax)
     from dem_core.monitor import worst_overlap
 
-    for k in range(args.growth):
-        _grow(sim, 0, step)
-        sim.step(args.relax)
-        for _ in range(5):  # jammed under the lid: raise it (to 1.3 x the height)
-            if worst_overlap(sim)[1] < 0.3 or lid > 1.3 * pr.height:
-                break
-            lid *= 1.03
-            handle._move_wall(sim, handle._w("compaction_plate"), pr.z_bottom + lid)
-            sim.step(args.relax)
-        print(f"  growth {k + 1}/{args.growth}: {time.perf_counter() - t0:.0f} s", flush=True)
-    sim.step(3 * args.relax)
-    sim.dt = dt
-    for pair, e_c in stiff.items():
-        sim.set_contact_params(*pair, effective_modulus=e_c)
-    sim.step(3 * args.relax)
     worst = worst_overlap(sim)[1]
-    print(f"  largest overlap {worst:.3g} of a pebble radius under the lid at {lid:.4f} m")
-    sim.max_overlap_ratio, sim.max_step_ratio = limit, step_limit
-    del sim.monitor.check_energy
-    sim.monitor.reference = None
     st = sim.state
-    top = pr.z_bottom + lid
-    e = math.pi * pr.radius**2 * (top - pr.z_bottom) / c["solid_volume"] - 1.0
-    print(f"dense specimen: {st.n_bodies} clasts, {st.n_particles} pebbles, top at {top:.4f} m, "
-          f"void ratio {e:.3f} (design {pr.void_ratio}), made in {time.perf_counter() - t0:.0f} s "
-          f"({args.growth} x {args.relax} + {3 * args.relax} steps of growth)")
+    st.body_velocity[:] = 0.0
+    st.body_angular_velocity[:] = 0.0
+    st.body_angular_momentum[:] = 0.0
+    z_top = float(sim.wall_point[w, 2])
+    e = math.pi * pr.radius**2 * (z_top - z0) / c["solid_volume"] - 1.0
+    print(f"dense specimen: {st.n_bodies} clasts, {st.n_particles} pebbles, top at {z_top:.4f} m, "
+          f"void ratio {e:.3f} (design {pr.void_ratio}), largest overlap {worst:.3g} of a "
+          f"pebble radius, lid stress {float(sim.wall_normal_force[w]) / area:.4g} Pa, made "
+          f"in {time.perf_counter() - t0:.0f} s ({sim.step_count} steps)")
     out = st.head(st.n_bodies)
     if args.specimen is not None:
-        np.savez(args.specimen, _top=top, _key=key, **out.fields_dict())
-    return out, top
+        np.savez(args.specimen, _top=z_top, _key=key, **out.fields_dict())
+    return out, z_top
 
 
 def _label(row: str) -> str:
@@ -273,22 +265,26 @@ def main(argv=None) -> int:
     ap.add_argument("--specimen", type=Path, default=None,
                     help="an .npz that keeps the dense specimen for the next run")
     ap.add_argument("--pressure", type=float, default=5.0e4, help="sigma_c [Pa]")
-    ap.add_argument("--shrink", type=float, default=0.55, help="clast size placed, of the real")
-    ap.add_argument("--growth", type=int, default=18, help="radius-expansion increments")
-    ap.add_argument("--relax", type=int, default=300, help="steps after each increment")
-    ap.add_argument("--soften", type=float, default=0.01, help="clast moduli while they grow, "
-                    "of the scenario's")
+    ap.add_argument("--loose", type=float, default=2.2, help="height of the cylinder the "
+                    "clasts are placed in, of the specimen's")
+    ap.add_argument("--relax", type=int, default=300, help="steps between the lid's moves "
+                    "and after each stiffening")
+    ap.add_argument("--soften", type=float, default=0.01, help="clast moduli while they "
+                    "settle, of the scenario's")
+    ap.add_argument("--max-stress", type=float, default=2.0e4, help="the compaction stops "
+                    "when the lid carries this stress [Pa]")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scenario override, as demrun's (e.g. mass_scaling="
+                    "'{time_step_gain: 3, groups: [clasts]}')")
     args = ap.parse_args(argv)
     path = args.scenario.resolve()
+    OVERRIDES[:] = args.set
 
     dense, top = dense_specimen(path, args)
     cost: dict = {}
     for threads in args.threads:
         run = _build(path, threads, args.pressure)
         sim, h = run.sim, run.protocol
-        # radius expansion leaves a few clumps interlocked (pebbles overlapping by about a
-        # radius) that no relaxation separates: harmless to the cost, not to the monitor
-        sim.max_overlap_ratio = max(sim.max_overlap_ratio, 2.0)
         p = h.params
         if threads == args.threads[0]:
             c = _counts(p)
@@ -303,10 +299,10 @@ def main(argv=None) -> int:
                   f"{lat_n} particles, {len(lat.bonds)} bonds; diameter "
                   f"{2 * p.preparation.radius:g} m, height {p.preparation.height:g} m")
         h.on_stage(sim, 0, p.prepare_stage)
-        dt_prep = sim.dt
         # preparation: the whole specimen packed in the rigid cylinder under gravity (the
         # last layer's compaction; the mean layer stack holds (layers + 1) / (2 layers) of it)
         sim.add_state(dense, keep_bodies=0)
+        dt_prep = sim.dt
         h._move_wall(sim, h._w("compaction_plate"), top)
         ms, t = _time(sim, args.steps)
         cost[("preparation", threads)] = _report("preparation", threads, ms, t, sim, args.steps)
@@ -323,6 +319,17 @@ def main(argv=None) -> int:
         cost[("consolidation", threads)] = _report("consolidation", threads, ms, t, sim,
                                                    args.steps, _pair_split(sim, p))
         h.on_stage(sim, 2, p.shear_stage)
+        if threads == args.threads[0]:
+            scaled = ""
+            if sim.mass_scaling is not None:
+                from dem_core.mass_scaling import report
+
+                rep = report(sim)
+                scaled = (f"; mass scaling: {rep['bodies']:.0f} clasts heavier, up to "
+                          f"{rep['max_factor']:.3g}x, {100 * rep['added_mass_fraction']:.3g} % "
+                          f"mass added, critical step {rep['time_step_gain']:.3g}x")
+            print(f"shear: inertia number {h.inertia:.3g} at {args.pressure:g} Pa (Eq. 19; "
+                  f"{h.inertia * math.sqrt(args.pressure / 1.25e4):.3g} at 12.5 kPa){scaled}")
         ms, t = _time(sim, args.steps)
         cost[("shear", threads)] = _report("shear", threads, ms, t, sim, args.steps,
                                            _pair_split(sim, p))

@@ -403,6 +403,11 @@ def _execute(run, writer, out_dir: Path, text: str, source: str, resume, progres
     writer.set_result("final_time", last["time"], "s")
     writer.set_result("final_unbalanced_force_ratio", last["unbalanced_force_ratio"], "1")
     writer.set_result("final_contacts", last["contacts"], "1")
+    if sim.mass_scaling is not None:
+        from dem_core.mass_scaling import report
+
+        for name, value in report(sim).items():
+            writer.set_result(f"mass_scaling_{name}", value, "1")
     if "energy_balance" in writer.series:
         from dem_core.energy import missing, run_error
 

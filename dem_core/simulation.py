@@ -115,6 +115,7 @@ class Simulation(SceneMeasures):
         self.record_body_forces = bool(record_body_forces)
         self.max_energy_gain = float(max_energy_gain)
         self.monitor = Monitor()  # the numerical monitor (dem_core.monitor)
+        self.mass_scaling = None  # dem_core.mass_scaling.MassScaling, or None
         self.requested_dt = dt  # None: safety_factor x critical
         self.dt = self.dt_critical = float("nan")
         self.time = 0.0

@@ -224,6 +224,7 @@ class State:
     body_mass: np.ndarray  # (nb,) [kg]
     body_volume: np.ndarray  # (nb,) [m^3] solid volume (a clast's mesh volume)
     body_inertia: np.ndarray  # (nb, 3) [kg m^2] principal moments
+    body_mass_scale: np.ndarray  # (nb,) [-] factor on the real mass and inertia (mass scaling; 1: real)
     fixed_dof: np.ndarray  # (nb,) uint8 bit mask
     prescribed_velocity: np.ndarray  # (nb, 3) [m/s]
     prescribed_angular_velocity: np.ndarray  # (nb, 3) [rad/s]
@@ -285,6 +286,7 @@ class State:
             body_mass=np.ascontiguousarray(body_mass, dtype=np.float64),
             body_volume=np.ascontiguousarray(body_volume, dtype=np.float64),
             body_inertia=np.ascontiguousarray(body_inertia, dtype=np.float64),
+            body_mass_scale=np.ones(nb),
             fixed_dof=np.ascontiguousarray(fixed_dof, dtype=np.uint8),
             prescribed_velocity=np.zeros((nb, 3)),
             prescribed_angular_velocity=np.zeros((nb, 3)),
@@ -356,6 +358,8 @@ class State:
         arrays = dict(arrays)
         if "body_volume" not in arrays:  # stored before bodies had volumes: unknown
             arrays["body_volume"] = np.full(len(arrays["body_mass"]), np.nan)
+        if "body_mass_scale" not in arrays:  # stored before mass scaling: real masses
+            arrays["body_mass_scale"] = np.ones(len(arrays["body_mass"]))
         st = cls(**{f.name: arrays[f.name] for f in fields(cls)})
         if st.n_particles == st.n_bodies and not np.any(st.offset):
             st.position, st.velocity = st.body_position, st.body_velocity

@@ -31,31 +31,108 @@ def critical_time_step(sim) -> float:
     return time_step_limits(sim)[0]
 
 
+def point_compliance(st) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per particle, the terms of its body's compliance at a contact point on it
+    (:func:`pair_mode`): ``P = 1/m + A^2`` [1/kg], ``C = A B`` and ``E = B^2``, with
+    ``A^2 = lambda_max([o]x^T I^-1 [o]x)`` (the pebble's centre ``o`` in the principal
+    frame, ``I`` the principal moments) and ``B^2 = r^2 / I_min``; A = B = 0 for a body
+    whose rotations are held.  For a sphere P = 1/m, C = 0, E = r^2/I."""
+    body = st.body
+    d = 1.0 / st.body_inertia[body]
+    rot_free = (st.fixed_dof[body] & 0b111000) == 0
+    a2 = np.zeros(st.n_particles)
+    off = np.flatnonzero(np.any(st.offset != 0.0, axis=1) & rot_free)  # spheres: A = 0
+    o, do = st.offset[off], d[off]
+    # [o]x^T D [o]x, symmetric: its largest eigenvalue (o lies in its null space)
+    m = np.empty((len(o), 3, 3))
+    x, y, z = o[:, 0], o[:, 1], o[:, 2]
+    d1, d2, d3 = do[:, 0], do[:, 1], do[:, 2]
+    m[:, 0, 0] = d2 * z * z + d3 * y * y
+    m[:, 1, 1] = d1 * z * z + d3 * x * x
+    m[:, 2, 2] = d1 * y * y + d2 * x * x
+    m[:, 0, 1] = m[:, 1, 0] = -d3 * x * y
+    m[:, 0, 2] = m[:, 2, 0] = -d2 * x * z
+    m[:, 1, 2] = m[:, 2, 1] = -d1 * y * z
+    if len(off):
+        a2[off] = np.maximum(np.linalg.eigvalsh(m)[:, 2], 0.0)
+    b2 = np.where(rot_free, st.radius**2 * d.max(axis=1), 0.0)
+    return st.inv_mass + a2, np.sqrt(a2 * b2), b2
+
+
+def pair_mode(kn, kt, p, c, e, steps: int = 48) -> np.ndarray:
+    """Bound on omega^2 [1/s^2] of one contact of normal and tangential stiffness kn, kt
+    [N/m] between rigid bodies, ``p, c, e`` the sums of both ends' :func:`point_compliance`
+    terms.  A unit force f = a n + b t (t tangential, s = b^2) through the contact's
+    stiffness, g = K^1/2 f, moves the contact point of a body by g/m + I^-1 (x g) x x
+    with x = o + r n; |I^-1/2 (x g)| <= A |g| + B sqrt(kt) |b|, so g.W.g <=
+    G(s) P + 2 C sqrt(G(s) kt s) + E kt s, G(s) = kn (1 - s) + kt s, summed over both
+    bodies.  Its largest value over s in [0, 1] (concave: golden section) bounds the
+    contact's stiffest mode from above.  For spheres (C = 0) it is
+    max(kn (1/m_i + 1/m_j), kt (1/m_i + 1/m_j + r_i^2/I_i + r_j^2/I_j)), the classical
+    normal and sticking modes; for a pebble off its clump's centre it holds the normal
+    force's moment and the rotation about each principal axis with its own moment of
+    inertia (an elongated clast turns slowly about its short axes)."""
+    kn, kt = np.asarray(kn, dtype=np.float64), np.asarray(kt, dtype=np.float64)
+
+    def f(s):
+        g = kn * (1.0 - s) + kt * s
+        return g * p + 2.0 * c * np.sqrt(np.maximum(g * kt * s, 0.0)) + e * kt * s
+
+    best = np.maximum(f(0.0), f(1.0))
+    if np.any(c > 0.0):
+        lo, hi = np.zeros_like(best), np.ones_like(best)
+        r = 0.5 * (math.sqrt(5.0) - 1.0)
+        x1, x2 = hi - r * (hi - lo), lo + r * (hi - lo)
+        f1, f2 = f(x1), f(x2)
+        for _ in range(steps):
+            left = f1 < f2  # the maximum lies in [x1, hi]
+            lo = np.where(left, x1, lo)
+            hi = np.where(left, hi, x2)
+            x1n = np.where(left, x2, hi - r * (hi - lo))
+            x2n = np.where(left, lo + r * (hi - lo), x1)
+            f1n, f2n = np.where(left, f2, f(x1n)), np.where(left, f(x2n), f1)
+            x1, x2, f1, f2 = x1n, x2n, f1n, f2n
+        best = np.maximum(best, np.maximum(f1, f2))
+    return best
+
+
 def time_step_limits(sim) -> tuple[float, float]:
     """Critical time step 2/omega_max [s] of the stiffest single contact the scene can
     form, from masses, inertias and each model's normal, tangential and moment
-    stiffness.  The modes: normal ``k_n (1/m_i + 1/m_j)``; sticking tangential with
-    rotation ``k_t (1/m_i + 1/m_j + l_i^2/I_i + l_j^2/I_j)`` (for a sphere on a wall
-    this is 3.5 k_t/m, faster than the normal mode when kr < 3.5); bending/twisting
-    ``k_bend (1/I_i + 1/I_j)``.  A viscous dashpot of critical-damping ratio zeta
-    (a model's optional ``damping_ratio(row)``) lowers the stability limit of the
-    explicit step to ``2/omega (sqrt(1 + zeta^2) - zeta)`` (the central-difference
-    bound with damping): 0.70 x at zeta = 0.36, 0.62 x at zeta = 0.50 (restitution 0.3
-    of a full and of a no-tension linear dashpot), 0.10 x at zeta = 4.8 (restitution 0.01,
-    no tension: an overdamped contact).  A dense packing has several contacts per body: choose
-    ``safety_factor`` accordingly (0.25 by default).
+    stiffness.  The translational and rotational modes of a contact's force are bounded
+    by :func:`pair_mode` (for two spheres: normal ``k_n (1/m_i + 1/m_j)``; sticking
+    tangential with rotation ``k_t (1/m_i + 1/m_j + r_i^2/I_i + r_j^2/I_j)``, for a
+    sphere on a wall 3.5 k_t/m, faster than the normal mode when kr < 3.5); the
+    bending/twisting modes by ``k_bend (1/I_i + 1/I_j)``.  A viscous dashpot of
+    critical-damping ratio zeta (a model's optional ``damping_ratio(row)``) lowers the
+    stability limit of the explicit step to ``2/omega (sqrt(1 + zeta^2) - zeta)`` (the
+    central-difference bound with damping): 0.70 x at zeta = 0.36, 0.62 x at zeta = 0.50
+    (restitution 0.3 of a full and of a no-tension linear dashpot), 0.10 x at zeta = 4.8
+    (restitution 0.01, no tension: an overdamped contact).  A dense packing has several
+    contacts per body: choose ``safety_factor`` accordingly (0.25 by default).
 
     Returns (critical [s], accuracy [s]): the second is the largest step that keeps the
     accuracy a contact law was asked for (``accuracy_fraction(row)`` x 2/omega_n of its
     stiffest normal mode; inf when none was asked), which an automatic step respects."""
+    if sim.mass_scaling is not None:  # dem_core.mass_scaling.MassScaling
+        sim.mass_scaling.apply(sim)
+    w2, accuracy = particle_modes(sim)
+    omega2 = float(w2.max()) if w2.size else 0.0
+    return (2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf), accuracy
+
+
+def particle_modes(sim) -> tuple[np.ndarray, float]:
+    """Per particle, the largest omega^2 [1/s^2] (over its damping factor squared) of a
+    single contact or bond it can form (:func:`time_step_limits`), and the accuracy
+    limit [s]."""
     st = sim.state
     inv_m = st.inv_mass
     body = st.body
     I_min = st.body_inertia.min(axis=1)[body]
     rot_free = (st.fixed_dof[body] & 0b111000) == 0
     inv_I = np.where(rot_free, 1.0 / I_min, 0.0)
-    arm = np.linalg.norm(st.offset, axis=1) + st.radius
-    omega2 = 0.0
+    cp, cc, ce = point_compliance(st)
+    out = np.zeros(st.n_particles)
     accuracy = math.inf
     groups_present = np.unique(st.group)
     for b in sim.interactions.bindings:
@@ -66,28 +143,30 @@ def time_step_limits(sim) -> tuple[float, float]:
                     continue
                 row = b.table[g1, g2]
                 partner_sel = np.flatnonzero(st.group == g2)
-                # a particle pair needs two different bodies
+                # a particle pair needs two different bodies; the partner's terms are
+                # the group's largest (the radius, for the stiffness, the most compliant's)
                 if len(np.unique(body[partner_sel])) > (1 if g1 == g2 else 0):
-                    q = partner_sel[np.argmax(inv_m[partner_sel] + arm[partner_sel]**2 * inv_I[partner_sel])]
-                    partners = [(st.radius[q], inv_m[q], arm[q] ** 2 * inv_I[q], inv_I[q])]
+                    q = partner_sel[np.argmax(cp[partner_sel] + 2.0 * cc[partner_sel]
+                                              + ce[partner_sel])]
+                    partners = [(st.radius[q], cp[partner_sel].max(), cc[partner_sel].max(),
+                                 ce[partner_sel].max(), inv_I[partner_sel].max())]
                 else:
                     partners = []
                 if np.any((sim.wall_group == g2) & (sim.wall_kind >= 0)):
-                    partners.append((None, 0.0, 0.0, 0.0))
+                    partners.append((None, 0.0, 0.0, 0.0, 0.0))
                 damp = damping_factor(b.model, row) ** 2
                 frac = accuracy_fraction(b.model, row)
                 # the law's stiffness once per distinct radius of g1, the modes vectorised
                 # over its particles (a clump specimen has about one radius per pebble)
                 r_u, idx = np.unique(st.radius[sel], return_inverse=True)
-                for rj, imj, lj2, iIj in partners:
+                for rj, pj, cj, ej, iIj in partners:
                     rj_ = None if rj is None else float(rj)
                     k = np.array([b.model.stiffness(row, float(ri), rj_) for ri in r_u],
                                  dtype=np.float64)[idx]
-                    w_n = k[:, 0] * (inv_m[sel] + imj)
-                    w_t = k[:, 1] * (inv_m[sel] + imj + arm[sel] ** 2 * inv_I[sel] + lj2)
+                    w = pair_mode(k[:, 0], k[:, 1], cp[sel] + pj, cc[sel] + cj, ce[sel] + ej)
                     w_r = np.maximum(k[:, 2], k[:, 3]) * (inv_I[sel] + iIj)
-                    omega2 = max(omega2, float(np.max(np.maximum(np.maximum(w_n, w_t), w_r)))
-                                 / damp)
+                    out[sel] = np.maximum(out[sel], np.maximum(w, w_r) / damp)
+                    w_n = k[:, 0] * (inv_m[sel] + (0.0 if rj is None else inv_m[partner_sel].max()))
                     if math.isfinite(frac) and w_n.size and float(w_n.max()) > 0.0:
                         accuracy = min(accuracy, frac * 2.0 / math.sqrt(float(w_n.max())))
     for bs in sim.interactions.bonds:
@@ -96,11 +175,11 @@ def time_step_limits(sim) -> tuple[float, float]:
         damp = damping_factor(bs.model, row) ** 2
         for ri in np.unique(st.radius[i]):
             kn_, ks_, kb_, kt_ = bs.model.stiffness(row, float(ri), float(ri))
-            w = np.maximum(kn_ * (inv_m[i] + inv_m[j]),
-                           ks_ * (inv_m[i] + inv_m[j] + arm[i] ** 2 * inv_I[i] + arm[j] ** 2 * inv_I[j]))
-            w = np.maximum(w, max(kb_, kt_) * (inv_I[i] + inv_I[j]))
-            omega2 = max(omega2, float(w.max()) / damp)
-    return (2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf), accuracy
+            w = pair_mode(kn_, ks_, cp[i] + cp[j], cc[i] + cc[j], ce[i] + ce[j])
+            w = np.maximum(w, max(kb_, kt_) * (inv_I[i] + inv_I[j])) / damp
+            np.maximum.at(out, i, w)
+            np.maximum.at(out, j, w)
+    return out, accuracy
 
 
 def choose_time_step(sim) -> float:

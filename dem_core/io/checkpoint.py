@@ -227,8 +227,8 @@ def read_simulation(f, sim, path: str = "", resize: bool = False) -> None:
         _take_stored_state(stored, sim)
     for name, arr in vars(sim.state).items():
         if isinstance(arr, np.ndarray):
-            if name == "body_volume" and name not in stored:
-                continue  # a checkpoint from before bodies had volumes: the scene's own
+            if name in ("body_volume", "body_mass_scale") and name not in stored:
+                continue  # a checkpoint from before bodies had volumes (mass scaling): the scene's own
             data = stored[name][()]
             if data.shape != arr.shape:
                 raise ValueError(f"{path}: state.{name} has shape {data.shape}, the scene "

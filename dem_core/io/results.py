@@ -25,7 +25,8 @@ the file alone (:mod:`dem_core.analysis`), attributes ``time`` [s], ``step``,
 * per body: ``body_position`` (centre of mass) [m], ``body_velocity`` [m/s],
   ``orientation`` (quaternion w, x, y, z, body -> world), ``body_mass`` [kg],
   ``body_volume`` [m^3], ``body_inertia`` (principal moments) [kg m^2], ``body_axes``
-  (nb, 3, 3): row k the world direction of principal axis k, ``body_pebbles``;
+  (nb, 3, 3): row k the world direction of principal axis k, ``body_pebbles``,
+  ``body_mass_scale`` (mass scaling's factor on the real mass and inertia; 1: real);
 * ``walls/``: ``kind`` (names in its attribute ``kinds``; -1 removed), ``point`` [m],
   ``axis``, ``radius`` [m], ``extent`` [m], ``velocity`` [m/s], ``force`` [N];
 * ``surfaces/<name>/triangles`` (t, 3) particle indices, outward winding (a membrane);
@@ -150,6 +151,7 @@ def write_snapshot(f, sim, contacts: bool = False, scene: dict | None = None) ->
             ("body_position", st.body_position, "m"), ("body_velocity", st.body_velocity, "m/s"),
             ("orientation", st.body_orientation, "1"), ("body_mass", st.body_mass, "kg"),
             ("body_volume", st.body_volume, "m^3"), ("body_inertia", st.body_inertia, "kg m^2"),
+            ("body_mass_scale", st.body_mass_scale, "1"),
             ("body_axes", axes, "1"), ("body_pebbles", np.diff(st.body_start), "1")):
         f.create_dataset(name, data=arr).attrs["units"] = unit
     w = f.create_group("walls")

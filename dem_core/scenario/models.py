@@ -608,6 +608,18 @@ class ExecutorSpec(_Strict):
         return v
 
 
+class MassScalingSpec(_Strict):
+    """Selective mass scaling (:mod:`dem_core.mass_scaling`): the bodies that hold the
+    time step down are made heavier until the critical step is ``time_step_gain`` times
+    the real masses' one; gravity acts on the scaled masses."""
+
+    time_step_gain: float = Field(..., ge=1.0, le=100.0, allow_inf_nan=False,
+                                  description="critical time step sought over the one with "
+                                              "real masses (1: no scaling) [-]")
+    groups: list[str] | None = Field(None, min_length=1, description="groups whose bodies "
+                                     "may be scaled (default: every group)")
+
+
 class Scenario(_Strict):
     """A scene and the stages it runs through."""
 
@@ -623,6 +635,9 @@ class Scenario(_Strict):
                                                 "has nothing that acts between steps "
                                                 "(dem_core.fused: 2-5x for scenes of a few "
                                                 "clumps; compiled once per scene kind, ~20 s)")
+    mass_scaling: MassScalingSpec | None = Field(None, description="heavier bodies where "
+                                                 "they hold the time step down (quasi-static "
+                                                 "runs)")
     gravity: Vector = Field((0.0, 0.0, 0.0), description="[m/s^2]")
     _g = field_validator("gravity")(lambda cls, v: _gravity(v))
     local_damping: float = Field(0.0, ge=0, lt=1, description="Cundall alpha [-]")
@@ -663,6 +678,10 @@ class Scenario(_Strict):
             if p.group not in known:
                 raise ValueError(f"particles.{k}.group {p.group!r} is not declared; "
                                  f"groups: {', '.join(self.groups)}")
+        for name in (self.mass_scaling.groups or []) if self.mass_scaling else []:
+            if name not in known:
+                raise ValueError(f"mass_scaling.groups: {name!r} is not declared; groups: "
+                                 f"{', '.join(self.groups)}")
         n_boundaries = len(self.boundaries)
         removed: set[int] = set()
         for k, st in enumerate(self.stages):

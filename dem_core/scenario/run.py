@@ -274,6 +274,12 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
                          fuse_steps=sc.fuse_steps)
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+    if sc.mass_scaling is not None:
+        from dem_core.mass_scaling import MassScaling
+
+        names = sc.mass_scaling.groups
+        sim.mass_scaling = MassScaling(sc.mass_scaling.time_step_gain, None if names is None
+                                       else tuple(sc.groups.index(n) for n in names))
     run = Run(sc, sim, plugin_params)
     for k, spec in enumerate(sc.boundaries):
         plugin = registry.load("boundary", spec.type)

@@ -7,16 +7,16 @@ values:
       std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.008622782627056421
-      std: 9.272940321790549e-16
-      tolerance: 1.4107874463045837e-11
+      mean: 0.011441504842157989
+      std: 5.491720401479294e-16
+      tolerance: 1.8721508613487267e-11
     members: 10
     time:
-      mean: 0.011993968887390596
+      mean: 0.013816542088153413
     wall_force_z:
-      mean: -0.07575485003765409
-      std: 6.320763194260103e-10
-      tolerance: 5.056610555408082e-09
+      mean: -0.0032614318946892406
+      std: 3.871127732113389e-10
+      tolerance: 3.096902185690711e-09
   gravity_deposition.yaml:
     contacts:
       mean: 34.60000000000001
@@ -115,20 +115,20 @@ values:
       tolerance: 0.0
   triaxial.yaml:
     contacts:
-      mean: 19402.75
+      mean: 19403.0
       std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.028038692281688406
-      std: 1.7481592420478176e-09
-      tolerance: 1.398527393638254e-08
+      mean: 0.03377747315762369
+      std: 1.054910704532932e-08
+      tolerance: 8.439285636263456e-08
     members: 10
     time:
-      mean: 0.07457075562411668
+      mean: 0.0842199619678463
     wall_force_z:
-      mean: 11.479537313515516
-      std: 1.8724445165742407e-15
-      tolerance: 2.989345467678586e-08
+      mean: 11.465910996321075
+      std: 0.0
+      tolerance: 2.997913115811908e-08
   triaxial_box.yaml:
     contacts:
       mean: 1.0

@@ -614,8 +614,9 @@ class Handle:
         pr = p.preparation
         sc = p.confining_pressure
         if not self.solid_volume > 0:
-            self.solid_volume = float(sum(sim.state.body_mass[self._clast_bodies(sim)])) / \
-                p.clasts.density
+            b = self._clast_bodies(sim)  # the real masses (mass scaling, dem_core.mass_scaling)
+            self.solid_volume = float(np.sum(sim.state.body_mass[b] / sim.state.body_mass_scale[b])) \
+                / p.clasts.density
         top, base = self._h("loading_plate"), self._h("base")
         zb, zt = self._z_base(sim), float(sim.wall_point[top.index, 2])
         base.fix()
@@ -707,11 +708,15 @@ class Handle:
 
     def inertia_number(self, sim) -> float:
         """Eq. 19: I = rate d_c / sqrt(sigma_c / rho_c), d_c the mean clast diameter
-        (of equal volume) [m], rho_c the clast density."""
-        c = self.params.clasts
-        vol = sim.state.body_mass[self._clast_bodies(sim)] / c.density
+        (of equal volume) [m], rho_c the clast density; with mass scaling
+        (:mod:`dem_core.mass_scaling`) the density the dynamics see, the clasts' scaled
+        mass over their volume."""
+        c, st = self.params.clasts, sim.state
+        b = self._clast_bodies(sim)
+        vol = st.body_mass[b] / st.body_mass_scale[b] / c.density
         d = float(np.mean(np.cbrt(6.0 * vol / math.pi)))
-        return self.params.strain_rate * d / math.sqrt(self.params.confining_pressure / c.density)
+        rho = float(st.body_mass[b].sum() / vol.sum())
+        return self.params.strain_rate * d / math.sqrt(self.params.confining_pressure / rho)
 
     def height(self, sim) -> float:
         return float(sim.wall_point[self._w("loading_plate"), 2]) - self._z_base(sim)
