@@ -126,7 +126,7 @@ def dense_specimen(path: Path, args):
     from dem_core.state import SceneBuilder
 
     t0 = time.perf_counter()
-    run = _build(path, 1, args.pressure)
+    run = _build(path, max(args.threads), args.pressure)
     sim, handle = run.sim, run.protocol
     params = handle.params
     pr = params.preparation

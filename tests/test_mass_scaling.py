@@ -78,8 +78,10 @@ def test_for_spheres_the_bound_is_the_classical_normal_and_sticking_modes():
 
 
 def _two_sizes(gain=None, groups=None, n_small=10):
-    """60 spheres, the first n_small half the others' radius, in two groups (small 0)."""
-    pos = np.random.default_rng(1).uniform(0.0, 0.1, size=(60, 3))
+    """60 spheres on a grid, the first n_small half the others' radius, in two groups
+    (small 0)."""
+    pos = 0.01 * np.stack(np.meshgrid(np.arange(5), np.arange(4), np.arange(3),
+                                      indexing="ij"), -1).reshape(-1, 3) + 0.005
     small = np.arange(60) < n_small
     b = SceneBuilder()
     b.add_spheres(pos, np.where(small, 0.002, 0.004), density=2600.0,
@@ -222,3 +224,23 @@ def test_bad_mass_scaling_is_refused_naming_the_key(tmp_path, capsys, value, say
     err = capsys.readouterr().err
     assert says in err and "mass_scaling" in err
     assert not (tmp_path / "out" / "results.h5").exists()
+
+
+def test_a_checkpoint_keeps_the_factors_and_the_run_goes_on_bit_for_bit(tmp_path):
+    from dem_core.io.checkpoint import read_simulation, write_simulation
+
+    a = _two_sizes(2.0)
+    a.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    a.step(200)
+    with h5py.File(tmp_path / "c.h5", "w") as f:
+        write_simulation(f, a)
+    a.step(300)
+    b = _two_sizes(2.0)
+    b.add_wall("plane", (0, 0, 0), (0, 0, 1))
+    with h5py.File(tmp_path / "c.h5") as f:
+        read_simulation(f, b)
+    b.step(300)
+    for name in ("body_position", "body_velocity", "body_mass", "body_inertia",
+                 "body_mass_scale", "inv_mass"):
+        np.testing.assert_array_equal(getattr(a.state, name), getattr(b.state, name), name)
+    assert a.dt == b.dt
