@@ -159,9 +159,14 @@ def dense_specimen(path: Path, args):
     sim.local_damping = 0.7
     lid = handle._h("compaction_plate")
     w = lid.index
+    handle._move_wall(sim, handle._w("loading_plate"), top + 1.0)  # out of the way
     gap = 0.05 * float(np.median(sim.state.radius))
-    # the fall: the lid follows the highest clast down, out of reach
-    fall = 1.2 * math.sqrt(2.0 * (top - z0) / abs(float(sim.gravity[2])))
+    # soft impacts overlap more for an instant; the specimen's own are checked at the end
+    limit, sim.max_overlap_ratio = sim.max_overlap_ratio, 2.0
+    step_limit, sim.max_step_ratio = sim.max_step_ratio, 1.0  # the small pebbles of a fall
+    # the fall (local damping takes alpha of the weight off a falling clast): the lid
+    # follows the highest clast down, out of reach
+    fall = 1.2 * math.sqrt(2.0 * (top - z0) / ((1.0 - sim.local_damping) * abs(float(sim.gravity[2]))))
     while sim.time < fall:
         handle._move_wall(sim, w, handle._top(sim) + gap)
         sim.step(args.relax)
@@ -182,6 +187,7 @@ def dense_specimen(path: Path, args):
     from dem_core.monitor import worst_overlap
 
     worst = worst_overlap(sim)[1]
+    sim.max_overlap_ratio, sim.max_step_ratio = limit, step_limit
     st = sim.state
     st.body_velocity[:] = 0.0
     st.body_angular_velocity[:] = 0.0
@@ -285,6 +291,9 @@ def main(argv=None) -> int:
     for threads in args.threads:
         run = _build(path, threads, args.pressure)
         sim, h = run.sim, run.protocol
+        # clast tips indent the soft rubber (E_cm 2.12 MPa) by about a membrane particle's
+        # radius when the pressure comes on (0.94 r measured at 50 kPa): the monitor allows it
+        sim.max_overlap_ratio = max(sim.max_overlap_ratio, 2.0)
         p = h.params
         if threads == args.threads[0]:
             c = _counts(p)

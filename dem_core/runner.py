@@ -320,6 +320,8 @@ def _fork_into(run, path) -> int:
     ckpt.grow_to(path, run)
     apply_changes_until(run, k - 1)
     ckpt.restore(path, run)
+    # this run's own safety factor and mass scaling from here on (a study's knobs)
+    run.sim.recheck_time_step()
     run.fork = (str(Path(path).resolve()), k)
     return k
 

@@ -25,6 +25,16 @@ the largest of those errors, the variant's energy balance error (``energy_balanc
 in the study file leaves the account off), and whether the variant is on the Pareto front of cost
 (element-steps: the machine's speed and a fresh worker's kernel loading do not enter it)
 against that error; ``OUT/study.png`` draws error against cost with the front.
+
+``from_stage: NAME`` runs the stages before NAME once, in ``OUT/shared/`` (the base
+scenario with the study's overrides), and every variant starts from their end (as a
+sweep's ``from_stage``): a triaxial study compares its knobs on one specimen, not on
+specimens that differ by the chaos of their preparation.  A knob then acts from that
+stage on, so it may not be a key that builds the scene (particles, boundaries, groups,
+contacts, gravity, skin, an explicit time_step, a shared stage's); the time-step knobs that
+work so are ``safety_factor`` and ``mass_scaling`` (taken at the first stage change that
+re-checks the step: a boundary added or a contact changed) and ``local_damping``.  The
+variants' steps and wall times are those of their own stages.
 """
 
 from __future__ import annotations
@@ -56,6 +66,8 @@ class Study(BaseModel):
     overrides: list[str] = Field([], description="KEY=VALUE for every variant")
     energy: bool = Field(True, description="keep every variant's energy account and report its "
                                            "balance error (outputs.energy)")
+    from_stage: str | None = Field(None, description="the stages before this one run once "
+                                   "(OUT/shared) and every variant starts from their end")
 
     @field_validator("knobs")
     @classmethod
@@ -107,20 +119,48 @@ def _folder(i: int, v: dict) -> str:
     return variant_dir(i, "v", text)
 
 
+#: scenario keys that build the scene: a study with ``from_stage`` may not vary them
+SCENE_KEYS = ("particles", "boundaries", "groups", "contacts", "gravity", "skin", "time_step",
+              "allow_no_contact", "name")
+
+
+def _base(study: Study) -> tuple:
+    return tuple(study.overrides) + ("sweep=null",) + (
+        ("outputs.energy=true",) if study.energy else ())
+
+
+def _check_from_stage(study: Study, sc) -> None:
+    names = [st.name for st in sc.stages]
+    if study.from_stage not in names or names.index(study.from_stage) == 0:
+        raise InputError(f"from_stage: {study.from_stage!r} is not a stage after the first; "
+                         f"stages: {', '.join(names)}")
+    k = names.index(study.from_stage)
+    for key in study.knobs:
+        parts = key.split(".")
+        if parts[0] in SCENE_KEYS or (parts[0] == "stages" and len(parts) > 1
+                                      and parts[1].isdigit() and int(parts[1]) < k):
+            raise InputError(f"knobs: {key!r} changes what the shared stages before "
+                             f"{study.from_stage!r} build (they run once for every variant): "
+                             "vary a later stage's key, the protocol's, safety_factor, "
+                             "mass_scaling or local_damping, or drop from_stage")
+
+
 def _jobs(study: Study, scenario: Path, out: Path) -> list:
     from dem_core.batch import RunJob
     from dem_core.scenario import ScenarioError, check_file
+    from dem_core.scenario.sweep import SHARED
 
+    fork = str(out / SHARED / "checkpoint.h5") if study.from_stage else None
     jobs = []
     for i, v in enumerate(variants(study)):
-        over = tuple(study.overrides) + ("sweep=null",) + (
-            ("outputs.energy=true",) if study.energy else ()) + tuple(
-            f"{k}={json.dumps(x)}" for k, x in v.items())
+        over = _base(study) + tuple(f"{k}={json.dumps(x)}" for k, x in v.items())
         try:
-            check_file(scenario, list(over))
+            sc, _ = check_file(scenario, list(over))
         except ScenarioError as exc:
             raise InputError(f"study variant {i} ({v}):\n{exc}") from None
-        jobs.append(RunJob(str(scenario), str(out / _folder(i, v)), over))
+        if study.from_stage and i == 0:
+            _check_from_stage(study, sc)
+        jobs.append(RunJob(str(scenario), str(out / _folder(i, v)), over, fork=fork))
     return jobs
 
 
@@ -197,12 +237,26 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
         raise InputError(f"{out / 'results.h5'} exists: choose another --out directory, or pass "
                          "--overwrite to replace it")
     jobs = _jobs(study, scenario, out)
+    shared = None
+    if study.from_stage:
+        from dem_core.batch import RunJob
+        from dem_core.scenario.sweep import SHARED
+
+        shared = RunJob(str(scenario), str(out / SHARED), _base(study),
+                        stop_before=study.from_stage)
     if overwrite:
-        for job in jobs:
+        for job in jobs + ([shared] if shared else []):
             clear_run_folder(job.out)
     out.mkdir(parents=True, exist_ok=True)
     ex = get_executor(executor, workers, scheduler)
     try:
+        if shared is not None:
+            print(f"shared stages before {study.from_stage!r}: one run in {shared.out}")
+            first = run_batch([shared], ex, "shared", progress)[0]
+            print(f"  {first.describe()} -> {shared.out}")
+            if not first.ok:
+                raise InputError(f"the shared stages stopped ({first.describe()}): nothing "
+                                 f"to start the variants from; see {shared.out}")
         print(f"study {study_file.name}: {len(jobs)} variants of {scenario.name} in {out} "
               f"({ex.name} executor)")
         outcomes = run_batch(jobs, ex, "variants", progress)

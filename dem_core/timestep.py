@@ -114,8 +114,6 @@ def time_step_limits(sim) -> tuple[float, float]:
     Returns (critical [s], accuracy [s]): the second is the largest step that keeps the
     accuracy a contact law was asked for (``accuracy_fraction(row)`` x 2/omega_n of its
     stiffest normal mode; inf when none was asked), which an automatic step respects."""
-    if sim.mass_scaling is not None:  # dem_core.mass_scaling.MassScaling
-        sim.mass_scaling.apply(sim)
     w2, accuracy = particle_modes(sim)
     omega2 = float(w2.max()) if w2.size else 0.0
     return (2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf), accuracy
@@ -185,7 +183,10 @@ def particle_modes(sim) -> tuple[np.ndarray, float]:
 def choose_time_step(sim) -> float:
     """The time step of a scene being prepared: ``safety_factor`` x critical (and no
     more than a contact law's accuracy asks), or the requested one, refused above the
-    critical step unless forced and warned of above the accuracy limit."""
+    critical step unless forced and warned of above the accuracy limit.  Mass scaling
+    (``sim.mass_scaling``) is applied first."""
+    if sim.mass_scaling is not None:  # dem_core.mass_scaling.MassScaling
+        sim.mass_scaling.apply(sim)
     crit, accuracy = time_step_limits(sim)
     sim.dt_critical = crit
     if sim.requested_dt is None:
@@ -209,13 +210,16 @@ def choose_time_step(sim) -> float:
 
 
 def recheck_time_step(sim) -> None:
-    """After the scene changed (particles, bonds or stiffer contacts added): a new
-    critical step; an automatic time step follows it down, an explicit one above it is
-    refused (:class:`TimeStepTooLarge`)."""
+    """After the scene changed (particles, bonds or contacts added or changed, mass
+    scaling): a new critical step; an automatic time step follows it (down, or up when
+    the scene became softer or heavier), an explicit one above it is refused
+    (:class:`TimeStepTooLarge`)."""
+    if sim.mass_scaling is not None:
+        sim.mass_scaling.apply(sim)
     crit, accuracy = time_step_limits(sim)
     sim.dt_critical = crit
     if sim.requested_dt is None:
-        sim.dt = min(sim.dt, sim.safety_factor * crit, accuracy)
+        sim.dt = min(sim.safety_factor * crit, accuracy)
     elif sim.dt > crit and not sim.force_time_step:
         raise TimeStepTooLarge(
             f"time step {sim.dt:.4g} s is above the critical time step {crit:.4g} s of the "

@@ -137,3 +137,70 @@ def test_the_shipped_studies_load_and_every_variant_validates(tmp_path):
         jobs = _jobs(study, (f.parent / study.scenario).resolve(), tmp_path / f.stem)
         assert len(jobs) == len(variants(study)) > 1
         assert all("outputs.energy=true" in j.overrides for j in jobs)
+
+
+def _two_stage_scene(tmp_path) -> Path:
+    d = {"name": "settle_then_run", "groups": ["spheres", "walls"], "gravity": [0.0, 0.0, -9.81],
+         "particles": [{"kind": "lattice", "group": "spheres", "counts": [3, 3, 2],
+                        "spacing": 0.0125, "origin": [0.01, 0.01, 0.006], "radius": 0.005,
+                        "jitter": 0.0005, "seed": 2, "density": 2650.0}],
+         "boundaries": [{"type": "rigid_wall", "params": {"shape": "plane", "point": [0, 0, 0],
+                                                          "normal": [0, 0, 1], "group": "walls"}}],
+         "contacts": [{"type": "linear_elastic", "between": "all",
+                       "params": {"normal_stiffness": 1e5, "shear_stiffness": 8.5e4,
+                                  "friction_coefficient": 0.5}}],
+         "stages": [{"name": "settle", "steps": 400}, {"name": "run", "steps": 300}],
+         "outputs": {"record_every": 50, "checkpoint_every": 0}}
+    f = tmp_path / "scene.yaml"
+    f.write_text(yaml.safe_dump(d))
+    return f
+
+
+def test_a_study_from_a_stage_shares_the_earlier_stages_and_varies_the_rest(tmp_path):
+    """from_stage: the first stage runs once (OUT/shared); both variants start from its
+    end (their first record at the same step, its time after the fork's in the ratio of
+    their steps: one scene, one critical step), and each runs its own stage with its own
+    safety factor: the same 300 steps last 3x as long at 0.3 as at 0.1."""
+    scene = _two_stage_scene(tmp_path)
+    f = _study(tmp_path, scenario=str(scene), overrides=[], from_stage="run",
+               knobs={"safety_factor": [0.1, 0.3]}, outputs=["time_series/kinetic_energy"])
+    out = tmp_path / "out"
+    table = run_study(f, out, workers=1, progress=False)
+    assert list(table["status"]) == ["completed", "completed"]
+    with h5py.File(out / "shared" / "results.h5") as h:
+        assert h["stages/stage"][()].tolist() == [b"settle"]
+        t_fork = float(h["stages/time"][()][-1])
+    starts, spans = [], []
+    for run in sorted(p for p in out.iterdir() if p.is_dir() and p.name != "shared"):
+        with h5py.File(run / "results.h5") as h:
+            assert h["stages/stage"][()].tolist() == [b"run"]
+            assert int(h["stages/steps"][()][0]) == 300
+            starts.append((int(h["time_series/step"][()][0]),
+                           float(h["time_series/time"][()][0]) - t_fork))
+            spans.append(float(h["results/final_time"][()]) - t_fork)
+    assert starts[0][0] == starts[1][0] > 400
+    assert starts[1][1] / starts[0][1] == pytest.approx(3.0, rel=1e-9)
+    assert spans[1] / spans[0] == pytest.approx(3.0, rel=1e-9)
+    assert table["steps"].tolist() == [300.0, 300.0]  # the variants' own stages
+
+
+@pytest.mark.parametrize("knob, words", [
+    ("particles.0.radius", ["particles.0.radius", "shared stages"]),
+    ("stages.0.steps", ["stages.0.steps", "shared stages"]),
+    ("contacts.0.params.friction_coefficient", ["contacts.0", "shared stages"]),
+])
+def test_a_study_from_a_stage_refuses_knobs_that_build_the_shared_scene(tmp_path, knob, words):
+    scene = _two_stage_scene(tmp_path)
+    values = {"particles.0.radius": [0.004, 0.005], "stages.0.steps": [100, 200],
+              "contacts.0.params.friction_coefficient": [0.3, 0.5]}[knob]
+    f = _study(tmp_path, scenario=str(scene), overrides=[], from_stage="run",
+               knobs={knob: values})
+    with pytest.raises(InputError) as err:
+        run_study(f, tmp_path / "out", workers=1, progress=False)
+    for w in words:
+        assert w in str(err.value)
+    assert not (tmp_path / "out").exists()
+    f = _study(tmp_path, scenario=str(scene), overrides=[], from_stage="settle",
+               knobs={"safety_factor": [0.1, 0.3]})
+    with pytest.raises(InputError, match="not a stage after the first"):
+        run_study(f, tmp_path / "out", workers=1, progress=False)

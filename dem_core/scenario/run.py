@@ -475,8 +475,8 @@ def _check_initial_overlaps(run: Run, ranges, source: str) -> None:
 
 def _check_stage_time_steps(run: Run, source: str) -> None:
     """A stage's contact_params may raise a stiffness: with an explicit time step, refuse
-    a stage whose new critical time step is below it (an automatic one follows it down
-    when the stage starts)."""
+    a stage whose new critical time step is below it (an automatic one follows it when
+    the stage starts)."""
     sc, sim = run.scenario, run.sim
     if sc.time_step == "auto" or sc.force_time_step:
         return
@@ -521,7 +521,7 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
         sim.gravity[:] = stage.gravity
     _assign_stage_contacts(run, k, stage)
     if stage.contact_params:
-        sim.recheck_time_step()  # a stiffer contact: an automatic dt follows it down
+        sim.recheck_time_step()  # another stiffness: an automatic dt follows it
     for n in stage.remove_boundaries:
         run.boundaries[n].remove(sim)
     for m, spec in enumerate(stage.add_boundaries):
