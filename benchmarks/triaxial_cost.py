@@ -25,9 +25,14 @@ following the highest clast down), compacted by the lid at 0.5 m/s to the design
 four steps, ``--relax`` steps each, and its velocities zeroed.  The protocol's own
 preparation of three layers is what the projection below prices.
 
-``--set KEY=VALUE`` changes the scenario as ``demrun --set`` does, e.g. selective mass
-scaling (:mod:`dem_core.mass_scaling`): ``--set "mass_scaling={time_step_gain: 3, groups:
-[clasts]}"``; the shear's inertia number (Eq. 19) is printed with the scaled masses.
+``--mass-scaling GAIN``: selective mass scaling (:mod:`dem_core.mass_scaling`) of the
+clasts from the consolidation on, as ``stages[1].mass_scaling`` of the scenario does (the
+preparation, under gravity, keeps the real masses); the shear's inertia number (Eq. 19)
+is printed with the scaled masses, with the mass added.  ``--set KEY=VALUE`` changes the
+scenario as ``demrun --set`` does.  The consolidation is timed after ``--warm`` (2000)
+untimed steps: the membrane's first fall onto the specimen (it starts a gap away, and a
+rubber particle under the pressure accelerates at 2e4 m/s^2) rebuilds the neighbour lists
+every few steps, which the rest of the consolidation does not.
 
 Projection (one pressure), each phase its steps times its measured cost per step:
 
@@ -213,10 +218,10 @@ def _label(row: str) -> str:
     return "other" if row in ("monitor", "step end (walls, statistics)") else row
 
 
-def _time(sim, steps: int) -> tuple[float, dict]:
+def _time(sim, steps: int, warm: int = 20) -> tuple[float, dict]:
     from dem_core.profile import REST, Profile
 
-    sim.step(20)
+    sim.step(warm)
     prof = Profile(sim, first_apart=False)  # warmed: the first calls are steady
     t0 = time.perf_counter()
     sim.step(steps)
@@ -279,6 +284,11 @@ def main(argv=None) -> int:
                     "settle, of the scenario's")
     ap.add_argument("--max-stress", type=float, default=2.0e4, help="the compaction stops "
                     "when the lid carries this stress [Pa]")
+    ap.add_argument("--warm", type=int, default=2000, help="untimed consolidation steps "
+                    "before its timed ones (the membrane's first fall onto the specimen)")
+    ap.add_argument("--mass-scaling", type=float, default=1.0, metavar="GAIN",
+                    help="selective mass scaling of the clasts from the consolidation on "
+                    "(dem_core.mass_scaling: the critical step sought, x the real masses')")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scenario override, as demrun's (e.g. mass_scaling="
                     "'{time_step_gain: 3, groups: [clasts]}')")
@@ -315,7 +325,11 @@ def main(argv=None) -> int:
         h._move_wall(sim, h._w("compaction_plate"), top)
         ms, t = _time(sim, args.steps)
         cost[("preparation", threads)] = _report("preparation", threads, ms, t, sim, args.steps)
-        # the whole specimen in the membrane
+        # the whole specimen in the membrane (mass scaling from here on: no gravity)
+        if args.mass_scaling > 1.0:
+            from dem_core.mass_scaling import MassScaling
+
+            sim.mass_scaling = MassScaling(args.mass_scaling, (int(p.clast_group),))
         sim.add_state(dense, keep_bodies=0)
         h._h("compaction_plate").remove(sim)
         h._move_wall(sim, h._w("loading_plate"), top)
@@ -324,7 +338,8 @@ def main(argv=None) -> int:
         sim.local_damping = run.scenario.local_damping
         h.phase = 5  # DONE: the specimen is made
         h.on_stage(sim, 1, p.consolidate_stage)  # the pressure ramps up (pressure_ramp)
-        ms, t = _time(sim, args.steps)
+        # timed after the membrane's first fall onto the specimen (--warm steps)
+        ms, t = _time(sim, args.steps, args.warm)
         cost[("consolidation", threads)] = _report("consolidation", threads, ms, t, sim,
                                                    args.steps, _pair_split(sim, p))
         h.on_stage(sim, 2, p.shear_stage)

@@ -244,3 +244,27 @@ def test_a_checkpoint_keeps_the_factors_and_the_run_goes_on_bit_for_bit(tmp_path
                  "body_mass_scale", "inv_mass"):
         np.testing.assert_array_equal(getattr(a.state, name), getattr(b.state, name), name)
     assert a.dt == b.dt
+
+
+def test_a_stage_turns_mass_scaling_on_from_its_start(tmp_path, capsys):
+    """stages[].mass_scaling: the first stage (a deposition, gravity on) runs with the real
+    masses, the second with the small spheres scaled and a longer step."""
+    stages = [{"name": "deposit", "steps": 200},
+              {"name": "quasi_static", "steps": 200, "gravity": [0.0, 0.0, 0.0],
+               "mass_scaling": {"time_step_gain": 2.0, "groups": ["small"]}}]
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(_scenario(stages=stages)))
+    assert main([str(f), "--no-progress", "--out", str(tmp_path / "out")]) == EXIT_OK
+    snaps = sorted((tmp_path / "out" / "snapshots").glob("*.h5"))
+    with h5py.File(snaps[0]) as a, h5py.File(snaps[-1]) as b:
+        assert np.all(a["body_mass_scale"][()] == 1.0)
+        assert np.all(b["body_mass_scale"][()][:9] > 1.0)
+        assert np.all(b["body_mass_scale"][()][9:] == 1.0)
+        t0, t1 = a.attrs["time"], b.attrs["time"]
+    assert (t1 - t0) / t0 == pytest.approx(2.0, rel=1e-3)  # the same 200 steps, dt doubled
+    with h5py.File(tmp_path / "out" / "results.h5") as h:
+        assert h["results/mass_scaling_time_step_gain"][()] == pytest.approx(2.0, rel=1e-6)
+    stages[1]["mass_scaling"]["groups"] = ["pebbles"]
+    f.write_text(yaml.safe_dump(_scenario(stages=stages)))
+    assert main([str(f), "--no-progress", "--out", str(tmp_path / "out2")]) == EXIT_BAD_INPUT
+    assert "stages.1.mass_scaling.groups" in capsys.readouterr().err

@@ -493,6 +493,18 @@ class ContactSpec(PluginSpec):
         return v
 
 
+class MassScalingSpec(_Strict):
+    """Selective mass scaling (:mod:`dem_core.mass_scaling`): the bodies that hold the
+    time step down are made heavier until the critical step is ``time_step_gain`` times
+    the real masses' one; gravity acts on the scaled masses."""
+
+    time_step_gain: float = Field(..., ge=1.0, le=100.0, allow_inf_nan=False,
+                                  description="critical time step sought over the one with "
+                                              "real masses (1: no scaling) [-]")
+    groups: list[str] | None = Field(None, min_length=1, description="groups whose bodies "
+                                     "may be scaled (default: every group)")
+
+
 class StageSpec(_Strict):
     name: str
     steps: int | None = Field(None, gt=0, description="stop after this many steps")
@@ -507,6 +519,10 @@ class StageSpec(_Strict):
                                 "outputs.snapshot_every; 0: the stage's end only)")
     gravity: Vector | None = Field(None, description="gravity from this stage on [m/s^2]")
     _g = field_validator("gravity")(lambda cls, v: _gravity(v))
+    mass_scaling: MassScalingSpec | None = Field(
+        None, description="selective mass scaling from this stage on (a factor once given "
+                          "stays), e.g. for the quasi-static stages after a gravity "
+                          "deposition")
     contact_params: dict[int, dict] = Field(
         default_factory=dict,
         description="from this stage on, contacts.N gets these parameters (merged into its "
@@ -608,18 +624,6 @@ class ExecutorSpec(_Strict):
         return v
 
 
-class MassScalingSpec(_Strict):
-    """Selective mass scaling (:mod:`dem_core.mass_scaling`): the bodies that hold the
-    time step down are made heavier until the critical step is ``time_step_gain`` times
-    the real masses' one; gravity acts on the scaled masses."""
-
-    time_step_gain: float = Field(..., ge=1.0, le=100.0, allow_inf_nan=False,
-                                  description="critical time step sought over the one with "
-                                              "real masses (1: no scaling) [-]")
-    groups: list[str] | None = Field(None, min_length=1, description="groups whose bodies "
-                                     "may be scaled (default: every group)")
-
-
 class Scenario(_Strict):
     """A scene and the stages it runs through."""
 
@@ -678,10 +682,13 @@ class Scenario(_Strict):
             if p.group not in known:
                 raise ValueError(f"particles.{k}.group {p.group!r} is not declared; "
                                  f"groups: {', '.join(self.groups)}")
-        for name in (self.mass_scaling.groups or []) if self.mass_scaling else []:
-            if name not in known:
-                raise ValueError(f"mass_scaling.groups: {name!r} is not declared; groups: "
-                                 f"{', '.join(self.groups)}")
+        scalings = [("mass_scaling", self.mass_scaling)] + [
+            (f"stages.{k}.mass_scaling", st.mass_scaling) for k, st in enumerate(self.stages)]
+        for where, ms in scalings:
+            for name in (ms.groups or []) if ms is not None else []:
+                if name not in known:
+                    raise ValueError(f"{where}.groups: {name!r} is not declared; groups: "
+                                     f"{', '.join(self.groups)}")
         n_boundaries = len(self.boundaries)
         removed: set[int] = set()
         for k, st in enumerate(self.stages):

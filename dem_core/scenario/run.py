@@ -275,11 +275,7 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     if sc.mass_scaling is not None:
-        from dem_core.mass_scaling import MassScaling
-
-        names = sc.mass_scaling.groups
-        sim.mass_scaling = MassScaling(sc.mass_scaling.time_step_gain, None if names is None
-                                       else tuple(sc.groups.index(n) for n in names))
+        sim.mass_scaling = _mass_scaling(sc, sc.mass_scaling)
     run = Run(sc, sim, plugin_params)
     for k, spec in enumerate(sc.boundaries):
         plugin = registry.load("boundary", spec.type)
@@ -498,6 +494,15 @@ def _check_stage_time_steps(run: Run, source: str) -> None:
                 f"time_step <= {sc.safety_factor * crit:.4g} s (or 'auto')")
 
 
+def _mass_scaling(sc: Scenario, spec):
+    """A scenario's (or stage's) mass_scaling entry as :class:`dem_core.mass_scaling.MassScaling`."""
+    from dem_core.mass_scaling import MassScaling
+
+    names = spec.groups
+    return MassScaling(spec.time_step_gain,
+                       None if names is None else tuple(sc.groups.index(n) for n in names))
+
+
 def _between(sc: Scenario, spec) -> list | None:
     """The group-id pairs of a contacts entry (None: every pair)."""
     return None if spec.between == "all" else [
@@ -520,8 +525,10 @@ def _apply_stage_changes(run: Run, k: int, stage) -> None:
     if stage.gravity is not None:
         sim.gravity[:] = stage.gravity
     _assign_stage_contacts(run, k, stage)
-    if stage.contact_params:
-        sim.recheck_time_step()  # another stiffness: an automatic dt follows it
+    if stage.mass_scaling is not None:
+        sim.mass_scaling = _mass_scaling(run.scenario, stage.mass_scaling)
+    if stage.contact_params or stage.mass_scaling is not None:
+        sim.recheck_time_step()  # another stiffness or mass: an automatic dt follows it
     for n in stage.remove_boundaries:
         run.boundaries[n].remove(sim)
     for m, spec in enumerate(stage.add_boundaries):
