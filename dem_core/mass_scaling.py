@@ -14,8 +14,9 @@ with its real masses, dt_c, is computed, and each body of the named groups whose
 stiffest contact mode (:func:`dem_core.timestep.particle_modes`) is faster than
 ``2 / (g dt_c)`` gets its mass and inertia multiplied by the factor that brings it
 there (the square of the ratio of the steps).  Bodies of other groups, and bonds, keep
-their limits: the gain reached is reported (:func:`report`) and may be below g when
-they hold the step.
+their limits: where they hold the step below ``g dt_c``, the scaled bodies are made only
+as heavy as brings them to that limit (no heavier than lengthens the step), and the gain
+reached is reported (:func:`report`).
 
 What it changes, measured by :func:`report` and the scenario's results
 (``mass_scaling_*``): the added mass as a fraction of the scaled groups' real mass, the
@@ -101,6 +102,21 @@ def real_masses(st):
         st.body_mass[...], st.body_inertia[...], st.inv_mass[...] = saved
 
 
+def _held_by_others(sim, allowed: np.ndarray) -> float:
+    """The largest omega^2 of the scene with the ``allowed`` bodies (as good as)
+    immovable: the limit that scaling them cannot lift."""
+    st = sim.state
+    saved = st.body_mass.copy(), st.body_inertia.copy(), st.inv_mass.copy()
+    try:
+        st.body_mass[allowed] *= 1e12
+        st.body_inertia[allowed] *= 1e12
+        _set_inverse_masses(st)
+        w = _body_modes(sim)
+        return float(w.max()) if w.size else 0.0
+    finally:
+        st.body_mass[...], st.body_inertia[...], st.inv_mass[...] = saved
+
+
 def apply(sim) -> None:
     """Scale the bodies of ``sim.mass_scaling.groups`` that are faster than the target
     (module doc).  A body's factor only grows: one scaled for an earlier target keeps
@@ -112,10 +128,13 @@ def apply(sim) -> None:
     top = float(w_real.max()) if w_real.size else 0.0
     if not top > 0.0 or ms.time_step_gain == 1.0:
         return
-    target = top / ms.time_step_gain**2  # omega^2 that the scaled bodies may keep
     lead = st.body_start[:-1]
     free = (st.fixed_dof & 0b000111) == 0
     allowed = free & (np.isin(st.group[lead], ms.groups) if ms.groups is not None else True)
+    # omega^2 that the scaled bodies may keep: the gain's, or what the bodies that may not
+    # be scaled (and the bonds between them) hold anyway, whichever is higher: a body is
+    # never made heavier than lengthens the step
+    target = max(top / ms.time_step_gain**2, _held_by_others(sim, np.flatnonzero(allowed)))
     for _ in range(ROUNDS):
         w = _body_modes(sim)
         fast = np.flatnonzero(allowed & (w > target))

@@ -129,9 +129,11 @@ def test_mass_scaling_of_one_group_leaves_the_others_bit_for_bit():
     np.testing.assert_array_equal(sim.state.body_inertia[10:], real.state.body_inertia[10:])
     assert np.all(sim.state.body_mass_scale[:10] > 1.0)
     # the large spheres now hold the step: twice the radius, k ~ r and m ~ r^3, so their
-    # own step is twice the small ones' real step, and the gain reached is 2, not 3
+    # own step is twice the small ones' real step, and the gain reached is 2, not 3; the
+    # small ones are made no heavier than that needs (4x, not 9x)
     assert report(sim)["time_step_gain"] == pytest.approx(2.0, rel=1e-6)
     assert sim.dt_critical == pytest.approx(2.0 * real.dt_critical, rel=1e-6)
+    assert report(sim)["max_factor"] == pytest.approx(4.0, rel=1e-6)
 
 
 def test_a_scaled_sphere_falls_with_g_and_rebounds_with_its_restitution():

@@ -59,6 +59,11 @@ class Params(BaseModel):
     rubber_density: float = Field(941.0, gt=0, description="rubber density [kg/m^3]")
     normal_stiffness: float = Field(3.4e8, gt=0, description="bond k_n bar [Pa/m] (Table 1)")
     shear_stiffness: float = Field(2.4e8, ge=0, description="bond k_t bar [Pa/m] (Table 1)")
+    sheet_thickness: float | None = Field(
+        None, gt=0, description="the rubber sheet's thickness [m] when the particles are "
+        "coarser (a cheaper membrane): the bond stiffnesses, given for particles of this "
+        "diameter, scaled by (sheet_thickness/thickness)^2 and the particles' density so "
+        "that the sheet's tension per strain (E_2D) and mass per area stay its own")
     confining_pressure: float = Field(0.0, description="sigma_c [Pa], positive inwards "
                                                        "(negative: an internal pressure)")
     group: Group = Field(0, description="material group of the membrane particles (its name)")
@@ -235,7 +240,7 @@ def with_particle_count(params: Params, n: int) -> Params:
 
 def particles_of(params: Params, lat: ml.MembraneLattice) -> dict:
     rho = ml.particle_density(params.rubber_density, lat.spacing_circumferential,
-                              params.thickness)
+                              params.thickness, params.sheet_thickness)
     group = np.full(lat.n_particles, int(params.group), dtype=np.int32)
     if params.end_group is not None:
         group[np.concatenate([lat.bottom, lat.top])] = int(params.end_group)
@@ -333,8 +338,9 @@ def setup(sim, params: Params, context: SetupContext) -> Membrane:
                              f"m about center {list(params.center)}): move the membrane or the "
                              "specimen")
     bonds = lat.bonds.astype(np.int64) + first
-    sim.add_bonds("parallel_bond", dict(normal_stiffness=params.normal_stiffness,
-                                        shear_stiffness=params.shear_stiffness), bonds)
+    kn, kt = ml.sheet_bonds(params.normal_stiffness, params.shear_stiffness,
+                            params.thickness, params.sheet_thickness)
+    sim.add_bonds("parallel_bond", dict(normal_stiffness=kn, shear_stiffness=kt), bonds)
     plates = []
     for name, ring, idx in (("bottom_plate", lat.bottom, params.bottom_plate),
                             ("top_plate", lat.top, params.top_plate)):

@@ -595,6 +595,20 @@ def lattice_modulus(kn_bar: float, kt_bar: float, bond_radius: float) -> tuple[f
             (ka - ks) / (3.0 * ka + ks))
 
 
+def sheet_bonds(kn_bar: float, kt_bar: float, thickness: float,
+                sheet_thickness: float | None) -> tuple[float, float]:
+    """Bond stiffnesses per area [Pa/m] of a lattice of particles of diameter
+    ``thickness`` [m] that stands for a rubber sheet of ``sheet_thickness`` [m] whose
+    bonds, at that diameter, are ``kn_bar``, ``kt_bar``: scaled by (sheet_thickness /
+    thickness)^2, so that the lattice's tension per strain, E_2D ~ kn_bar pi R_b^2 with
+    R_b = thickness / 2 (:func:`lattice_modulus`), is the sheet's whatever the particles'
+    size (None: the particles are the sheet, no scaling)."""
+    if sheet_thickness is None:
+        return kn_bar, kt_bar
+    f = (sheet_thickness / thickness) ** 2
+    return kn_bar * f, kt_bar * f
+
+
 def membrane_youngs_modulus(kn_bar: float, kt_bar: float, bond_radius: float,
                             thickness: float) -> float:
     """Equivalent 3-D Young's modulus E = E_2D / t [Pa] of the membrane."""

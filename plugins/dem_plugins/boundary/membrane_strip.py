@@ -31,6 +31,11 @@ class Params(BaseModel):
     rubber_density: float = Field(941.0, gt=0, description="[kg/m^3]")
     normal_stiffness: float = Field(3.4e8, gt=0, description="bond k_n bar [Pa/m]")
     shear_stiffness: float = Field(2.4e8, ge=0, description="bond k_t bar [Pa/m]")
+    sheet_thickness: float | None = Field(
+        None, gt=0, description="the rubber sheet's thickness [m] when the particles are "
+        "coarser (a cheaper membrane): the bond stiffnesses, given for particles of this "
+        "diameter, scaled by (sheet_thickness/thickness)^2 and the particles' density so "
+        "that the sheet's tension per strain (E_2D) and mass per area stay its own")
     group: Group = Field(0, description="material group of the strip's particles (its name)")
     clamp_rows: int = Field(1, ge=1, description="rows clamped at each end")
     clamp: str = Field("both", pattern="^(both|near|none)$",
@@ -116,7 +121,7 @@ def _lattice(p: Params) -> ml.MembraneLattice:
 def particles(params: Params) -> dict:
     lat = _lattice(params)
     rho = ml.particle_density(params.rubber_density, lat.spacing_circumferential,
-                              params.thickness)
+                              params.thickness, params.sheet_thickness)
     return {"position": lat.position, "radius": lat.particle_radius, "density": rho,
             "group": params.group}
 
@@ -131,8 +136,9 @@ def setup(sim, params: Params, context: SetupContext) -> Strip:
         particles = sim.add_spheres(blk["position"], blk["radius"], density=blk["density"],
                                     group=blk["group"])
     first = particles.start
-    sim.add_bonds("parallel_bond", dict(normal_stiffness=params.normal_stiffness,
-                                        shear_stiffness=params.shear_stiffness),
+    kn, kt = ml.sheet_bonds(params.normal_stiffness, params.shear_stiffness,
+                            params.thickness, params.sheet_thickness)
+    sim.add_bonds("parallel_bond", dict(normal_stiffness=kn, shear_stiffness=kt),
                   lat.bonds.astype(np.int64) + first)
     strip = Strip(sim, params, first, lat)
     st = sim.state

@@ -1,10 +1,11 @@
 """Protocol ``tensile``: the paper's membrane tensile test (section 4.2) on a
 ``membrane_strip``: the far clamp is pulled in ``increments`` strain increments of
 ``strain_increment`` (each applied at a constant clamp speed over ``move_steps`` steps),
-each relaxed until the unbalanced-force ratio is below ``unbalanced_ratio`` (1e-10 in the
-issue); after each, the clamp reaction over the strip's nominal cross-section (width x
-thickness) and the strain over the gauge length (between the innermost clamped rows) give
-one point of the stress-strain curve.  The criterion (``until_protocol``) holds once the
+each relaxed until the unbalanced-force ratio is below ``unbalanced_ratio`` (e.g.
+1e-10); after each, the clamp reaction over the strip's nominal cross-section (width x
+the sheet's thickness: the strip's ``sheet_thickness``, or its particles' diameter) and
+the strain over the gauge length (between the innermost clamped rows) give one point of
+the stress-strain curve.  The criterion (``until_protocol``) holds once the
 last increment is relaxed.
 
 Results: ``youngs_modulus`` [Pa] (least-squares slope through the origin of the curve),
@@ -58,7 +59,7 @@ class Handle:
             if relaxed or sim.step_count - self.phase_start > p.max_relax_steps:
                 self.failed |= not relaxed
                 s = self.strip
-                area = s.params.width * s.params.thickness
+                area = s.params.width * (s.params.sheet_thickness or s.params.thickness)
                 self.strain.append(s.elongation() / s.gauge_length)
                 self.stress.append(s.reaction() / area)
                 self.done += 1
