@@ -16,7 +16,10 @@ stiffest contact mode (:func:`dem_core.timestep.particle_modes`) is faster than
 there (the square of the ratio of the steps).  Bodies of other groups, and bonds, keep
 their limits: where they hold the step below ``g dt_c``, the scaled bodies are made only
 as heavy as brings them to that limit (no heavier than lengthens the step), and the gain
-reached is reported (:func:`report`).
+reached is reported (:func:`report`).  A pair's mode holds both ends: the end whose own
+compliance is the larger share is scaled (a clast beside a light membrane particle is
+left to the membrane particle), and no body gets a factor above g^2 (its own modes need
+no more).
 
 What it changes, measured by :func:`report` and the scenario's results
 (``mass_scaling_*``): the added mass as a fraction of the scaled groups' real mass, the
@@ -64,9 +67,9 @@ class MassScaling:
         apply(sim)
 
 
-def _body_modes(sim) -> np.ndarray:
+def _body_modes(sim, own: bool = False) -> np.ndarray:
     st = sim.state
-    w2, _ = particle_modes(sim)
+    w2, _ = particle_modes(sim, own)
     out = np.zeros(st.n_bodies)
     np.maximum.at(out, st.body, w2)
     return out
@@ -134,13 +137,27 @@ def apply(sim) -> None:
     # omega^2 that the scaled bodies may keep: the gain's, or what the bodies that may not
     # be scaled (and the bonds between them) hold anyway, whichever is higher: a body is
     # never made heavier than lengthens the step
-    target = max(top / ms.time_step_gain**2, _held_by_others(sim, np.flatnonzero(allowed)))
+    g2 = ms.time_step_gain**2
+    target = max(top / g2, _held_by_others(sim, np.flatnonzero(allowed)))
     for _ in range(ROUNDS):
-        w = _body_modes(sim)
-        fast = np.flatnonzero(allowed & (w > target))
+        w, o = _body_modes(sim), _body_modes(sim, own=True)
+        room = g2 / st.body_mass_scale  # a body is never made more than g^2 times heavier
+        # a body whose own share is at least half its mode (a wall, an equal partner):
+        # scaled by w / target (exact for both); one whose partner dominates waits for the
+        # partner (scaling it would barely move the mode)
+        lead_share = allowed & (w > target) & (o >= 0.5 * w) & (room > 1.0 + 1e-12)
+        fast = np.flatnonzero(lead_share)
         if not len(fast):
+            # what is left is held by partners that may not be scaled: each body's own
+            # share brought under what they leave, w' = o / f + (w - o) <= target
+            rest = np.flatnonzero(allowed & (w > target * MARGIN) & (room > 1.0 + 1e-12))
+            spare = target - (w[rest] - o[rest])
+            f = np.where(spare > 0.0, o[rest] / np.where(spare > 0.0, spare, 1.0), np.inf)
+            f = np.minimum(f * MARGIN, room[rest])
+            if len(rest):
+                _rescale(st, rest, np.maximum(f, 1.0))
             break
-        _rescale(st, fast, w[fast] / target * MARGIN)
+        _rescale(st, fast, np.minimum(w[fast] / target * MARGIN, room[fast]))
 
 
 def report(sim) -> dict[str, float]:

@@ -119,10 +119,11 @@ def time_step_limits(sim) -> tuple[float, float]:
     return (2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf), accuracy
 
 
-def particle_modes(sim) -> tuple[np.ndarray, float]:
+def particle_modes(sim, own: bool = False) -> tuple[np.ndarray, float]:
     """Per particle, the largest omega^2 [1/s^2] (over its damping factor squared) of a
     single contact or bond it can form (:func:`time_step_limits`), and the accuracy
-    limit [s]."""
+    limit [s].  ``own``: the same contacts and bonds with the partner held still (its
+    compliance left out): the particle's own share of each mode (mass scaling)."""
     st = sim.state
     inv_m = st.inv_mass
     body = st.body
@@ -146,7 +147,8 @@ def particle_modes(sim) -> tuple[np.ndarray, float]:
                 if len(np.unique(body[partner_sel])) > (1 if g1 == g2 else 0):
                     q = partner_sel[np.argmax(cp[partner_sel] + 2.0 * cc[partner_sel]
                                               + ce[partner_sel])]
-                    partners = [(st.radius[q], cp[partner_sel].max(), cc[partner_sel].max(),
+                    partners = [(st.radius[q], 0.0, 0.0, 0.0, 0.0) if own else
+                                (st.radius[q], cp[partner_sel].max(), cc[partner_sel].max(),
                                  ce[partner_sel].max(), inv_I[partner_sel].max())]
                 else:
                     partners = []
@@ -173,6 +175,11 @@ def particle_modes(sim) -> tuple[np.ndarray, float]:
         damp = damping_factor(bs.model, row) ** 2
         for ri in np.unique(st.radius[i]):
             kn_, ks_, kb_, kt_ = bs.model.stiffness(row, float(ri), float(ri))
+            if own:  # each end's share, the other held
+                for a in (i, j):
+                    w = pair_mode(kn_, ks_, cp[a], cc[a], ce[a])
+                    np.maximum.at(out, a, np.maximum(w, max(kb_, kt_) * inv_I[a]) / damp)
+                continue
             w = pair_mode(kn_, ks_, cp[i] + cp[j], cc[i] + cc[j], ce[i] + ce[j])
             w = np.maximum(w, max(kb_, kt_) * (inv_I[i] + inv_I[j])) / damp
             np.maximum.at(out, i, w)

@@ -137,17 +137,17 @@ def test_mass_scaling_of_one_group_leaves_the_others_bit_for_bit():
 
 
 def test_a_scaled_sphere_falls_with_g_and_rebounds_with_its_restitution():
-    """Gravity acts on the scaled mass, so the fall is unchanged; the dashpot is set from
-    the contact's (scaled) masses, so the restitution is kept; the contact lasts
-    sqrt(factor) times longer (pi sqrt(m/k))."""
-    r, rho, kn, e = 0.01, 2500.0, 1e5, 0.5
+    """Gravity acts on the scaled mass, so a free fall is unchanged; the dashpot is set
+    from the contact's (scaled) masses, so an impact (without gravity) keeps its
+    restitution; it lasts sqrt(factor) times longer (pi sqrt(m/k)) and as many steps."""
+    r, rho, kn, e = 0.005, 2500.0, 1e5, 0.5
     out = {}
     for gain in (None, 2.0):
-        sim = make_sim([[0.0, 0.0, 0.02]], r, rho, [[0.0, 0.0, -1.0]], linear(kn, e=e),
-                       gravity=(0.0, 0.0, -9.81))
+        # touching at the start: both impacts begin at the same phase of their steps
+        sim = make_sim([[0.0, 0.0, r], [0.3, 0.0, 0.5]], [r, 0.01], rho,
+                       [[0.0, 0.0, -1.0], [0.0, 0.0, 0.0]], linear(kn, e=e))
         sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
-        sim.add_spheres([[0.3, 0.0, 0.02]], 0.005, density=rho)  # a small sphere sets the step
-        if gain is not None:
+        if gain is not None:  # the small sphere (8x lighter) holds the step
             sim.mass_scaling = MassScaling(gain)
         sim.prepare()
         v0, touched, left = None, None, None
@@ -155,16 +155,19 @@ def test_a_scaled_sphere_falls_with_g_and_rebounds_with_its_restitution():
             sim.step(1)
             z, vz = sim.state.body_position[0, 2], sim.state.body_velocity[0, 2]
             if touched is None and z < r:
-                touched, v0 = sim.time, vz
+                touched, v0 = sim.step_count, -1.0
             elif touched is not None and z > r:
-                left, v1 = sim.time, vz
-        out[gain] = (v0, v1, left - touched, sim.state.body_mass_scale[0], sim.dt)
-    (v0, v1, tc, _, _), (w0, w1, tc2, f, dt2) = out[None], out[2.0]
-    assert f > 1.0
-    assert w0 == pytest.approx(v0, abs=2 * 9.81 * dt2)  # the same fall
-    assert -w1 / w0 == pytest.approx(-v1 / v0, rel=0.02)
-    assert -w1 / w0 == pytest.approx(e, rel=0.05)
-    assert tc2 / tc == pytest.approx(math.sqrt(f), rel=0.03)
+                left, v1 = sim.step_count, vz
+        sim.gravity[:] = (0.0, 0.0, -9.81)  # the large sphere falls freely
+        t0, vz0 = sim.time, sim.state.body_velocity[1, 2]
+        sim.step(400)
+        fall = (sim.state.body_velocity[1, 2] - vz0) / (sim.time - t0)
+        out[gain] = (-v1 / v0, left - touched, sim.state.body_mass_scale.copy(), sim.dt, fall)
+    (e1, n1, _, dt1, g1), (e2, n2, f, dt2, g2) = out[None], out[2.0]
+    assert f.tolist() == pytest.approx([4.0, 1.0], rel=1e-6) and dt2 == pytest.approx(2 * dt1, rel=1e-6)
+    assert e2 == pytest.approx(e1, rel=1e-9) and e1 == pytest.approx(e, rel=0.05)
+    assert n2 == n1  # 2x the duration in 2x the step
+    assert g1 == pytest.approx(-9.81, rel=1e-9) and g2 == pytest.approx(-9.81, rel=1e-9)
 
 
 def test_a_state_without_factors_reads_as_real_masses():
