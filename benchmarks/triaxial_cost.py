@@ -18,17 +18,18 @@ What is timed, per thread count (each phase after 20 untimed steps that compile 
 
 The dense specimen is made once, untimed, as the protocol makes a layer but in one go and
 soft: every layer's clasts placed without overlaps at full size in a cylinder
-``--loose`` (2.2) times the specimen's height, settled under gravity without friction
+``--loose`` (3.6) times the specimen's height, settled under gravity without friction
 at ``--soften`` (0.01) of the clasts' moduli and a time step as much longer (the lid
 following the highest clast down), compacted by the lid at 0.5 m/s to the design height
 (or until it carries ``--max-stress``, 20 kPa), then stiffened back to the real moduli in
 four steps, ``--relax`` steps each, and its velocities zeroed.  The protocol's own
 preparation of three layers is what the projection below prices.
 
-``--mass-scaling GAIN``: selective mass scaling (:mod:`dem_core.mass_scaling`) of the
-clasts from the consolidation on, as ``stages[1].mass_scaling`` of the scenario does (the
-preparation, under gravity, keeps the real masses); the shear's inertia number (Eq. 19)
-is printed with the scaled masses, with the mass added.  ``--set KEY=VALUE`` changes the
+Mass scaling (:mod:`dem_core.mass_scaling`) as the scenario's consolidation stage asks
+(``stages[1].mass_scaling``: the paper scenario's smaller clasts made heavier for a 4x
+step; the preparation, under gravity, keeps the real masses), or ``--mass-scaling GAIN``
+for the clasts (1: the real masses); the shear's inertia number (Eq. 19) is printed with
+the scaled masses, with the mass added.  ``--set KEY=VALUE`` changes the
 scenario as ``demrun --set`` does.  The consolidation is timed after ``--warm`` (2000)
 untimed steps: the membrane's first fall onto the specimen (it starts a gap away, and a
 rubber particle under the pressure accelerates at 2e4 m/s^2) rebuilds the neighbour lists
@@ -276,7 +277,7 @@ def main(argv=None) -> int:
     ap.add_argument("--specimen", type=Path, default=None,
                     help="an .npz that keeps the dense specimen for the next run")
     ap.add_argument("--pressure", type=float, default=5.0e4, help="sigma_c [Pa]")
-    ap.add_argument("--loose", type=float, default=2.2, help="height of the cylinder the "
+    ap.add_argument("--loose", type=float, default=3.6, help="height of the cylinder the "
                     "clasts are placed in, of the specimen's")
     ap.add_argument("--relax", type=int, default=300, help="steps between the lid's moves "
                     "and after each stiffening")
@@ -286,9 +287,10 @@ def main(argv=None) -> int:
                     "when the lid carries this stress [Pa]")
     ap.add_argument("--warm", type=int, default=2000, help="untimed consolidation steps "
                     "before its timed ones (the membrane's first fall onto the specimen)")
-    ap.add_argument("--mass-scaling", type=float, default=1.0, metavar="GAIN",
+    ap.add_argument("--mass-scaling", type=float, default=None, metavar="GAIN",
                     help="selective mass scaling of the clasts from the consolidation on "
-                    "(dem_core.mass_scaling: the critical step sought, x the real masses')")
+                    "(dem_core.mass_scaling: the critical step sought, x the real masses'; "
+                    "default: the scenario's consolidation stage's; 1: the real masses)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scenario override, as demrun's (e.g. mass_scaling="
                     "'{time_step_gain: 3, groups: [clasts]}')")
@@ -325,11 +327,18 @@ def main(argv=None) -> int:
         h._move_wall(sim, h._w("compaction_plate"), top)
         ms, t = _time(sim, args.steps)
         cost[("preparation", threads)] = _report("preparation", threads, ms, t, sim, args.steps)
-        # the whole specimen in the membrane (mass scaling from here on: no gravity)
-        if args.mass_scaling > 1.0:
+        # the whole specimen in the membrane (mass scaling from here on: no gravity), as
+        # the scenario's consolidation stage asks or as --mass-scaling says
+        gain = args.mass_scaling
+        stage = next(st for st in run.scenario.stages if st.name == p.consolidate_stage)
+        if gain is None and stage.mass_scaling is not None:
+            from dem_core.scenario.run import _mass_scaling
+
+            sim.mass_scaling = _mass_scaling(run.scenario, stage.mass_scaling)
+        elif gain is not None and gain > 1.0:
             from dem_core.mass_scaling import MassScaling
 
-            sim.mass_scaling = MassScaling(args.mass_scaling, (int(p.clast_group),))
+            sim.mass_scaling = MassScaling(gain, (int(p.clast_group),))
         sim.add_state(dense, keep_bodies=0)
         h._h("compaction_plate").remove(sim)
         h._move_wall(sim, h._w("loading_plate"), top)

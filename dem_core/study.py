@@ -10,6 +10,7 @@ reference variant::
       safety_factor: [0.01, 0.05, 0.2]
     outputs: [time_series/kinetic_energy]   # a /results scalar, or a series' last value
                                             # (of a series with components: their sum)
+    report: [final_contacts]                # optional: shown in the table, not compared
     reference: {safety_factor: 0.01}        # default: the variant with most element-steps
 
 Every variant is validated before anything runs, then runs as an independent run
@@ -62,6 +63,8 @@ class Study(BaseModel):
     knobs: dict[str, list[Any]] = Field(..., min_length=1,
                                         description="scenario key -> its values (every combination runs)")
     outputs: list[str] = Field(..., min_length=1, description="/results names, or time_series/NAME")
+    report: list[str] = Field([], description="more /results names or time_series/NAME shown "
+                                              "in the table, not compared")
     reference: dict[str, Any] | None = Field(None, description="knob values of the reference variant")
     overrides: list[str] = Field([], description="KEY=VALUE for every variant")
     energy: bool = Field(True, description="keep every variant's energy account and report its "
@@ -263,7 +266,7 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
     finally:
         ex.close()
     vs = variants(study)
-    rows = [_read_run(Path(j.out), study.outputs) for j in jobs]
+    rows = [_read_run(Path(j.out), study.outputs + study.report) for j in jobs]
     table: dict[str, Any] = {"variant": np.arange(len(vs))}
     for k in study.knobs:
         table[k] = [json.dumps(v[k]) for v in vs]
@@ -286,6 +289,8 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
         err = np.abs(val - val[ref]) / scale
         table[f"error_{col}"] = err
         errors.append(err)
+    for o in study.report:
+        table[column(o)] = np.array([r[o] for r in rows])
     missing = [o for o in study.outputs if not np.isfinite(table[column(o)]).any()]
     if missing:
         table["status"] = [st if st != "completed" else "no_output" for st in table["status"]]

@@ -3,7 +3,7 @@
 # templates (templates/coarse_*.clump.h5, `demrun clump STONES --distance 60 --ratio 0.4`:
 # 6-15 pebbles each) at 22 mm, in two layers compacted to a void ratio of 0.56 in a rigid
 # cylinder; then, for each confining pressure, the cylinder replaced by the bonded-particle
-# membrane (5 mm particles for the paper's 2.5 mm rubber sheet), isotropic consolidation without
+# membrane (5 mm particles, the paper's bond stiffnesses), isotropic consolidation without
 # gravity and a drained shear at 0.05 1/s to 15 % axial strain.  The specimen is prepared
 # once (OUT/shared) and every pressure starts from it (sweep.from_stage), two pressures at a
 # time on two cores.
@@ -67,11 +67,14 @@ protocol:
       plate_speed: 0.2
       rebound_tolerance: 0.005
       seed: 1
-    # 5 mm particles standing for the paper's 2.5 mm rubber sheet (sheet_thickness): its
-    # Table 1 bonds scaled by (2.5/5)^2 and its mass per area kept, so the membrane pulls
-    # as the paper's rubber does (the same bonds on 5 mm particles would be 4x as stiff)
-    membrane: {thickness: 0.005, sheet_thickness: 0.0025, normal_stiffness: 3.4e8,
-               shear_stiffness: 2.4e8, expected_stretch: 0.15}
+    # Table 1's bonds on 5 mm particles: a sheet 4x as stiff in tension as the paper's
+    # 2.5 mm rubber (sheet_thickness: 0.0025 makes it the paper's rubber).  With the
+    # paper's rubber this coarse specimen (D/d = 3.2) shows no dilation at any pressure
+    # (eps_v at 15 % +2.6 to +5.9 %, measured): the softer sheet sinks into the surface
+    # voids as they open (membrane penetration) and hides the dilation; the stiffer one
+    # bridges them, as the paper's rubber bridges the finer voids of its 300 mm specimen
+    membrane: {thickness: 0.005, normal_stiffness: 3.4e8, shear_stiffness: 2.4e8,
+               expected_stretch: 0.15}
     membrane_group: membrane
     membrane_end_group: steel  # the end rings, fixed to the plates, are the plates' rims
     strain_rate: 0.05

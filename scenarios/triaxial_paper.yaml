@@ -10,8 +10,8 @@
 # scenarios/parameters/paper_table1.yaml` prints them).
 # Shows: the paper's Fig. 22-23 at its scale.  The rigid servo-controlled cylinder instead of
 # the membrane: --set protocol.params.boundary=rigid
-# Takes: hours (about 1,600 clasts and 2e5 membrane particles); `python
-# benchmarks/triaxial_cost.py` projects the wall time of one pressure.
+# Takes: hours (2,245 clasts and 2e5 membrane particles): about 6.5 per pressure on 2
+# cores (`python benchmarks/triaxial_cost.py` projects it).
 # Run: `demrun scenarios/triaxial_paper.yaml` (one pressure:
 # --set sweep=null --set protocol.params.confining_pressure=5e4).
 name: triaxial_paper
@@ -76,7 +76,14 @@ protocol:
     pressure_tolerance: 1.0e-3
 stages:
   - {name: prepare, time: 60.0, until_protocol: true}
-  - {name: consolidate, time: 10.0, until_protocol: true, gravity: [0.0, 0.0, 0.0]}
+  # selective mass scaling from the consolidation on (no gravity there): the smaller
+  # clasts, which hold the step, made heavier until it is 4x the real masses' (1,904 of
+  # the 2,245 clasts, up to 16x, 63 % of the mass added; the shear's inertia number rises
+  # by 28 %, to 6.8e-4 at 12.5 kPa): the 15 % shear in 0.3 million steps instead of 1.2
+  # (the README's shear study measures the trade); --set stages.1.mass_scaling=null for
+  # the real masses
+  - {name: consolidate, time: 10.0, until_protocol: true, gravity: [0.0, 0.0, 0.0],
+     mass_scaling: {time_step_gain: 4.0, groups: [clasts]}}
   - {name: shear, time: 4.0, until_protocol: true}
 outputs:
   record_every: 2000

@@ -163,9 +163,13 @@ def test_a_study_from_a_stage_shares_the_earlier_stages_and_varies_the_rest(tmp_
     safety factor: the same 300 steps last 3x as long at 0.3 as at 0.1."""
     scene = _two_stage_scene(tmp_path)
     f = _study(tmp_path, scenario=str(scene), overrides=[], from_stage="run",
-               knobs={"safety_factor": [0.1, 0.3]}, outputs=["time_series/kinetic_energy"])
+               knobs={"safety_factor": [0.1, 0.3]}, outputs=["time_series/kinetic_energy"],
+               report=["final_time"])
     out = tmp_path / "out"
     table = run_study(f, out, workers=1, progress=False)
+    # a reported column is shown, not compared
+    assert "final_time" in table and "error_final_time" not in table
+    np.testing.assert_array_equal(table["max_error"], table["error_time_series.kinetic_energy"])
     assert list(table["status"]) == ["completed", "completed"]
     with h5py.File(out / "shared" / "results.h5") as h:
         assert h["stages/stage"][()].tolist() == [b"settle"]
@@ -178,6 +182,7 @@ def test_a_study_from_a_stage_shares_the_earlier_stages_and_varies_the_rest(tmp_
             starts.append((int(h["time_series/step"][()][0]),
                            float(h["time_series/time"][()][0]) - t_fork))
             spans.append(float(h["results/final_time"][()]) - t_fork)
+            assert float(h["results/final_time"][()]) in table["final_time"]
     assert starts[0][0] == starts[1][0] > 400
     assert starts[1][1] / starts[0][1] == pytest.approx(3.0, rel=1e-9)
     assert spans[1] / spans[0] == pytest.approx(3.0, rel=1e-9)

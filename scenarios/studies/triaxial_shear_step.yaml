@@ -6,12 +6,14 @@
 # expensive (0.15 of critical, real masses).
 # Compares the peak stress ratio and the volumetric strain at the end of the shear; every
 # variant also reports its energy balance and the inertia number of its shear.
-# Takes: about 20 minutes on 2 cores.  Run: `demrun study scenarios/studies/triaxial_shear_step.yaml --out runs/study_shear`.
+# Takes: about 15 minutes on 2 cores.  Run: `demrun study scenarios/studies/triaxial_shear_step.yaml --out runs/study_shear`.
 scenario: ../triaxial.yaml
 from_stage: consolidate
-overrides: ["mass_scaling.time_step_gain=1.0"]
+# The membrane is the paper's 2.5 mm rubber sheet on the 5 mm particles (sheet_thickness).
+overrides: ["mass_scaling.time_step_gain=1.0", "protocol.params.membrane.sheet_thickness=0.0025"]
 knobs:
   safety_factor: [0.15, 0.3, 0.6]
   mass_scaling.time_step_gain: [1.0, 2.0, 4.0]
-outputs: [peak_stress_ratio, final_volumetric_strain, inertia_number, mass_scaling_time_step_gain]
+outputs: [peak_stress_ratio, final_volumetric_strain]
+report: [inertia_number, mass_scaling_time_step_gain, mass_scaling_added_mass_fraction, energy_balance_error]
 reference: {safety_factor: 0.15, mass_scaling.time_step_gain: 1.0}
