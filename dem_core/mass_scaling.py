@@ -67,9 +67,9 @@ class MassScaling:
         apply(sim)
 
 
-def _body_modes(sim, own: bool = False) -> np.ndarray:
+def _body_modes(sim, own: bool = False, cache: dict | None = None) -> np.ndarray:
     st = sim.state
-    w2, _ = particle_modes(sim, own)
+    w2, _ = particle_modes(sim, own, cache)
     out = np.zeros(st.n_bodies)
     np.maximum.at(out, st.body, w2)
     return out
@@ -105,7 +105,7 @@ def real_masses(st):
         st.body_mass[...], st.body_inertia[...], st.inv_mass[...] = saved
 
 
-def _held_by_others(sim, allowed: np.ndarray) -> float:
+def _held_by_others(sim, allowed: np.ndarray, cache: dict) -> float:
     """The largest omega^2 of the scene with the ``allowed`` bodies (as good as)
     immovable: the limit that scaling them cannot lift."""
     st = sim.state
@@ -114,7 +114,7 @@ def _held_by_others(sim, allowed: np.ndarray) -> float:
         st.body_mass[allowed] *= 1e12
         st.body_inertia[allowed] *= 1e12
         _set_inverse_masses(st)
-        w = _body_modes(sim)
+        w = _body_modes(sim, cache=cache)
         return float(w.max()) if w.size else 0.0
     finally:
         st.body_mass[...], st.body_inertia[...], st.inv_mass[...] = saved
@@ -126,8 +126,9 @@ def apply(sim) -> None:
     its factor, and a restored checkpoint's factors stay as they were."""
     ms = sim.mass_scaling
     st = sim.state
+    cache: dict = {}  # the laws' stiffnesses: the radii stay, only masses change here
     with real_masses(st):
-        w_real = _body_modes(sim)
+        w_real = _body_modes(sim, cache=cache)
     top = float(w_real.max()) if w_real.size else 0.0
     if not top > 0.0 or ms.time_step_gain == 1.0:
         return
@@ -138,9 +139,9 @@ def apply(sim) -> None:
     # be scaled (and the bonds between them) hold anyway, whichever is higher: a body is
     # never made heavier than lengthens the step
     g2 = ms.time_step_gain**2
-    target = max(top / g2, _held_by_others(sim, np.flatnonzero(allowed)))
+    target = max(top / g2, _held_by_others(sim, np.flatnonzero(allowed), cache))
     for _ in range(ROUNDS):
-        w, o = _body_modes(sim), _body_modes(sim, own=True)
+        w, o = _body_modes(sim, cache=cache), _body_modes(sim, True, cache)
         room = g2 / st.body_mass_scale  # a body is never made more than g^2 times heavier
         # a body whose own share is at least half its mode (a wall, an equal partner):
         # scaled by w / target (exact for both); one whose partner dominates waits for the
@@ -172,9 +173,10 @@ def report(sim) -> dict[str, float]:
     sel = np.isin(st.group[lead], ms.groups) if ms.groups is not None else np.ones(st.n_bodies, bool)
     real = st.body_mass / st.body_mass_scale
     added = float(np.sum(st.body_mass[sel] - real[sel]))
-    w_now = float(_body_modes(sim).max())
+    cache: dict = {}
+    w_now = float(_body_modes(sim, cache=cache).max())
     with real_masses(st):
-        w_real = float(_body_modes(sim).max())
+        w_real = float(_body_modes(sim, cache=cache).max())
     return {"added_mass_fraction": added / float(np.sum(real[sel])) if sel.any() else 0.0,
             "bodies": float(np.sum(st.body_mass_scale != 1.0)),
             "max_factor": float(st.body_mass_scale.max()),

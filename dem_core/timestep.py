@@ -8,6 +8,8 @@ import warnings
 
 import numpy as np
 
+from dem_core.config import jit
+
 
 class TimeStepTooLarge(ValueError):
     """An explicit time step exceeds the critical estimate."""
@@ -59,7 +61,7 @@ def point_compliance(st) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return st.inv_mass + a2, np.sqrt(a2 * b2), b2
 
 
-def pair_mode(kn, kt, p, c, e, steps: int = 48) -> np.ndarray:
+def pair_mode(kn, kt, p, c, e, steps: int = 32) -> np.ndarray:
     """Bound on omega^2 [1/s^2] of one contact of normal and tangential stiffness kn, kt
     [N/m] between rigid bodies, ``p, c, e`` the sums of both ends' :func:`point_compliance`
     terms.  A unit force f = a n + b t (t tangential, s = b^2) through the contact's
@@ -67,33 +69,47 @@ def pair_mode(kn, kt, p, c, e, steps: int = 48) -> np.ndarray:
     with x = o + r n; |I^-1/2 (x g)| <= A |g| + B sqrt(kt) |b|, so g.W.g <=
     G(s) P + 2 C sqrt(G(s) kt s) + E kt s, G(s) = kn (1 - s) + kt s, summed over both
     bodies.  Its largest value over s in [0, 1] (concave: golden section) bounds the
-    contact's stiffest mode from above.  For spheres (C = 0) it is
+    contact's stiffest mode from above (32 golden-section steps leave the maximiser within
+    2e-7 of [0, 1]: the value within about 1e-13 of the maximum, F being smooth there).
+    For spheres (C = 0) it is
     max(kn (1/m_i + 1/m_j), kt (1/m_i + 1/m_j + r_i^2/I_i + r_j^2/I_j)), the classical
     normal and sticking modes; for a pebble off its clump's centre it holds the normal
     force's moment and the rotation about each principal axis with its own moment of
     inertia (an elongated clast turns slowly about its short axes)."""
-    kn, kt = np.asarray(kn, dtype=np.float64), np.asarray(kt, dtype=np.float64)
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (kn, kt, p, c, e)))
+    shape = arrays[0].shape
+    flat = [np.ascontiguousarray(x).reshape(-1) for x in arrays]
+    out = np.empty(flat[0].shape[0])
+    _pair_mode_kernel(*flat, int(steps), out)
+    return out.reshape(shape)
 
-    def f(s):
-        g = kn * (1.0 - s) + kt * s
-        return g * p + 2.0 * c * np.sqrt(np.maximum(g * kt * s, 0.0)) + e * kt * s
 
-    best = np.maximum(f(0.0), f(1.0))
-    if np.any(c > 0.0):
-        lo, hi = np.zeros_like(best), np.ones_like(best)
-        r = 0.5 * (math.sqrt(5.0) - 1.0)
-        x1, x2 = hi - r * (hi - lo), lo + r * (hi - lo)
-        f1, f2 = f(x1), f(x2)
-        for _ in range(steps):
-            left = f1 < f2  # the maximum lies in [x1, hi]
-            lo = np.where(left, x1, lo)
-            hi = np.where(left, hi, x2)
-            x1n = np.where(left, x2, hi - r * (hi - lo))
-            x2n = np.where(left, lo + r * (hi - lo), x1)
-            f1n, f2n = np.where(left, f2, f(x1n)), np.where(left, f(x2n), f1)
-            x1, x2, f1, f2 = x1n, x2n, f1n, f2n
-        best = np.maximum(best, np.maximum(f1, f2))
-    return best
+@jit
+def _pair_mode_kernel(kn, kt, p, c, e, steps, out):
+    """:func:`pair_mode` element by element (golden section where C > 0)."""
+    r = 0.5 * (math.sqrt(5.0) - 1.0)
+    for i in range(out.shape[0]):
+        a, b, pp, cc, ee = kn[i], kt[i], p[i], c[i], e[i]
+        best = max(a * pp, b * pp + ee * b)  # s = 0 and s = 1
+        if cc > 0.0:
+            lo, hi = 0.0, 1.0
+            x1, x2 = hi - r, r
+            h1, h2 = a * (1.0 - x1) + b * x1, a * (1.0 - x2) + b * x2
+            f1 = h1 * pp + 2.0 * cc * math.sqrt(max(h1 * b * x1, 0.0)) + ee * b * x1
+            f2 = h2 * pp + 2.0 * cc * math.sqrt(max(h2 * b * x2, 0.0)) + ee * b * x2
+            for _ in range(steps):
+                if f1 < f2:  # the maximum lies in [x1, hi]
+                    lo, x1, f1 = x1, x2, f2
+                    x2 = lo + r * (hi - lo)
+                    h2 = a * (1.0 - x2) + b * x2
+                    f2 = h2 * pp + 2.0 * cc * math.sqrt(max(h2 * b * x2, 0.0)) + ee * b * x2
+                else:
+                    hi, x2, f2 = x2, x1, f1
+                    x1 = hi - r * (hi - lo)
+                    h1 = a * (1.0 - x1) + b * x1
+                    f1 = h1 * pp + 2.0 * cc * math.sqrt(max(h1 * b * x1, 0.0)) + ee * b * x1
+            best = max(best, f1, f2)
+        out[i] = best
 
 
 def time_step_limits(sim) -> tuple[float, float]:
@@ -119,11 +135,13 @@ def time_step_limits(sim) -> tuple[float, float]:
     return (2.0 / math.sqrt(omega2) if omega2 > 0 else math.inf), accuracy
 
 
-def particle_modes(sim, own: bool = False) -> tuple[np.ndarray, float]:
+def particle_modes(sim, own: bool = False, cache: dict | None = None) -> tuple[np.ndarray, float]:
     """Per particle, the largest omega^2 [1/s^2] (over its damping factor squared) of a
     single contact or bond it can form (:func:`time_step_limits`), and the accuracy
     limit [s].  ``own``: the same contacts and bonds with the partner held still (its
-    compliance left out): the particle's own share of each mode (mass scaling)."""
+    compliance left out): the particle's own share of each mode (mass scaling).
+    ``cache``: a dict that keeps the laws' stiffnesses between calls on a scene whose
+    radii and laws do not change in between (masses may)."""
     st = sim.state
     inv_m = st.inv_mass
     body = st.body
@@ -133,18 +151,20 @@ def particle_modes(sim, own: bool = False) -> tuple[np.ndarray, float]:
     cp, cc, ce = point_compliance(st)
     out = np.zeros(st.n_particles)
     accuracy = math.inf
-    groups_present = np.unique(st.group)
+    members = {int(g): np.flatnonzero(st.group == g) for g in range(sim.n_groups)}
     for b in sim.interactions.bindings:
-        for g1 in groups_present:
-            sel = np.flatnonzero(st.group == g1)
+        for g1, sel in members.items():
+            if not len(sel):
+                continue
             for g2 in range(sim.n_groups):
                 if sim.model_of[g1, g2] != b.model_id:
                     continue
                 row = b.table[g1, g2]
-                partner_sel = np.flatnonzero(st.group == g2)
+                partner_sel = members[g2]
                 # a particle pair needs two different bodies; the partner's terms are
                 # the group's largest (the radius, for the stiffness, the most compliant's)
-                if len(np.unique(body[partner_sel])) > (1 if g1 == g2 else 0):
+                pb = body[partner_sel]
+                if len(pb) and (g1 != g2 or pb.min() != pb.max()):
                     q = partner_sel[np.argmax(cp[partner_sel] + 2.0 * cc[partner_sel]
                                               + ce[partner_sel])]
                     partners = [(st.radius[q], 0.0, 0.0, 0.0, 0.0) if own else
@@ -158,11 +178,21 @@ def particle_modes(sim, own: bool = False) -> tuple[np.ndarray, float]:
                 frac = accuracy_fraction(b.model, row)
                 # the law's stiffness once per distinct radius of g1, the modes vectorised
                 # over its particles (a clump specimen has about one radius per pebble)
-                r_u, idx = np.unique(st.radius[sel], return_inverse=True)
+                got = None if cache is None else cache.get(("radii", g1))
+                if got is None:
+                    got = np.unique(st.radius[sel], return_inverse=True)
+                    if cache is not None:
+                        cache[("radii", g1)] = got
+                r_u, idx = got
                 for rj, pj, cj, ej, iIj in partners:
                     rj_ = None if rj is None else float(rj)
-                    k = np.array([b.model.stiffness(row, float(ri), rj_) for ri in r_u],
-                                 dtype=np.float64)[idx]
+                    key = (id(b), int(g1), int(g2), rj_)
+                    k = None if cache is None else cache.get(key)
+                    if k is None:
+                        k = np.array([b.model.stiffness(row, float(ri), rj_) for ri in r_u],
+                                     dtype=np.float64)[idx]
+                        if cache is not None:
+                            cache[key] = k
                     w = pair_mode(k[:, 0], k[:, 1], cp[sel] + pj, cc[sel] + cj, ce[sel] + ej)
                     w_r = np.maximum(k[:, 2], k[:, 3]) * (inv_I[sel] + iIj)
                     out[sel] = np.maximum(out[sel], np.maximum(w, w_r) / damp)
