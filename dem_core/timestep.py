@@ -61,7 +61,7 @@ def point_compliance(st) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return st.inv_mass + a2, np.sqrt(a2 * b2), b2
 
 
-def pair_mode(kn, kt, p, c, e, steps: int = 32) -> np.ndarray:
+def pair_mode(kn, kt, p, c, e, steps: int = 48) -> np.ndarray:
     """Bound on omega^2 [1/s^2] of one contact of normal and tangential stiffness kn, kt
     [N/m] between rigid bodies, ``p, c, e`` the sums of both ends' :func:`point_compliance`
     terms.  A unit force f = a n + b t (t tangential, s = b^2) through the contact's
@@ -69,8 +69,9 @@ def pair_mode(kn, kt, p, c, e, steps: int = 32) -> np.ndarray:
     with x = o + r n; |I^-1/2 (x g)| <= A |g| + B sqrt(kt) |b|, so g.W.g <=
     G(s) P + 2 C sqrt(G(s) kt s) + E kt s, G(s) = kn (1 - s) + kt s, summed over both
     bodies.  Its largest value over s in [0, 1] (concave: golden section) bounds the
-    contact's stiffest mode from above (32 golden-section steps leave the maximiser within
-    2e-7 of [0, 1]: the value within about 1e-13 of the maximum, F being smooth there).
+    contact's stiffest mode from above (48 golden-section steps leave the maximiser within
+    1e-10 of [0, 1]; F's curvature grows as s^-3/2 near s = 0, where 32 steps left 2e-8 of
+    the value).
     For spheres (C = 0) it is
     max(kn (1/m_i + 1/m_j), kt (1/m_i + 1/m_j + r_i^2/I_i + r_j^2/I_j)), the classical
     normal and sticking modes; for a pebble off its clump's centre it holds the normal

@@ -7,16 +7,16 @@ values:
       std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.011441504842157989
-      std: 5.491720401479294e-16
-      tolerance: 1.8721508613487267e-11
+      mean: 0.011441504842327812
+      std: 5.489113909287012e-16
+      tolerance: 1.8721508613765086e-11
     members: 10
     time:
-      mean: 0.013816542088153413
+      mean: 0.013816542088253989
     wall_force_z:
-      mean: -0.0032614318946892406
-      std: 3.871127732113389e-10
-      tolerance: 3.096902185690711e-09
+      mean: -0.003261431866429717
+      std: 3.871039812713598e-10
+      tolerance: 3.0968318501708783e-09
   gravity_deposition.yaml:
     contacts:
       mean: 34.60000000000001
@@ -119,16 +119,16 @@ values:
       std: 0.0
       tolerance: 2.0
     kinetic_energy:
-      mean: 0.03377747315762369
-      std: 1.054910704532932e-08
-      tolerance: 8.439285636263456e-08
+      mean: 0.03377781470139264
+      std: 9.649097799094168e-09
+      tolerance: 7.719278239275335e-08
     members: 10
     time:
-      mean: 0.0842199619678463
+      mean: 0.08421996196848593
     wall_force_z:
-      mean: 11.465910996321075
-      std: 0.0
-      tolerance: 2.997913115811908e-08
+      mean: 11.437611567323582
+      std: 1.8724445165742407e-15
+      tolerance: 2.991814577976943e-08
   triaxial_box.yaml:
     contacts:
       mean: 1.0
