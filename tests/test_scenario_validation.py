@@ -179,9 +179,14 @@ def _later_stages_short(path, steps: int = 200) -> dict:
     return out
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow)
+                                  if p.name in SLOW_SCENARIOS else p for p in SCENARIOS],
+                         ids=lambda p: p.name)
 def test_shipped_scenarios_run_a_short_version(path, dem_run):
-    """Through the package's pytest fixture (dem_core.pytest_plugin), as a user would."""
+    """Through the package's pytest fixture (dem_core.pytest_plugin), as a user would.  The
+    paper-scale scene (its membrane of 2e5 particles built and mass-scaled at the
+    consolidation: 15-45 s) runs under ``-m slow``; every shipped file validates in the
+    default suite (test_shipped_scenarios_validate)."""
     later = _later_stages_short(path, 5 if path.name in SLOW_SCENARIOS else 200)
     r = dem_run(path, {"stages.0.steps": 200, "sweep": None, **later})
     assert r.ok and r.stages[0]["steps"] == 200
