@@ -75,49 +75,41 @@ def _body_modes(sim, own: bool = False, cache: dict | None = None) -> np.ndarray
     return out
 
 
-def _set_inverse_masses(st) -> None:
-    from dem_core.state import DOF_TRANSLATION
-
-    inv_body = np.where((st.fixed_dof & DOF_TRANSLATION) == 0, 1.0 / st.body_mass, 0.0)
-    st.inv_mass[:] = inv_body[st.body]
-
-
 def _rescale(st, bodies: np.ndarray, factor: np.ndarray) -> None:
     """Mass and inertia of ``bodies`` times ``factor``; velocities kept."""
     st.body_mass[bodies] *= factor
     st.body_inertia[bodies] *= factor[:, None]
     st.body_angular_momentum[bodies] *= factor[:, None]
     st.body_mass_scale[bodies] *= factor
-    _set_inverse_masses(st)
+    st.refresh_inverse_masses()
 
 
 @contextmanager
-def real_masses(st):
-    """The state with its real masses and inertias inside the block; the scaled arrays
-    restored bit for bit after it."""
+def _masses_times(st, bodies, factor):
+    """Inside the block the masses and inertias of ``bodies`` times ``factor``; the arrays
+    restored bit for bit (by copy) after it."""
     saved = st.body_mass.copy(), st.body_inertia.copy(), st.inv_mass.copy()
     try:
-        st.body_mass /= st.body_mass_scale
-        st.body_inertia /= st.body_mass_scale[:, None]
-        _set_inverse_masses(st)
+        st.body_mass[bodies] *= factor
+        st.body_inertia[bodies] *= np.reshape(factor, (-1, 1)) if np.ndim(factor) else factor
+        st.refresh_inverse_masses()
         yield st
     finally:
         st.body_mass[...], st.body_inertia[...], st.inv_mass[...] = saved
 
 
+def real_masses(st):
+    """The state with its real masses and inertias inside the block (a context manager);
+    the scaled arrays restored bit for bit after it."""
+    return _masses_times(st, slice(None), 1.0 / st.body_mass_scale)
+
+
 def _held_by_others(sim, allowed: np.ndarray, cache: dict) -> float:
     """The largest omega^2 of the scene with the ``allowed`` bodies (as good as)
     immovable: the limit that scaling them cannot lift."""
-    st = sim.state
-    saved = st.body_mass.copy(), st.body_inertia.copy(), st.inv_mass.copy()
-    try:
-        st.body_mass[allowed] *= 1e12
-        st.body_inertia[allowed] *= 1e12
-        _set_inverse_masses(st)
+    with _masses_times(sim.state, allowed, 1e12):
         w = _body_modes(sim, cache=cache)
-        return float(w.max()) if w.size else 0.0
-    finally:
-        st.body_mass[...], st.body_inertia[...], st.inv_mass[...] = saved
+    return float(w.max()) if w.size else 0.0
 
 
 def apply(sim) -> None:

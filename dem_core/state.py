@@ -376,14 +376,18 @@ class State:
         (call after editing body arrays or constraints from Python)."""
         from dem_core.kernels.integrate import update_particles
 
-        # a body whose translation is free moves under contact forces (even with its
-        # rotation fixed); one with fixed translation acts as infinitely heavy
-        inv_body = np.where((self.fixed_dof & DOF_TRANSLATION) == 0, 1.0 / self.body_mass, 0.0)
-        self.inv_mass[:] = inv_body[self.body]
+        self.refresh_inverse_masses()
         update_particles(
             self.body_start, self.body_position, self.body_velocity, self.body_angular_velocity,
             self.body_orientation, self.offset, self.position, self.velocity, self.angular_velocity,
         )
+
+    def refresh_inverse_masses(self) -> None:
+        """Per-particle inverse mass from the bodies' masses and constraints: a body whose
+        translation is free moves under contact forces (even with its rotation fixed); one
+        with fixed translation acts as infinitely heavy."""
+        inv_body = np.where((self.fixed_dof & DOF_TRANSLATION) == 0, 1.0 / self.body_mass, 0.0)
+        self.inv_mass[:] = inv_body[self.body]
 
     def set_fixed(self, bodies, dof: int = DOF_ALL, velocity=None, angular_velocity=None,
                   wall: int = -1) -> None:
