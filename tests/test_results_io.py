@@ -1,5 +1,5 @@
 """HDF5 results: layout and units, never overwritten silently, valid after a kill
-(issue 3, items 3-4; checkpoint and restart are still to come)."""
+(and the temporaries a kill leaves removed by the next writer)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from dem_core.cli import main
+from dem_core.io.results import ResultsWriter
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPOSITION = ROOT / "scenarios" / "gravity_deposition.yaml"
@@ -77,7 +78,17 @@ def test_killed_run_leaves_a_valid_file(tmp_path):
     with h5py.File(out / "results.h5") as f:  # opens: never a half-written file
         assert f.attrs["status"] == "running"
         assert len(f["time_series/time"]) > 3
-    assert not any(p.suffix == ".tmp" and p.stat().st_size == 0 for p in out.iterdir())
+    # a kill in the middle of a write may leave its temporary (never read, named so) ...
+    left = [p.name for p in out.rglob("*") if p.is_file()]
+    assert all(n.endswith((".h5", ".h5.tmp")) or n == ".demrun.lock" for n in left), left
+    # ... which the next writer into the folder removes, whatever was left
+    (out / "results.h5.tmp").write_bytes(b"")
+    (out / "snapshots").mkdir(exist_ok=True)
+    (out / "snapshots" / "snapshot_0000000001.h5.tmp").write_bytes(b"\0" * 10)
+    ResultsWriter.resume(out)
+    assert not list(out.rglob("*.tmp"))
+    with h5py.File(out / "results.h5") as f:
+        assert len(f["time_series/time"]) > 3
 
 
 def test_sigterm_stops_cleanly_and_says_so(tmp_path):

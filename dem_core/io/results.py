@@ -41,7 +41,10 @@ the file alone (:mod:`dem_core.analysis`), attributes ``time`` [s], ``step``,
 Crash safety: a file is never modified in place.  It is written whole to
 ``NAME.tmp`` and moved over ``NAME`` with ``os.replace`` (atomic on POSIX), so a crash or
 a kill at any moment leaves the previous complete file.  ``results.h5`` is small (time
-series and results), so rewriting it at each flush is cheap.
+series and results), so rewriting it at each flush is cheap.  A kill (SIGKILL, power
+loss) in the middle of a write can leave that ``NAME.tmp`` behind: it is never read, and
+the next writer into the folder (a new run with ``--overwrite`` or a ``--restart``)
+removes it.
 """
 
 from __future__ import annotations
@@ -102,6 +105,20 @@ def atomic_h5(path: Path, fill) -> None:
         except OSError:
             pass
         raise
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Remove the ``*.h5.tmp`` files that a killed writer left in ``folder`` and its
+    ``snapshots/`` (see the module doc); returns what was removed."""
+    removed = []
+    for sub in (folder, folder / "snapshots"):
+        for tmp in sub.glob("*.h5.tmp") if sub.is_dir() else ():
+            try:
+                tmp.unlink()
+                removed.append(tmp)
+            except OSError:
+                pass
+    return removed
 
 
 def format_value(value) -> str:
@@ -219,6 +236,7 @@ class ResultsWriter:
                 f"{self.path} exists: choose another --out directory, or pass --overwrite to "
                 "replace it")
         self.dir.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(self.dir)
         if overwrite and _initial is None and not keep_files:  # a new run replaces the old one
             import shutil
 
