@@ -6,7 +6,8 @@ compiled without ``parallel`` while the kernels run on one thread, see
 :class:`ThreadedKernel`).  ``DEM_NUMBA_CACHE=0``
 turns the on-disk cache off; the cache lives in ``~/.cache/dem-geomech/numba-<hash>``
 (``XDG_CACHE_HOME`` respected; ``NUMBA_CACHE_DIR`` set by the user wins), the hash of
-every kernel source, so an edited helper never leaves a stale inlined copy behind.
+every kernel source and of what the kernel modules import, so an edited helper never
+leaves a stale inlined copy behind.
 """
 
 from __future__ import annotations
@@ -32,29 +33,81 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 CACHE: bool = os.environ.get("DEM_NUMBA_CACHE", "1") != "0"
 
 
+def kernel_sources(roots: list) -> list:
+    """The source files that compiled code can depend on, under the package folders
+    ``roots``: every module that imports numba or applies a jit decorator, and, transitively,
+    every module of these packages it imports (a kernel may read a constant or inline a
+    helper from it).  Modules that no kernel module imports (the CLI, the scenario layer,
+    the output writers, the tests' helpers) are left out, so editing them keeps the
+    compiled kernels."""
+    import ast
+    import re
+    from pathlib import Path
+
+    files = {}
+    for root in roots:
+        root = Path(root)
+        for f in sorted(root.rglob("*.py")):
+            parts = f.relative_to(root.parent).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            files[name] = f
+    kernel = re.compile(rb"^\s*(?:import|from)\s+numba\b|@[pn]?jit\b|\b[pn]?jit\(", re.M)
+    todo = [n for n, f in files.items() if kernel.search(f.read_bytes())]
+    seen = set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        f = files[name]
+        package = name if f.name == "__init__.py" else name.rpartition(".")[0]
+        try:
+            tree = ast.parse(f.read_bytes())
+        except SyntaxError:  # hashed as it is; the import will say what is wrong
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")
+                    up = up[:len(up) - node.level + 1]
+                    base = ".".join(up + ([base] if base else []))
+                targets = [base] + [f"{base}.{a.name}" for a in node.names]
+            else:
+                continue
+            for t in targets:
+                while t:  # a submodule imports its packages' __init__ too
+                    if t in files and t not in seen:
+                        todo.append(t)
+                    t = t.rpartition(".")[0]
+    return sorted(files[n] for n in seen)
+
+
 def _kernel_source_hash() -> str:
-    """Hash of every kernel source of this distribution (dem_core and dem_plugins).
+    """Hash of every source a compiled kernel of this distribution (dem_core and
+    dem_plugins) can depend on (:func:`kernel_sources`).
 
     Numba keys a cached kernel on its *own* file's timestamp only, so a kernel that
     inlines a helper from another module (every contact law inlines
     ``dem_core.kernels.walls.wall_gap``, ``pairs.sphere_pair``, ...) would keep a stale
     compiled copy after that helper changed (seen: a new cylinder kind ignored until the
     caches were deleted).  The cache therefore lives in a folder named by this hash: any
-    change of any kernel source starts a fresh cache."""
+    change of a kernel source, or of a module a kernel module imports, starts a fresh
+    cache."""
     import hashlib
+    from importlib.util import find_spec
     from pathlib import Path
 
-    h = hashlib.sha256()
     here = Path(__file__).resolve().parent
     roots = [here]
-    from importlib.util import find_spec
-
     spec = find_spec("dem_plugins")  # located, not imported
     if spec is not None and spec.submodule_search_locations:
         roots += [Path(p) for p in spec.submodule_search_locations]
-    for root in roots:
-        for f in sorted(root.rglob("*.py")):
-            h.update(f.read_bytes())
+    h = hashlib.sha256()
+    for f in kernel_sources(roots):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
     return h.hexdigest()[:16]
 
 
