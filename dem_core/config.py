@@ -162,7 +162,7 @@ class ThreadedKernel:
         twin.__doc__ = py_func.__doc__
         self.py_func = py_func
         self.serial = jit(**kwargs)(twin)
-        self.parallel = jit(parallel=True, **kwargs)(py_func)
+        self.parallel = jit(parallel=parallel_options(), **kwargs)(py_func)
         functools.update_wrapper(self, py_func)
 
     def __call__(self, *args):
@@ -178,6 +178,19 @@ class ThreadedKernel:
 
     def __repr__(self) -> str:
         return f"<ThreadedKernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
+
+
+def parallel_options() -> dict:
+    """Numba's parallel options for a :class:`ThreadedKernel`: only the explicit
+    ``prange`` loops run on threads.  Numba would otherwise also turn every array
+    expression of the kernel (``np.zeros``, ``np.full``, slices, reductions) into a
+    parallel loop and try to fuse them: the kernels allocate their per-thread buffers and
+    sum them in a fixed order themselves, so that pass buys nothing and costs most of the
+    parallel compilation (the neighbour list, a linear law and the sphere integrator:
+    30 s against 9 s cold, measured 2026-12-25 on 2 cores), and a parallel reduction
+    would sum in an order that depends on the threads.  (A fresh dict: numba consumes it.)"""
+    return {"prange": True, "numpy": False, "comprehension": False, "setitem": False,
+            "reduction": False, "inplace_binop": False, "stencil": False, "fusion": False}
 
 
 def parallel_now() -> bool:

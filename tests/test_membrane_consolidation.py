@@ -108,7 +108,7 @@ def test_membrane_is_stable_under_the_paper_stiffness_contrast(tmp_path, bond_fa
     paper's: no blow-up (the core raises NumericalBlowUp), no sphere escapes, bonded
     neighbours stay within 0.6-1.6 of their spacing."""
     run = _scene(tmp_path, clast_modulus=2e9, bond_factor=bond_factor, protocol=False,
-                 steps=4000)
+                 steps=2000)  # 20 ms: an unstable mode of the stiff contacts grows in tens of steps
     run_stages(run, progress=False)
     sim, mem = run.sim, run.boundaries[2]
     st = sim.state

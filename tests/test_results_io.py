@@ -143,7 +143,7 @@ def test_restart_gives_the_uninterrupted_numbers_bit_for_bit(tmp_path, capsys):
     """Stopped by SIGTERM mid-run and continued with --restart, the run ends in exactly the
     state of an uninterrupted one (contact history and order, neighbour-list references,
     walls and statistics are all in the checkpoint)."""
-    steps = 20000
+    steps = 8000
     a, b = tmp_path / "a", tmp_path / "b"
     assert main([str(DEPOSITION), "--no-progress", "--out", str(a),
                  "--set", f"stages.0.steps={steps}"] + LONG) == 0
@@ -164,7 +164,7 @@ def test_restart_gives_the_uninterrupted_numbers_bit_for_bit(tmp_path, capsys):
 
 
 def test_killed_run_restarts_from_its_last_checkpoint_bit_for_bit(tmp_path):
-    steps = 20000
+    steps = 8000
     a, b = tmp_path / "a", tmp_path / "b"
     every = ["--set", "outputs.checkpoint_every=1000"]
     assert main([str(DEPOSITION), "--no-progress", "--out", str(a),

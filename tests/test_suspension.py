@@ -82,8 +82,11 @@ DZ = flat_lattice(0.12, 0.022, T).spacing_axial
 def test_a_short_strip_follows_the_heavy_elastica(tmp_path):
     """The paper's strip cut to 60 mm (40 mm free, q L^3 / EI ~ 0.7: the bending is
     already beyond the linear theory's few per cent) at the paper's bonds: the ten
-    displacements within 2 % of the heavy elastica; the run reports it converged."""
-    x, w, L = _run(tmp_path, "boundaries.0.params.length=0.06")
+    displacements within 2 % of the heavy elastica; the run reports it converged.  Relaxed
+    to an unbalanced-force ratio of 1e-6, not the scenario's 1e-10 (72,400 steps instead
+    of 142,400): the ten displacements agree with the 1e-10 ones to 1e-6 of their value
+    (measured 2026-12-25: +1.37 % at the first point, +0.59 % at the tip, both ways)."""
+    x, w, L = _run(tmp_path, "boundaries.0.params.length=0.06", "protocol.params.unbalanced_ratio=1e-6")
     EI, q = strip_properties(3.4e8, 2.4e8, length=0.06)
     assert 0.3 < q * L**3 / EI < 3
     np.testing.assert_allclose(w, heavy_elastica(x, L, q, EI, DZ), rtol=0.02)
