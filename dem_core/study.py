@@ -13,6 +13,22 @@ reference variant::
     report: [final_contacts]                # optional: shown in the table, not compared
     reference: {safety_factor: 0.01}        # default: the variant with most element-steps
 
+A knob may be a named preset: a name under ``presets`` whose values are the names of
+sets of scenario keys (a clump template resolution is several files and a size)::
+
+    presets:
+      clasts:
+        spheres: {protocol.params.clasts.templates: [templates/sphere_AAA.clump.h5]}
+        coarse: {protocol.params.clasts.templates: [templates/coarse_AAA.clump.h5]}
+    knobs:
+      clasts: [spheres, coarse]
+
+An output may be a curve, ``time_series/Y@X`` (e.g. ``time_series/stress_ratio@axial_strain``):
+its column is the RMS deviation of the variant's Y(X) from the reference's over the X range
+both cover (200 points, linear interpolation, records where both are finite), and its
+error that RMS over the reference curve's largest |Y| (NaN where the two cover less than
+half of the reference's X range).
+
 Every variant is validated before anything runs, then runs as an independent run
 (``OUT/NN_key=value_.../``) through an executor (a local process pool by default); a study
 run again without ``--overwrite`` keeps the completed variants and continues the stopped
@@ -71,6 +87,21 @@ class Study(BaseModel):
                                            "balance error (outputs.energy)")
     from_stage: str | None = Field(None, description="the stages before this one run once "
                                    "(OUT/shared) and every variant starts from their end")
+    presets: dict[str, dict[str, dict[str, Any]]] = Field(
+        {}, description="knob -> {preset name -> {scenario key: value}}: a knob whose values "
+                        "are preset names")
+
+    @field_validator("outputs", "report")
+    @classmethod
+    def _curves(cls, v):
+        for o in v:
+            if "@" in o:
+                y, _, x = o.partition("@")
+                if not y.startswith("time_series/") or not y[12:] or not x or "/" in x.strip("/") \
+                        or "@" in x:
+                    raise ValueError(f"{o!r}: a curve is time_series/Y@X (two time-series "
+                                     "names, e.g. time_series/stress_ratio@axial_strain)")
+        return v
 
     @field_validator("knobs")
     @classmethod
@@ -99,6 +130,18 @@ def load_study(path: str | Path) -> Study:
     except ValidationError as exc:
         lines = [f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in exc.errors()]
         raise InputError(f"{path}: " + "; ".join(lines)) from None
+    for knob, named in study.presets.items():
+        if knob not in study.knobs:
+            raise InputError(f"{path}: presets.{knob}: not a knob; add knobs: {{{knob}: "
+                             f"[{', '.join(named) or 'NAME'}]}} or remove the preset")
+        for name, keys in named.items():
+            if not keys:
+                raise InputError(f"{path}: presets.{knob}.{name} sets no key: give "
+                                 "{scenario key: value, ...}")
+        for x in study.knobs[knob]:
+            if not isinstance(x, str) or x not in named:
+                raise InputError(f"{path}: knobs.{knob}: {x!r} is not one of its presets "
+                                 f"({', '.join(named)})")
     if study.reference is not None:
         for k, v in study.reference.items():
             if k not in study.knobs:
@@ -113,6 +156,14 @@ def variants(study: Study) -> list[dict]:
     keys = list(study.knobs)
     return [dict(zip(keys, combo, strict=True))
             for combo in itertools.product(*(study.knobs[k] for k in keys))]
+
+
+def settings(study: Study, v: dict) -> list[tuple[str, Any]]:
+    """The scenario keys and values of variant ``v`` (a preset knob's keys in its place)."""
+    out = []
+    for k, x in v.items():
+        out += list(study.presets[k][x].items()) if k in study.presets else [(k, x)]
+    return out
 
 
 def _folder(i: int, v: dict) -> str:
@@ -138,7 +189,8 @@ def _check_from_stage(study: Study, sc) -> None:
         raise InputError(f"from_stage: {study.from_stage!r} is not a stage after the first; "
                          f"stages: {', '.join(names)}")
     k = names.index(study.from_stage)
-    for key in study.knobs:
+    keys = [key for v in variants(study) for key, _ in settings(study, v)]
+    for key in dict.fromkeys(keys):
         parts = key.split(".")
         if parts[0] in SCENE_KEYS or (parts[0] == "stages" and len(parts) > 1
                                       and parts[1].isdigit() and int(parts[1]) < k):
@@ -156,7 +208,7 @@ def _jobs(study: Study, scenario: Path, out: Path) -> list:
     fork = str(out / SHARED / "checkpoint.h5") if study.from_stage else None
     jobs = []
     for i, v in enumerate(variants(study)):
-        over = _base(study) + tuple(f"{k}={json.dumps(x)}" for k, x in v.items())
+        over = _base(study) + tuple(f"{k}={json.dumps(x)}" for k, x in settings(study, v))
         try:
             sc, _ = check_file(scenario, list(over))
         except ScenarioError as exc:
@@ -183,6 +235,15 @@ def _read_run(path: Path, outputs: list[str]) -> dict:
             row["wall_s"] = float(np.sum(h["stages/wall_s"][()]))
             row["steps"] = float(np.sum(h["stages/steps"][()]))
         for o in outputs:
+            if "@" in o:  # a curve: its records (x, y) where both are finite
+                y, _, x = o.partition("@")
+                x = f"time_series/{x.strip('/')}"
+                if y in h and x in h:
+                    xs, ys = (np.asarray(h[n][()], dtype=float) for n in (x, y))
+                    if xs.ndim == 1 and ys.shape == xs.shape:
+                        ok = np.isfinite(xs) & np.isfinite(ys)
+                        row[o] = (xs[ok], ys[ok])
+                continue
             name = o if o.startswith("time_series/") else f"results/{o}"
             if name in h and h[name].shape and h[name].shape[0]:
                 v = np.asarray(h[name][()], dtype=float)
@@ -197,8 +258,29 @@ def _read_run(path: Path, outputs: list[str]) -> dict:
 
 
 def column(output: str) -> str:
-    """The table's column of an output: ``time_series/NAME`` is ``time_series.NAME``."""
+    """The table's column of an output: ``time_series/NAME`` is ``time_series.NAME``, a
+    curve ``time_series/Y@X`` is ``rms.Y@X``."""
+    if "@" in output:
+        y, _, x = output.partition("@")
+        return f"rms.{y[len('time_series/'):]}@{x.strip('/')}"
     return output.replace("/", ".")
+
+
+def curve_deviation(ref, run, points: int = 200) -> tuple[float, float]:
+    """(RMS deviation of ``run`` = (x, y) from ``ref`` over the x range both cover, that
+    RMS over the reference's largest |y|): linear interpolation in x (records sorted by
+    x); NaN for a curve missing, or covering less than half of the reference's range."""
+    if not isinstance(ref, tuple) or not isinstance(run, tuple) or len(ref[0]) < 2 or len(run[0]) < 2:
+        return math.nan, math.nan
+    (xr, yr), (x, y) = ((a[np.argsort(a, kind="stable")], b[np.argsort(a, kind="stable")])
+                        for a, b in (ref, run))
+    lo, hi = max(xr[0], x[0]), min(xr[-1], x[-1])
+    if not hi > lo or hi - lo < 0.5 * (xr[-1] - xr[0]):
+        return math.nan, math.nan
+    grid = np.linspace(lo, hi, points)
+    rms = float(np.sqrt(np.mean((np.interp(grid, x, y) - np.interp(grid, xr, yr)) ** 2)))
+    scale = float(np.max(np.abs(yr)))
+    return rms, rms / scale if scale > 0.0 else rms
 
 
 def _names(path: Path) -> list[str]:
@@ -281,7 +363,16 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
         es = np.where(np.isfinite(table["element_steps"]), table["element_steps"], -1.0)
         ref = int(np.argmax(es))
     errors = []
+    for o in study.outputs + study.report:
+        if "@" in o:  # a curve: its RMS deviation from the reference's, and that relative
+            dev = [curve_deviation(rows[ref][o], r[o]) for r in rows]
+            table[column(o)] = np.array([d[0] for d in dev])
+            if o in study.outputs:
+                table[f"error_{column(o)}"] = np.array([d[1] for d in dev])
+                errors.append(table[f"error_{column(o)}"])
     for o in study.outputs:
+        if "@" in o:
+            continue
         val = np.array([r[o] for r in rows])
         col = column(o)
         table[col] = val
@@ -290,13 +381,15 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
         table[f"error_{col}"] = err
         errors.append(err)
     for o in study.report:
-        table[column(o)] = np.array([r[o] for r in rows])
-    missing = [o for o in study.outputs if not np.isfinite(table[column(o)]).any()]
+        if "@" not in o:
+            table[column(o)] = np.array([r[o] for r in rows])
+    missing = [o for o in study.outputs if not np.isfinite(table[column(o)]).any()
+               and not ("@" in o and isinstance(rows[ref][o], tuple))]
     if missing:
         table["status"] = [st if st != "completed" else "no_output" for st in table["status"]]
         print(f"study {study_file.name}: no run has {', '.join(missing)}; the reference's "
               f"file has {', '.join(_names(Path(jobs[ref].out)))}")
-    table["max_error"] = np.max(np.vstack(errors), axis=0)
+    table["max_error"] = np.max(np.vstack(errors), axis=0)  # NaN where one is
     table["pareto"] = pareto(table["element_steps"], table["max_error"])
     table["reference"] = np.arange(len(vs)) == ref
     _write(out, table, study, study_file, scenario)

@@ -4,6 +4,7 @@ an interrupted study continued, bad study files refused before anything runs."""
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -209,3 +210,69 @@ def test_a_study_from_a_stage_refuses_knobs_that_build_the_shared_scene(tmp_path
                knobs={"safety_factor": [0.1, 0.3]})
     with pytest.raises(InputError, match="not a stage after the first"):
         run_study(f, tmp_path / "out", workers=1, progress=False)
+    # a preset that sets a scene-building key among others is refused the same way
+    f = _study(tmp_path, scenario=str(scene), overrides=[], from_stage="run",
+               knobs={"res": ["a", "b"]},
+               presets={"res": {"a": {"safety_factor": 0.1}, "b": {"safety_factor": 0.3, knob: values[1]}}})
+    with pytest.raises(InputError) as err:
+        run_study(f, tmp_path / "out", workers=1, progress=False)
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_a_preset_knob_sets_its_keys_and_a_curve_output_is_compared_by_its_rms(tmp_path):
+    """A knob of named presets (each several scenario keys) and a curve output
+    (time_series/kinetic_energy@time): every variant's scenario holds its preset's
+    keys; the curve's column is the RMS deviation from the reference's curve, recomputed
+    here from the two results files, and its error that over the reference's peak."""
+    from dem_core.study import curve_deviation
+
+    presets = {"fine": {"safety_factor": 0.02, "contacts.0.params.restitution_coefficient": 0.5},
+               "coarse": {"safety_factor": 0.3, "contacts.0.params.restitution_coefficient": 0.5},
+               "stiff": {"safety_factor": 0.3, "contacts.0.params.restitution_coefficient": 0.9}}
+    f = _study(tmp_path, overrides=["outputs.record_every=1"], knobs={"model": ["fine", "coarse", "stiff"]},
+               presets={"model": presets}, reference={"model": "fine"},
+               outputs=["time_series/kinetic_energy@time"], report=["final_time"])
+    out = tmp_path / "out"
+    table = run_study(f, out, workers=1, progress=False)
+    runs = sorted(p for p in out.iterdir() if p.is_dir())
+    assert [json.loads(x) for x in table["model"]] == ["fine", "coarse", "stiff"]
+    curves = []
+    for r, name in zip(runs, ("fine", "coarse", "stiff"), strict=True):
+        with h5py.File(r / "results.h5") as h:
+            sc = yaml.safe_load(h.attrs["scenario"])
+            assert sc["safety_factor"] == presets[name]["safety_factor"]
+            assert sc["contacts"][0]["params"]["restitution_coefficient"] == \
+                presets[name]["contacts.0.params.restitution_coefficient"]
+            curves.append((h["time_series/time"][()], h["time_series/kinetic_energy"][()]))
+    rms = table["rms.kinetic_energy@time"]
+    assert rms[0] == 0.0 and table["error_rms.kinetic_energy@time"][0] == 0.0
+    for k in (1, 2):  # recomputed: both curves on 200 points of the shared time range
+        lo, hi = max(curves[0][0][0], curves[k][0][0]), min(curves[0][0][-1], curves[k][0][-1])
+        t = np.linspace(lo, hi, 200)
+        want = np.sqrt(np.mean((np.interp(t, *curves[k]) - np.interp(t, *curves[0])) ** 2))
+        assert rms[k] == pytest.approx(want, rel=1e-12)
+        assert table["error_rms.kinetic_energy@time"][k] == pytest.approx(
+            want / np.abs(curves[0][1]).max(), rel=1e-12)
+    # e = 0.9 keeps far more kinetic energy than the reference's 0.5: the larger deviation
+    assert rms[2] > 10 * rms[1] > 0.0
+    assert np.array_equal(table["max_error"], table["error_rms.kinetic_energy@time"])
+    # a curve that covers less than half of the reference's range is not compared
+    x = np.linspace(0.0, 1.0, 11)
+    assert np.isnan(curve_deviation((x, x), (x[:4], x[:4]))[0])
+    assert curve_deviation((x, x), (x[:7], x[:7] + 0.1)) == pytest.approx((0.1, 0.1))
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"presets": {"model": {"a": {"safety_factor": 0.1}}}}, ["presets.model", "not a knob"]),
+    ({"knobs": {"model": ["a", "b"]}, "presets": {"model": {"a": {"safety_factor": 0.1}}}},
+     ["knobs.model", "'b'", "not one of its presets", "a"]),
+    ({"knobs": {"model": ["a"]}, "presets": {"model": {"a": {}}}}, ["presets.model.a", "sets no key"]),
+    ({"outputs": ["kinetic_energy@time"]}, ["time_series/Y@X"]),
+    ({"outputs": ["time_series/kinetic_energy@"]}, ["time_series/Y@X"]),
+])
+def test_bad_presets_and_curves_are_refused_naming_the_field(tmp_path, over, words):
+    with pytest.raises(InputError) as err:
+        load_study(_study(tmp_path, **over))
+    for w in words:
+        assert w in str(err.value), (w, str(err.value))
