@@ -81,6 +81,31 @@ def test_clump_sweep_writes_the_fig7_table_and_plot(tmp_path, capsys):
     assert (out / "clump_sweep.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_clump_sphere_writes_the_sphere_of_equal_volume(tmp_path, capsys):
+    """--sphere: one pebble of the mesh's volume at its centre of volume (N_p = 1, DT/DS =
+    1), a sphere's inertia; the same volume and centroid as the bubble-packed template."""
+    import numpy as np
+
+    out = tmp_path / "tpl"
+    assert main(["clump", str(STONES / "low_res_AAA.ply"), "--sphere", "--out", str(out),
+                 "--no-progress"]) == 0
+    assert "spheres of equal volume: N_p = 1.0" in capsys.readouterr().out
+    t = load_template(out / "low_res_AAA.clump.h5")
+    mesh = load_mesh(STONES / "low_res_AAA.ply").mesh
+    packed = main(["clump", str(STONES / "low_res_AAA.ply"), "--out", str(tmp_path / "p"),
+                   "--no-progress"]) == 0 and load_template(tmp_path / "p" / "low_res_AAA.clump.h5")
+    assert t.n_pebbles == 1 and t.filling_rate == 1.0
+    assert t.volume == pytest.approx(abs(mesh.volume), rel=1e-12)
+    assert 4.0 / 3.0 * np.pi * t.radius[0] ** 3 == pytest.approx(t.volume, rel=1e-12)
+    assert t.volume == pytest.approx(packed.volume, rel=1e-12)
+    np.testing.assert_allclose(t.centroid, packed.centroid, rtol=0, atol=1e-9 * t.equivalent_diameter)
+    np.testing.assert_allclose(t.principal_inertia_per_density, 0.4 * t.volume * t.radius[0] ** 2,
+                               rtol=1e-12)
+    assert main(["clump", str(STONES / "low_res_AAA.ply"), "--sphere", "--ratio", "0.2", "0.3",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "--sphere" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("args, words", [
     (["--distance", "200"], "between 0 and 180"),
     (["--ratio", "0"], "(0, 1]"),

@@ -168,9 +168,16 @@ def clump_main(argv: list[str]) -> int:
                     help="smallest/largest pebble radius, 0 < R <= 1")
     ap.add_argument("--units", choices=("m", "mm", "auto"), default="auto",
                     help="units of the mesh coordinates (auto: guessed per file, and said)")
+    ap.add_argument("--sphere", action="store_true",
+                    help="one pebble per clast: the sphere of the mesh's volume (N_p = 1, the "
+                         "coarsest clast resolution); --distance and --ratio do not apply")
     ap.add_argument("--out", type=Path, required=True, help="output folder")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     args = ap.parse_args(argv)
+    if args.sphere and (len(args.distance) > 1 or len(args.ratio) > 1):
+        print("demrun clump: --sphere makes one template per mesh; give no --distance or "
+              "--ratio sweep with it", file=sys.stderr)
+        return 2
     for d in args.distance:
         if not 0 < d < 180:
             print(f"demrun clump: --distance {d}: must be between 0 and 180 degrees "
@@ -189,7 +196,7 @@ def clump_main(argv: list[str]) -> int:
               f"{', '.join(str(m) for m in args.meshes)}", file=sys.stderr)
         return 2
     from dem_core.progress import track
-    from dem_core.shapes.clump import bubble_pack, filling_rate, save_template
+    from dem_core.shapes.clump import bubble_pack, equal_volume_sphere, filling_rate, save_template
     from dem_core.shapes.mesh import MeshError, load_mesh
 
     import warnings
@@ -221,14 +228,16 @@ def clump_main(argv: list[str]) -> int:
     d, r = combos[0]
     temps = []
     for cm in track(meshes, "clump", "template", not args.no_progress):
-        t = bubble_pack(cm.mesh, distance=d, ratio=r, source=Path(cm.path).name)
+        t = (equal_volume_sphere(cm.mesh, source=Path(cm.path).name) if args.sphere else
+             bubble_pack(cm.mesh, distance=d, ratio=r, source=Path(cm.path).name))
         path = save_template(t, args.out / f"{Path(cm.path).stem}.clump.h5")
         temps.append(t)
         print(f"  {path.name}: N_p = {t.n_pebbles}, DT/DS = {t.filling_rate:.4f}, "
               f"volume {t.volume:.4g} m^3, d_eq {t.equivalent_diameter * 1e3:.1f} mm, "
               f"{t.build_seconds:.2f} s")
     n_p = sum(t.n_pebbles for t in temps) / len(temps)
-    print(f"distance {d:g}, ratio {r:g}: N_p = {n_p:.1f} pebbles (mean), R_f = "
+    print(("spheres of equal volume" if args.sphere else f"distance {d:g}, ratio {r:g}") +
+          f": N_p = {n_p:.1f} pebbles (mean), R_f = "
           f"{100 * filling_rate(temps):.1f} % (Eq. 7, mean DT/DS over {len(temps)} mesh(es)); "
           f"templates in {args.out}")
     return 0

@@ -834,6 +834,30 @@ def bubble_pack(mesh: trimesh.Trimesh, distance: float = 100.0, ratio: float = 0
                   _source_of(mesh) if source is None else str(source))
 
 
+def equal_volume_sphere(mesh: trimesh.Trimesh, source: str | None = None) -> ClumpTemplate:
+    """The one-pebble template of a clast mesh: a sphere of the mesh's volume at its
+    centre of volume, with a sphere's inertia (2/5 V r^2 per density about each axis), the
+    coarsest clast resolution (N_p = 1, DT/DS = 1).  Its ``distance`` and ``ratio`` are
+    0 and 1 (no pebbles to intersect); mesh frame and volume as :func:`bubble_pack`'s."""
+    _check_mesh(mesh)
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    shift = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    import trimesh as _trimesh
+
+    local = _trimesh.Trimesh(vertices=vertices - shift, faces=np.asarray(mesh.faces), process=False)
+    volume = abs(float(local.volume))
+    if not volume > 0.0:
+        raise ValueError("mesh encloses no volume")
+    d_eq = _equivalent_diameter(volume)
+    r = 0.5 * d_eq
+    return ClumpTemplate(
+        position=np.zeros((1, 3)), radius=np.array([r]), volume=volume,
+        principal_inertia_per_density=np.full(3, 0.4 * volume * r * r), rotation=np.eye(3),
+        centroid=shift + np.asarray(local.center_mass, dtype=np.float64),
+        equivalent_diameter=d_eq, union_volume=volume, template_equivalent_diameter=d_eq,
+        distance=0.0, ratio=1.0, source=_source_of(mesh) if source is None else str(source))
+
+
 def filling_rate(templates) -> float:
     """Mean of DT_i / DS_i over the templates (paper Eq. 7, read as a mean) [-]."""
     templates = list(templates)
