@@ -218,7 +218,8 @@ REFERENCE = ROOT / "tests" / "reference" / "scenarios.yaml"
 REGENERATE = os.environ.get("DEM_REGENERATE_REFERENCES") == "1"
 SHORT_STEPS = 3000
 #: members of the regenerated ensemble: the run as given plus runs whose free bodies are
-#: moved by 1e-13 m at random (a perturbation far above round-off, far below physics)
+#: moved by 1e-13 m at random (a perturbation far above round-off, far below physics) and
+#: whose protocol seeds (bodies a protocol places itself: the triaxial's clasts) are others
 ENSEMBLE = 10
 PERTURBATION = 1e-13  # [m]
 #: spread of the ensemble allowed to a run on another machine, in standard deviations
@@ -258,8 +259,29 @@ def _short_run_cli(path, tmp_path) -> dict:
         return _headline({k: d[()] for k, d in f["time_series"].items()})
 
 
+def _protocol_seeds(path) -> dict:
+    """The protocol's seeds of a scenario file, ``{dotted key: value}``: the bodies a
+    protocol places after the build (the triaxial's clasts) are out of reach of a moved
+    free body, and their placement is what another numba build or CPU changes first."""
+    found = {}
+
+    def walk(node, key):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                if k == "seed" and isinstance(v, int):
+                    found[f"{key}.{k}"] = v
+                walk(v, f"{key}.{k}")
+        elif isinstance(node, list):
+            for i, v in enumerate(node):
+                walk(v, f"{key}.{i}")
+
+    walk(yaml.safe_load(path.read_text()).get("protocol") or {}, "protocol")
+    return found
+
+
 def _short_run_perturbed(path, seed: int) -> dict:
-    """The same short run in this process, every free body moved by PERTURBATION."""
+    """The same short run in this process, every free body moved by PERTURBATION and every
+    protocol seed moved by ``seed``."""
     import numpy as np
 
     from dem_core import DOF_TRANSLATION
@@ -268,8 +290,9 @@ def _short_run_perturbed(path, seed: int) -> dict:
 
     later = [f"{k}={'null' if v is None else str(v).lower()}"
              for k, v in _later_stages_short(path).items()]
+    seeds = [f"{k}={v + seed}" for k, v in _protocol_seeds(path).items()]
     sc, params = check_file(path, [f"stages.0.steps={SHORT_STEPS}", "threads=1", "sweep=null",
-                                   *later])
+                                   *later, *seeds])
     run = build(sc, params, str(path))
     st = run.sim.state
     free = np.flatnonzero((st.fixed_dof & DOF_TRANSLATION) == 0)
@@ -312,7 +335,9 @@ def test_shipped_scenarios_match_reference_statistics(path, tmp_path):
     averaged over the second half of the records).  Most of these scenes are chaotic (a packing
     amplifies the last bit of any change, so another CPU or numba build gives another
     trajectory): the reference is an ensemble of ENSEMBLE runs, the scene as given and
-    copies with every free body moved by 1e-13 m, and a run must lie within SIGMAS
+    copies with every free body moved by 1e-13 m and other protocol seeds (the clasts a
+    protocol places later: their placement is what another numba build or CPU changes
+    first, measured on the triaxial), and a run must lie within SIGMAS
     standard deviations of the ensemble mean (never less than FLOOR of the quantity's
     scale, and 2 contacts).  The time is exact to round-off (a fixed number of steps of a
     dt from the stiffnesses).  Regenerate after an intended change of physics with
@@ -324,7 +349,8 @@ def test_shipped_scenarios_match_reference_statistics(path, tmp_path):
         members = [got] + [_short_run_perturbed(path, seed) for seed in range(1, ENSEMBLE)]
         ref_all.setdefault("values", {})[path.name] = _statistics(members)
         ref_all["method"] = (f"{ENSEMBLE} runs of {SHORT_STEPS} steps (the scene as given and "
-                             f"free bodies moved by {PERTURBATION} m); tolerance = max({SIGMAS} "
+                             f"free bodies moved by {PERTURBATION} m, protocol seeds "
+                             f"+1..+{ENSEMBLE - 1}); tolerance = max({SIGMAS} "
                              f"std, {FLOOR} x scale; contacts 2)")
         REFERENCE.write_text(yaml.safe_dump(ref_all, sort_keys=True))
         pytest.skip("reference regenerated")

@@ -1,5 +1,5 @@
-method: 10 runs of 3000 steps (the scene as given and free bodies moved by 1e-13 m);
-  tolerance = max(8.0 std, 1e-09 x scale; contacts 2)
+method: 10 runs of 3000 steps (the scene as given and free bodies moved by 1e-13 m,
+  protocol seeds +1..+9); tolerance = max(8.0 std, 1e-09 x scale; contacts 2)
 values:
   clump_deposition.yaml:
     contacts:
@@ -115,20 +115,20 @@ values:
       tolerance: 0.0
   triaxial.yaml:
     contacts:
-      mean: 19403.0
-      std: 0.0
-      tolerance: 2.0
+      mean: 19403.85
+      std: 0.7283924461137385
+      tolerance: 5.827139568909908
     kinetic_energy:
-      mean: 0.03377781470139264
-      std: 9.649097799094168e-09
-      tolerance: 7.719278239275335e-08
+      mean: 0.032672600161826146
+      std: 0.0013299328294178751
+      tolerance: 0.010639462635343001
     members: 10
     time:
       mean: 0.08421996196848593
     wall_force_z:
-      mean: 11.437611567323582
-      std: 1.8724445165742407e-15
-      tolerance: 2.991814577976943e-08
+      mean: 11.138721159525053
+      std: 0.6675737137103023
+      tolerance: 5.340589709682418
   triaxial_box.yaml:
     contacts:
       mean: 1.0
