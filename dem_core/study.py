@@ -231,7 +231,7 @@ def _read_run(path: Path, outputs: list[str]) -> dict:
     with h5py.File(path / "results.h5", "r") as h:
         if "results/energy_balance_error" in h:
             row["energy_balance_error"] = float(h["results/energy_balance_error"][()])
-        if "stages" in h:
+        if "stages/wall_s" in h:  # (absent from a run stopped inside its first stage)
             row["wall_s"] = float(np.sum(h["stages/wall_s"][()]))
             row["steps"] = float(np.sum(h["stages/steps"][()]))
         for o in outputs:
@@ -248,8 +248,8 @@ def _read_run(path: Path, outputs: list[str]) -> dict:
             if name in h and h[name].shape and h[name].shape[0]:
                 v = np.asarray(h[name][()], dtype=float)
                 row[o] = float(v.reshape(len(v), -1)[-1].sum()) if v.ndim > 1 else float(v[-1])
-            elif name in h:
-                row[o] = float(h[name][()])
+            elif name in h and h[name].shape == ():
+                row[o] = float(h[name][()])  # (an empty series, as a stopped run's, is NaN)
     snaps = sorted((path / "snapshots").glob("snapshot_*.h5"))
     if snaps:
         with h5py.File(snaps[-1], "r") as s:

@@ -276,3 +276,19 @@ def test_bad_presets_and_curves_are_refused_naming_the_field(tmp_path, over, wor
         load_study(_study(tmp_path, **over))
     for w in words:
         assert w in str(err.value), (w, str(err.value))
+
+
+def test_a_variant_stopped_inside_its_first_stage_is_a_row_not_a_crash(tmp_path):
+    """A variant that the monitor stops before its first stage ends (an overlap limit the
+    impact passes at once) leaves a results file without stage records: the study still
+    writes its table, that row with its status and no cost or outputs (NaN), the other
+    row complete."""
+    f = _study(tmp_path, knobs={"max_overlap_ratio": [0.5, 1e-4]},
+               reference={"max_overlap_ratio": 0.5})
+    t = run_study(f, tmp_path / "out", workers=1, progress=False)
+    assert list(t["status"]) == ["completed", "blew_up"]
+    assert np.isfinite(t["wall_s"][0]) and np.isnan(t["wall_s"][1])
+    assert np.isnan(t["time_series.kinetic_energy"][1]) and np.isnan(t["max_error"][1])
+    with h5py.File(tmp_path / "out" / "results.h5") as h:
+        assert h.attrs["status"] == "partial"
+        assert [s.decode() for s in h["study/status"][()]] == ["completed", "blew_up"]
