@@ -385,7 +385,10 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
             table[column(o)] = np.array([r[o] for r in rows])
     missing = [o for o in study.outputs if not np.isfinite(table[column(o)]).any()
                and not ("@" in o and isinstance(rows[ref][o], tuple))]
-    if missing:
+    if table["status"][ref] != "completed":
+        print(f"study {study_file.name}: the reference, variant {ref} ({vs[ref]}), "
+              f"{table['status'][ref]}: no errors against it (see {jobs[ref].out}/demrun.log)")
+    elif missing:
         table["status"] = [st if st != "completed" else "no_output" for st in table["status"]]
         print(f"study {study_file.name}: no run has {', '.join(missing)}; the reference's "
               f"file has {', '.join(_names(Path(jobs[ref].out)))}")
@@ -448,11 +451,17 @@ def _plot(path: Path, table: dict, ref: int) -> None:
     front = table["pareto"] & ok
     order = np.argsort(cost[front])
     ax.plot(cost[front][order], y[front][order], "o-", color="C3", label="Pareto front")
-    ax.scatter([cost[ref]], [y[ref]], marker="*", s=160, color="C0", label="reference", zorder=3)
+    if ok[ref]:
+        ax.scatter([cost[ref]], [y[ref]], marker="*", s=160, color="C0", label="reference",
+                   zorder=3)
     for i in np.flatnonzero(ok):
         ax.annotate(str(i), (cost[i], y[i]), textcoords="offset points", xytext=(4, 4), fontsize=8)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    if ok.any():
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    else:  # (a failed reference: no error to show)
+        ax.text(0.5, 0.5, f"no variant has a cost and an error\n(the reference, {ref}, "
+                f"{table['status'][ref]})", ha="center", va="center", transform=ax.transAxes)
     ax.set_xlabel("cost [element-steps: particles x steps]")
     ax.set_ylabel("largest relative error against the reference [-]")
     ax.legend(fontsize=8)

@@ -292,3 +292,15 @@ def test_a_variant_stopped_inside_its_first_stage_is_a_row_not_a_crash(tmp_path)
     with h5py.File(tmp_path / "out" / "results.h5") as h:
         assert h.attrs["status"] == "partial"
         assert [s.decode() for s in h["study/status"][()]] == ["completed", "blew_up"]
+
+
+def test_a_study_whose_reference_failed_writes_its_table_and_says_why(tmp_path, capsys):
+    """The reference stopped by the monitor: the table and the PNG are still written, every
+    error is NaN, and the study names the reference and its status."""
+    f = _study(tmp_path, knobs={"max_overlap_ratio": [0.5, 1e-4]},
+               reference={"max_overlap_ratio": 1e-4})
+    t = run_study(f, tmp_path / "out", workers=1, progress=False)
+    assert list(t["status"]) == ["completed", "blew_up"]
+    assert np.isnan(t["max_error"]).all()
+    assert (tmp_path / "out" / "study.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "the reference, variant 1" in capsys.readouterr().out
