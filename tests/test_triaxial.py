@@ -377,3 +377,27 @@ def test_a_killed_shear_restarts_from_its_checkpoint_bit_for_bit(membrane_run, t
         assert h.attrs["status"] == "running"
     assert main(["--restart", str(out / "checkpoint.h5"), "--no-progress"]) == 0
     _assert_same(_everything(r.path.parent), _everything(out))
+
+
+def test_a_void_ratio_these_clasts_cannot_reach_stops_the_plate_and_says_so(tmp_path, capsys):
+    """Spheres of 20 mm in a 60 mm cylinder pressed towards a void ratio of 0.36 (a solid
+    fraction no such packing reaches): the plate gives up its stroke when a sphere is
+    pressed to half the monitor's overlap limit, not at a blow-up, and the run stops
+    naming the void ratio, where the plate stopped and what to change."""
+    from dem_core.cli import EXIT_OK, main
+
+    spheres = [str(ROOT / "scenarios" / "templates" / f"sphere_{s}.clump.h5")
+               for s in ("AAA", "E22", "E34")]
+    f = _tiny(tmp_path, {"protocol.params.clasts.templates": spheres,
+                         "protocol.params.preparation.void_ratio": 0.36,
+                         "protocol.params.preparation.max_compactions": 1,
+                         "protocol.params.preparation.max_regenerations": 0,
+                         "outputs.checkpoint_every": 500})  # (the stopped stroke's state too)
+    rc = main([str(f), "--no-progress", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc != EXIT_OK
+    assert "could not be pressed to its void ratio 0.36" in err and "raise the void_ratio" in err
+    assert "blow-up" not in err
+    with h5py.File(tmp_path / "out" / "results.h5") as h:
+        assert h.attrs["status"] == "failed"
+    assert (tmp_path / "out" / "checkpoint.h5").exists()

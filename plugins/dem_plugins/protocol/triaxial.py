@@ -18,9 +18,12 @@ layer's design top, z_b + (k + 1) h: there the layer has its void ratio.  It is 
 by h / 2 and, the layer at rest again, the rebound (the highest clast top of the layer
 above its design top) is measured; the compaction is repeated while the rebound exceeds
 ``rebound_tolerance``.  A layer that still rebounds after ``max_compactions`` (or that the
-plate cannot push down with less than ``max_plate_stress``) is deleted and made again
-with a new seed, mu_0 multiplied by ``friction_factor``; after ``max_regenerations``
-the run stops, saying so.  Every attempt is counted in the results.  After the last
+plate cannot push to within ``rebound_tolerance`` of its design top with less than
+``max_plate_stress``, or without pressing a pebble to more than half the scene's
+``max_overlap_ratio``: the clasts do not pack that densely in that container) is deleted
+and made again with a new seed, mu_0 multiplied by ``friction_factor``; after
+``max_regenerations`` the run stops, saying which limit held the plate back and where
+the layer's void ratio was.  Every attempt is counted in the results.  After the last
 layer the compaction plate is taken out, the scenario's own friction
 comes back, and the loading plate ``loading_plate`` is put on the specimen's top.
 
@@ -71,11 +74,15 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, model_validator
 
+from dem_core.kernels import integrate as ki
 from dem_core.params import BoundaryRef, Group
 from dem_core.scenario.models import GradationSpec
 
 NAME = "triaxial"
 PREPARE, FALL, PRESS, LIFT, REBOUND, DONE = range(6)
+#: a compaction stroke gives up when a pebble overlaps by more than this fraction of the
+#: scene's max_overlap_ratio (the blow-up monitor's limit)
+PLATE_OVERLAP = 0.5
 #: a layer's clasts are placed at about this solid fraction (random placement, ~0.25-0.35)
 PLACEMENT_FRACTION = 0.28
 #: the densest void ratio a random assembly of rock clasts is taken to reach (solid
@@ -423,6 +430,7 @@ class Handle:
         self.max_pressure_error = 0.0
         self.plate_stroke = None  # (target z, direction) of the plate hook
         self.stroke_failed = self.press_failed = False
+        self.stroke_stop = ""  # which limit stopped the last failed stroke, and where
         self.ramp_until = -math.inf  # the membrane's pressure ramp ends at this time [s]
         self.note = ""  # what the results' message says (a consolidation that did not converge)
         self.pending: list = []  # warnings for the shear's first check
@@ -505,13 +513,31 @@ class Handle:
         z = sim.wall_point[w, 2]
         p = self.params.preparation
         area = math.pi * p.radius**2
-        over = direction < 0 and sim.wall_normal_force[w] > p.max_plate_stress * area
+        stress = sim.wall_normal_force[w] / area
+        overlap = sim.summary[ki.S_MAX_OVERLAP]
+        over = direction < 0 and (stress > p.max_plate_stress
+                                  or overlap > PLATE_OVERLAP * sim.max_overlap_ratio)
         if (z - target) * direction >= 0.0 or over:
             if not over:
                 sim.wall_point[w, 2] = target
+            else:
+                e = self._layer_void_ratio(sim, z)
+                self.stroke_stop = (
+                    f"the plate stopped {z - target:.3g} m above the layer's design top (void "
+                    f"ratio {e:.3g} there) at {stress:.3g} Pa with a pebble pressed to "
+                    f"{overlap:.2f} of its radius (limits: max_plate_stress "
+                    f"{p.max_plate_stress:g} Pa, {PLATE_OVERLAP:g} x max_overlap_ratio)")
             sim.wall_velocity[w] = 0.0
             self.plate_stroke = None
-            self.stroke_failed = bool(over)
+            # held back within the rebound tolerance of the design top, the layer is as
+            # good as one that rebounds there
+            self.stroke_failed = bool(over and z - target > p.rebound_tolerance)
+
+    def _layer_void_ratio(self, sim, z_top: float) -> float:
+        """Void ratio of the layer being made if its top were at ``z_top`` [1]."""
+        p = self.params.preparation
+        z0 = self._z_base(sim) + self.layer * self._layer_h()
+        return math.pi * p.radius**2 * (z_top - z0) / self.layer_solid - 1.0
 
     def _prepare_step(self, sim) -> bool:
         """The layer state machine, every check_every steps; True when the specimen is made."""
@@ -564,6 +590,13 @@ class Handle:
     def _regenerate(self, sim, rebound: float) -> None:
         p = self.params.preparation
         if self.regenerations >= p.max_regenerations:
+            if self.press_failed:
+                raise ValueError(
+                    f"{NAME}: layer {self.layer} could not be pressed to its void ratio "
+                    f"{p.void_ratio:g}, made {self.regenerations + 1} times: {self.stroke_stop}; "
+                    "these clasts do not pack so densely in this container (a coarse "
+                    "template's pebbles leave more room than a fine one's): raise the "
+                    "void_ratio, or widen the container against the clasts")
             raise ValueError(
                 f"{NAME}: layer {self.layer} still rebounds {rebound:.4g} m (tolerance "
                 f"{p.rebound_tolerance:g} m) after {p.max_compactions} compactions, made "
@@ -855,7 +888,8 @@ class Handle:
                  plate_stroke=None if self.plate_stroke is None else list(self.plate_stroke),
                  mu_real=[[*k, v] for k, v in self.mu_real.items()],
                  stroke_failed=getattr(self, "stroke_failed", False),
-                 press_failed=getattr(self, "press_failed", False))
+                 press_failed=getattr(self, "press_failed", False),
+                 stroke_stop=getattr(self, "stroke_stop", ""))
         return d
 
     def restore(self, d: dict) -> None:
@@ -872,6 +906,7 @@ class Handle:
         self.plate_stroke = None if d["plate_stroke"] is None else tuple(d["plate_stroke"])
         self.mu_real = {(int(a), int(b)): float(v) for a, b, v in d["mu_real"]}
         self.stroke_failed, self.press_failed = bool(d["stroke_failed"]), bool(d["press_failed"])
+        self.stroke_stop = str(d.get("stroke_stop", ""))
         if self.phase == DONE or self.stage != self.params.prepare_stage:
             plate = self._h("compaction_plate")
             if not plate.removed:  # taken out when the specimen was made: the restored
