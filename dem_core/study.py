@@ -41,7 +41,8 @@ the largest of those errors, the variant's energy balance error (``energy_balanc
 :mod:`dem_core.energy`: the accuracy measure that needs no reference; ``energy: false``
 in the study file leaves the account off), and whether the variant is on the Pareto front of cost
 (element-steps: the machine's speed and a fresh worker's kernel loading do not enter it)
-against that error; ``OUT/study.png`` draws error against cost with the front.
+against that error; ``OUT/study.png`` draws error against cost with the front, and
+``OUT/study_curves.png`` every variant's curve of each curve output.
 
 ``from_stage: NAME`` runs the stages before NAME once, in ``OUT/shared/`` (the base
 scenario with the study's overrides), and every variant starts from their end (as a
@@ -397,6 +398,9 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
     table["reference"] = np.arange(len(vs)) == ref
     _write(out, table, study, study_file, scenario)
     _plot(out / "study.png", table, ref)
+    curves = [o for o in study.outputs if "@" in o]
+    if curves:
+        _plot_curves(out / "study_curves.png", curves, rows, vs, ref)
     print(f"reference: variant {ref} ({vs[ref]})")
     for i, v in enumerate(vs):
         mark = " *" if table["pareto"][i] else ""
@@ -404,7 +408,7 @@ def run_study(study_file: str | Path, out: str | Path, workers: int | None = Non
               f"max error {table['max_error'][i]:.3g}, energy balance "
               f"{table['energy_balance_error'][i]:.3g}{mark}")
     print(f"written: {out / 'study.csv'}, {out / 'results.h5'}, {out / 'study.png'} "
-          "(* on the Pareto front)")
+          f"(* on the Pareto front){', study_curves.png' if curves else ''}")
     return table
 
 
@@ -465,6 +469,31 @@ def _plot(path: Path, table: dict, ref: int) -> None:
     ax.set_xlabel("cost [element-steps: particles x steps]")
     ax.set_ylabel("largest relative error against the reference [-]")
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_curves(path: Path, curves: list[str], rows: list[dict], vs: list[dict],
+                 ref: int) -> None:
+    """Every variant's curve of each curve output, one panel each (the reference black)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4.5), squeeze=False)
+    for ax, o in zip(axes[0], curves):
+        y, _, x = o.partition("@")
+        for i, r in enumerate(rows):
+            if isinstance(r[o], tuple):
+                label = ", ".join(f"{k}={v}" for k, v in vs[i].items())
+                ax.plot(*r[o], color="k" if i == ref else f"C{i % 10}",
+                        lw=2.0 if i == ref else 1.2,
+                        label=f"{i}: {label}" + (" (reference)" if i == ref else ""))
+        ax.set_xlabel(x.strip("/"))
+        ax.set_ylabel(y[len("time_series/"):])
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

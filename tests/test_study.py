@@ -257,6 +257,7 @@ def test_a_preset_knob_sets_its_keys_and_a_curve_output_is_compared_by_its_rms(t
     # e = 0.9 keeps far more kinetic energy than the reference's 0.5: the larger deviation
     assert rms[2] > 10 * rms[1] > 0.0
     assert np.array_equal(table["max_error"], table["error_rms.kinetic_energy@time"])
+    assert (out / "study_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # a curve that covers less than half of the reference's range is not compared
     x = np.linspace(0.0, 1.0, 11)
     assert np.isnan(curve_deviation((x, x), (x[:4], x[:4]))[0])
