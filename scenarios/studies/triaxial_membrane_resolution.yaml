@@ -8,7 +8,7 @@
 # Compares the peak stress ratio, the volumetric strain at the end of the shear and the
 # whole q/p curve; reports the energy balance and the
 # inertia number.
-# Takes: about 45 minutes on 2 cores (the 2.5 mm reference alone).  Run: `demrun study scenarios/studies/triaxial_membrane_resolution.yaml --out runs/study_membrane`.
+# Takes: about 19 minutes on 2 cores (the 2.5 mm reference alone).  Run: `demrun study scenarios/studies/triaxial_membrane_resolution.yaml --out runs/study_membrane`.
 scenario: ../triaxial.yaml
 from_stage: consolidate
 overrides: ["protocol.params.membrane.sheet_thickness=0.005"]
