@@ -55,6 +55,8 @@ def build(pos, box, r, threads, skin):
     m = RHO * 4.0 / 3.0 * math.pi * r**3
     dt = 0.2 * math.sqrt(m / KN)
     sim = Simulation(st, dt=dt, gravity=(0.0, 0.0, -9.81), threads=threads, skin=skin)
+    # P1 reads positions only, and LAMMPS's and LIGGGHTS's spheres carry no orientation
+    sim.sphere_orientation = False
     lx, ly, lz = box
     for point, axis in (((0, 0, 0), (1, 0, 0)), ((lx, 0, 0), (-1, 0, 0)),
                         ((0, 0, 0), (0, 1, 0)), ((0, ly, 0), (0, -1, 0)),

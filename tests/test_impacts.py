@@ -212,6 +212,27 @@ def test_oblique_sliding_impact_follows_the_impulse_relations_without_tension():
     assert (vt - v[0]) / (mu * (1 + e) * vn) > 1.02  # ...the friction impulse too large
 
 
+def test_a_frictionless_oblique_impact_keeps_its_tangential_velocity_and_no_spin():
+    """mu = 0 on the same oblique impact: the law carries no tangential spring (its history
+    stays zero), so the tangential velocity comes out exactly as it went in, the sphere
+    does not spin, and the normal rebound is e as with friction; and two spheres grazing
+    each other (the pair kernel) keep no spring either."""
+    vn, vt, e = 0.3, 2.4, 0.5
+    dt = 0.002 * 2.0 / math.sqrt(KN / sphere_mass(R, RHO))
+    v, w = _wall_impact(e, "no_tension", dt, v=(vt, 0.0, -vn), mu=0.0)
+    assert v[0] == vt and v[1] == 0.0 and np.all(w == 0.0)
+    assert v[2] == pytest.approx(e * vn, rel=0.01)
+    sim = make_sim([[0, 0, 0], [2 * R - 1e-4, 0.0, 0.0]], R, RHO,
+                   [[0, 0, 0], [0, 0.5, 0]], linear(KN, mu=0.0, e=e), dt=dt)
+    for _ in range(20):
+        sim.step()
+        assert sim.n_contacts == 1
+        _, _, hist = sim.particle_pairs()
+        assert np.all(hist[:, :3] == 0.0)
+    # (no tangential force: spin only from round-off of r x F with F along n)
+    assert np.abs(sim.state.body_angular_velocity).max() < 1e-12 * 0.5 / R
+
+
 @pytest.mark.parametrize("mode", ["no_tension", "full"])
 @pytest.mark.parametrize("e", [0.1, 0.5, 0.9])
 def test_restitution_tolerance_picks_a_time_step_that_holds_every_impact_within_it(mode, e):
@@ -243,3 +264,23 @@ def test_an_explicit_step_above_the_restitution_rule_is_warned_of():
     sim.add_wall("plane", (0, 0, 0), (0, 0, 1))
     with pytest.warns(UserWarning, match="restitution_tolerance"):
         sim.prepare()
+
+
+def test_sphere_orientations_left_out_change_nothing_else():
+    """``sim.sphere_orientation = False`` (nothing reads a single sphere's orientation):
+    the orientations stay as they were, and every position, velocity and spin of a
+    spinning, colliding pair is bit for bit that of the run that integrates them."""
+    runs = []
+    for flag in (True, False):
+        sim = make_sim([[0, 0, 0], [2 * R - 1e-4, 0.003, 0.0]], R, RHO,
+                       [[0.1, 0, 0], [-0.1, 0.2, 0]], linear(KN, mu=0.4, e=0.5))
+        sim.state.body_angular_momentum[0] = (0.0, 0.0, 1e-6)
+        sim.state.refresh_particles()
+        sim.sphere_orientation = flag
+        sim.step(300)
+        runs.append(sim.state)
+    on, off = runs
+    assert np.any(on.body_orientation[:, 0] != 1.0)  # they did turn
+    assert np.all(off.body_orientation == np.array([1.0, 0.0, 0.0, 0.0]))
+    for name in ("body_position", "body_velocity", "body_angular_velocity"):
+        np.testing.assert_array_equal(getattr(on, name), getattr(off, name))

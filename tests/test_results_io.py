@@ -217,3 +217,21 @@ def test_every_output_file_records_the_versions_that_shape_its_numbers(tmp_path)
         for name in ("dem_geomech", "python", "numpy", "numba", "llvmlite", "scipy", "trimesh",
                      "h5py", "pydantic", "pyyaml"):
             assert v[name] and v[name] != "not installed", (path, name)
+
+
+def test_sphere_orientations_off_leave_nan_in_the_snapshots_and_the_motion_as_it_was(tmp_path):
+    """``outputs.sphere_orientations: false`` on a deposition of spheres: the snapshots'
+    orientations and principal axes are NaN (not integrated, so not known), every other
+    field equals the run that integrates them, bit for bit."""
+    got = {}
+    for flag in ("true", "false"):
+        out = tmp_path / flag
+        assert main([str(DEPOSITION), "--no-progress", "--out", str(out),
+                     "--set", "stages.0.steps=600", "--set", f"outputs.sphere_orientations={flag}"]) == 0
+        (snap,) = sorted((out / "snapshots").glob("*.h5"))[-1:]
+        with h5py.File(snap) as f:
+            got[flag] = {k: f[k][()] for k in ("orientation", "body_axes", "position", "velocity")}
+    assert np.all(np.isfinite(got["true"]["orientation"]))
+    assert np.all(np.isnan(got["false"]["orientation"])) and np.all(np.isnan(got["false"]["body_axes"]))
+    for k in ("position", "velocity"):
+        np.testing.assert_array_equal(got["true"][k], got["false"][k])

@@ -160,13 +160,16 @@ def write_snapshot(f, sim, contacts: bool = False, scene: dict | None = None) ->
     f.attrs["step"] = sim.step_count
     f.attrs["group_names"] = json.dumps(list(scene.get("group_names", [])))
     nb = st.n_bodies
-    axes = np.stack([rotate_many(st.body_orientation, np.tile(e, (nb, 1))) for e in np.eye(3)],
+    q = st.body_orientation  # NaN where not integrated (Simulation.sphere_orientation)
+    if st.spheres_only and not getattr(sim, "sphere_orientation", True):
+        q = np.full_like(q, np.nan)
+    axes = np.stack([rotate_many(q, np.tile(e, (nb, 1))) for e in np.eye(3)],
                     axis=1)  # row k: the world direction of principal axis k
     for name, arr, unit in (
             ("position", st.position, "m"), ("velocity", st.velocity, "m/s"),
             ("radius", st.radius, "m"), ("group", st.group, "1"), ("body", st.body, "1"),
             ("body_position", st.body_position, "m"), ("body_velocity", st.body_velocity, "m/s"),
-            ("orientation", st.body_orientation, "1"), ("body_mass", st.body_mass, "kg"),
+            ("orientation", q, "1"), ("body_mass", st.body_mass, "kg"),
             ("body_volume", st.body_volume, "m^3"), ("body_inertia", st.body_inertia, "kg m^2"),
             ("body_mass_scale", st.body_mass_scale, "1"),
             ("body_axes", axes, "1"), ("body_pebbles", np.diff(st.body_start), "1")):

@@ -482,8 +482,11 @@ def integrate_spheres(
     """:func:`integrate_bodies` for scenes whose bodies are all single spheres (body and
     particle arrays are then the same memory): no pebble placement, no lever arms.
     ``record_forces``: write the net force and moment of each body to ``body_force`` and
-    ``body_torque`` (96 bytes of memory traffic per sphere and step; off by default)."""
+    ``body_torque`` (96 bytes of memory traffic per sphere and step; off by default).
+    An empty ``orientation`` (no rows) leaves the orientations out: a sphere's does not
+    enter its dynamics, only what reads it (snapshots)."""
     n_threads = force_buf.shape[0]
+    track_orientation = orientation.shape[0] > 0
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
     for t in numba.prange(chunks.shape[0] - 1):
         s_unbal = 0.0
@@ -570,12 +573,13 @@ def integrate_spheres(
             angular_velocity[b, 0] = wx
             angular_velocity[b, 1] = wy
             angular_velocity[b, 2] = wz
-            qw, qx, qy, qz = quat_advance(orientation[b, 0], orientation[b, 1], orientation[b, 2],
-                                          orientation[b, 3], wx, wy, wz, dt)
-            orientation[b, 0] = qw
-            orientation[b, 1] = qx
-            orientation[b, 2] = qy
-            orientation[b, 3] = qz
+            if track_orientation:
+                qw, qx, qy, qz = quat_advance(orientation[b, 0], orientation[b, 1],
+                                              orientation[b, 2], orientation[b, 3], wx, wy, wz, dt)
+                orientation[b, 0] = qw
+                orientation[b, 1] = qx
+                orientation[b, 2] = qy
+                orientation[b, 3] = qz
             dx = px - reference_position[b, 0]
             dy = py - reference_position[b, 1]
             dz = pz - reference_position[b, 2]
@@ -599,6 +603,10 @@ def integrate_spheres(
                 energy[t, c] = acc[c]
 
 
+#: the orientation argument of :func:`integrate_spheres` when nothing reads them
+NO_ORIENTATION = np.empty((0, 4))
+
+
 def step_arguments(sim) -> tuple[tuple, tuple]:
     """The arguments after ``dt`` of the integrator the scene uses (:func:`integrate_spheres`
     when every body is one sphere, else :func:`integrate_bodies`) and of :func:`finish_step`,
@@ -607,8 +615,9 @@ def step_arguments(sim) -> tuple[tuple, tuple]:
     e = sim.body_energy if sim.track_energy else None
     damping, record = float(sim.local_damping), bool(sim.record_body_forces)
     if st.spheres_only:
+        q = st.body_orientation if sim.sphere_orientation else NO_ORIENTATION
         integ = (sim.gravity, damping, sim.body_chunks, st.position, st.velocity,
-                 st.body_angular_momentum, st.angular_velocity, st.body_orientation, st.body_mass,
+                 st.body_angular_momentum, st.angular_velocity, q, st.body_mass,
                  st.body_inertia, st.fixed_dof, st.prescribed_velocity, st.prescribed_angular_velocity,
                  st.attached_wall, w.velocity, st.body_force, st.body_torque, st.radius,
                  st.reference_position, sim.force_buf, sim.torque_buf, sim.buf_lo, sim.buf_hi,

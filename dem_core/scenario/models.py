@@ -572,6 +572,10 @@ class OutputSpec(_Strict):
                                             "damping; kinetic and strain energy; their balance) "
                                             "as energy_* time series and /results "
                                             "energy_balance_error")
+    sphere_orientations: bool = Field(
+        True, description="integrate the orientations of single spheres (their dynamics does "
+        "not use them; snapshots and rotation analyses read them); false: a scene of spheres "
+        "skips them (4 % of a sphere packing's step, P1) and its snapshots write NaN")
     flush_seconds: float = Field(10.0, gt=0, description="longest wall time between file writes [s]")
     checkpoint_every: int = Field(10000, ge=0, description="steps between checkpoints (0: only "
                                                           "when a run is stopped); a run that "

@@ -274,6 +274,7 @@ def build(sc: Scenario, plugin_params: dict, source: str = "<scenario>") -> Run:
                          fuse_steps=sc.fuse_steps)
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+    sim.sphere_orientation = sc.outputs.sphere_orientations
     if sc.mass_scaling is not None:
         sim.mass_scaling = _mass_scaling(sc, sc.mass_scaling)
     run = Run(sc, sim, plugin_params)

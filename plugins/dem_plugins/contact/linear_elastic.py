@@ -187,6 +187,10 @@ def _law(mu, kn, ks, cn, clip, overlap, vx, vy, vz, nx, ny, nz, h0, h1, h2, dt, 
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
+    if mu == 0.0:  # frictionless: no tangential spring to carry (the Coulomb cap of 0
+        # would cut any to 0, and slides whenever the surfaces move apart tangentially)
+        sliding = vtx != 0.0 or vty != 0.0 or vtz != 0.0
+        return (-fn * nx, -fn * ny, -fn * nz, 0.0, 0.0, 0.0, sliding, fn, vn, 0.0)
     t0, t1, t2 = tangential_spring(h0, h1, h2, nx, ny, nz, vtx, vty, vtz, dt)
     ftx, fty, ftz, h0, h1, h2, sliding = coulomb_spring(t0, t1, t2, ks, mu * max(fn, 0.0))
     slip = slip_work(t0, t1, t2, h0, h1, h2, vtx, vty, vtz, ks, dt) if energy and sliding else 0.0
