@@ -64,7 +64,7 @@ def build(pos, box, r, threads, skin):
         sim.add_wall("plane", point, axis, group=1)
     sim.add_contact_model("linear_elastic", dict(normal_stiffness=KN, shear_stiffness=KN / 1.167,
                                                  friction_coefficient=MU,
-                                                 restitution_coefficient=E_REST))
+                                                 restitution_coefficient=E_REST, dashpot="full"))
     return sim
 
 
