@@ -214,13 +214,16 @@ def test_oblique_sliding_impact_follows_the_impulse_relations_without_tension():
 
 def test_a_frictionless_oblique_impact_keeps_its_tangential_velocity_and_no_spin():
     """mu = 0 on the same oblique impact: the law carries no tangential spring (its history
-    stays zero), so the tangential velocity comes out exactly as it went in, the sphere
-    does not spin, and the normal rebound is e as with friction; and two spheres grazing
-    each other (the pair kernel) keep no spring either."""
+    stays zero), so the tangential velocity comes out as it went in, the sphere does not
+    spin (both to round-off), and the normal rebound is e as with friction; and two
+    spheres grazing each other (the pair kernel) keep no spring either."""
     vn, vt, e = 0.3, 2.4, 0.5
     dt = 0.002 * 2.0 / math.sqrt(KN / sphere_mass(R, RHO))
     v, w = _wall_impact(e, "no_tension", dt, v=(vt, 0.0, -vn), mu=0.0)
-    assert v[0] == vt and v[1] == 0.0 and np.all(w == 0.0)
+    # no tangential force: v_t and the spin change by round-off of the normal force's
+    # direction at most (a millionth of a millionth of the impact's scale)
+    assert abs(v[0] - vt) <= 1e-12 * vt and abs(v[1]) <= 1e-12 * vt
+    assert np.abs(w).max() <= 1e-12 * vt / R
     assert v[2] == pytest.approx(e * vn, rel=0.01)
     sim = make_sim([[0, 0, 0], [2 * R - 1e-4, 0.0, 0.0]], R, RHO,
                    [[0, 0, 0], [0, 0.5, 0]], linear(KN, mu=0.0, e=e), dt=dt)
@@ -228,7 +231,7 @@ def test_a_frictionless_oblique_impact_keeps_its_tangential_velocity_and_no_spin
         sim.step()
         assert sim.n_contacts == 1
         _, _, hist = sim.particle_pairs()
-        assert np.all(hist[:, :3] == 0.0)
+        assert np.all(hist[:, :3] == 0.0)  # the law writes the constant 0: exact anywhere
     # (no tangential force: spin only from round-off of r x F with F along n)
     assert np.abs(sim.state.body_angular_velocity).max() < 1e-12 * 0.5 / R
 
