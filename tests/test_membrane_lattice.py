@@ -385,13 +385,13 @@ def curvature_reference(pos, lat):
     n1, n2 = n[t1[inner]], n[t2[inner]]
     theta = np.arctan2(np.einsum("ij,ij->i", np.cross(n1, n2), e[inner]) / le[inner],
                        np.einsum("ij,ij->i", n1, n2))
-    c = np.sum(le[inner] * np.tan(theta / 2))
+    c = np.sum(le[inner] * theta / 2)
     plate = lat.edge_plate != 0
     tf = np.where(t1[plate] >= 0, t1[plate], t2[plate])
     nz = n[tf, 2]
     p = lat.edge_plate[plate]
     phi = np.arccos(np.clip(-p * nz, -1, 1))
-    return c + 0.5 * np.sum(le[plate] / np.tan(phi))
+    return c + 0.5 * np.sum(le[plate] * (np.pi / 2 - phi))
 
 
 def test_volume_of_a_perturbed_lattice():
@@ -423,6 +423,28 @@ def test_volume_of_a_perturbed_lattice():
         area = np.linalg.norm(area_vectors(pos, lat.triangles), axis=1).sum()
         assert m.area_centre == pytest.approx(area, rel=1e-12)
         assert m.curvature == pytest.approx(curvature_reference(pos, lat), rel=1e-12)
+
+
+def test_an_end_row_face_lying_on_its_plate_moves_the_measures_by_its_fan_only():
+    """A node of the ring next to the bottom end row pushed down onto the plate lays its
+    end-row face flat (|n_z| -> 1, the interior angle phi to the plate -> 0): C changes by
+    less than one plate edge's largest term (s/2 x pi/2), the inner area and volume by
+    less than the node's six triangles can carry (their area, and that area times the
+    ring spacing), where the mitred cot(phi) of the plate term grew without bound
+    (C = -8.1 m for pi h = 0.37 m, seen in a triaxial shear)."""
+    lat = ml.lattice(0.03, 0.06, THICKNESS)
+    n = len(lat.bottom)
+    zb, zt = 0.0, 0.06
+    ref = ml.surface_measures(lat.position, lat, zb, zt)
+    fan = np.linalg.norm(area_vectors(lat.position, lat.triangles), axis=1).max() * 6
+    dz = lat.position[n, 2] - zb  # the ring spacing
+    for lift in (1e-6, 1e-9, 0.0):  # the node just above the plate, then on it
+        pos = lat.position.copy()
+        pos[n, 2] = zb + lift
+        m = ml.surface_measures(pos, lat, zb, zt)
+        assert abs(m.curvature - ref.curvature) <= 0.5 * lat.spacing_circumferential * math.pi / 2
+        assert abs(m.area_inner - ref.area_inner) <= fan
+        assert abs(m.volume_inner - ref.volume_inner) <= fan * dz
 
 
 def test_volume_of_a_bulged_membrane():

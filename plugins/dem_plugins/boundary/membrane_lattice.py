@@ -78,17 +78,25 @@ face, ``e = t/2`` inside the centre surface.  The inner volume is the volume of 
 mitred inward offset of the lateral faces by ``e``, bounded by the (unmoved) plates::
 
     V_in = V_c - e A + e^2 C,      A_in = A - 2 e C,
-    C = sum_interior edges |l| tan(theta/2) + (1/2) sum_end edges |l| cot(phi)
+    C = sum_interior edges |l| theta/2 + (1/2) sum_end edges |l| (pi/2 - phi)
 
 ``theta`` is the signed angle between the normals of the two faces of an edge
 (``> 0`` convex), ``phi`` the interior angle between a face of the end row and its plate
-(``cot phi = -p n_z / sqrt(1 - n_z^2)``, ``p = -1`` bottom, ``+1`` top).  Per edge the
-removed slabs of two faces overlap (convex) or leave a gap (concave) of area
-``e^2 tan(theta/2)``; at a plate the slab ends on the plate, not on the perpendicular
-through the edge, which adds ``e^2 cot(phi)/2``.  The formula is exact to second order
-in ``e`` (the neglected vertex terms are ``O(e^3 theta^2)``); ``C`` is the discrete
-integrated mean curvature (``pi h`` for a cylinder: ``pi (R - e)^2 h`` comes out exact to
-the polygonal error).
+(``pi/2 - phi = asin(-p n_z)``, ``p = -1`` bottom, ``+1`` top).  Per edge the removed
+slabs of two faces overlap (convex) or leave a gap (concave) of area ``e^2 tan(theta/2)``
+for the mitred offset; at a plate the slab ends on the plate, not on the perpendicular
+through the edge, which adds ``e^2 cot(phi)/2``.  ``C`` takes the angles in place of
+their tangents (``theta/2`` for ``tan(theta/2)``, ``pi/2 - phi`` for ``cot(phi)``): the
+two agree to third order (``tan x - x = x^3/3``: 0.1 % of an edge's term at the 6 deg
+between neighbouring faces of a smooth lattice, 2.3 % at 30 deg), and the angles stay
+bounded where the mitre is not: an end-row face that lies down on its plate (``phi -> 0``)
+or a fold (``theta -> 180 deg``).  With the tangents, one end-row face flat on the loading
+plate (``|n_z| = 1 - 2e-8``) made ``C = -8.1 m`` (against ``pi h = 0.37 m``) and the
+measured area five times the membrane's for one record of a triaxial shear, and the
+specimen volume, eps_v and q with it.  The formula is exact to second order in ``e`` for
+a lattice without such faces (the neglected vertex terms are ``O(e^3 theta^2)``); ``C``
+is the discrete integrated mean curvature (``pi h`` for a cylinder: ``pi (R - e)^2 h``
+comes out exact to the polygonal error).
 
 Lattice stiffness (in-plane)
 ----------------------------
@@ -521,12 +529,11 @@ def surface_terms(position, triangles, bonds, edge_triangles, edge_plate, bottom
             sn = ((n1y * n2z - n1z * n2y) * ex + (n1z * n2x - n1x * n2z) * ey
                   + (n1x * n2y - n1y * n2x) * ez) / le
             cs = n1x * n2x + n1y * n2y + n1z * n2z
-            curv += le * sn / (1.0 + cs)
+            curv += le * math.atan2(sn, 1.0 + cs)  # theta / 2
         elif edge_plate[k] != 0:
             t = t1 if t1 >= 0 else t2
             nx, ny, nz = _unit_normal(position, triangles, t)
-            sphi = math.sqrt(max(1.0 - nz * nz, 1e-300))
-            curv += 0.5 * le * (-edge_plate[k] * nz) / sphi
+            curv += 0.5 * le * math.asin(min(max(-edge_plate[k] * nz, -1.0), 1.0))  # pi/2 - phi
     return vol, area, curv
 
 
