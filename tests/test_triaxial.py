@@ -20,15 +20,19 @@ SCEN = ROOT / "scenarios" / "triaxial.yaml"
 
 
 def _tiny(tmp_path: Path, edits: dict | None = None, name: str = "tiny.yaml") -> Path:
-    """scenarios/triaxial.yaml made small: about 26 clasts in one layer in a 60 mm
-    cylinder, the rigid servo cylinder, 1 % of shear at 0.5 1/s."""
+    """scenarios/triaxial.yaml made small: about 26 clasts of the coarse templates (6-15
+    pebbles) in one layer in a 60 mm cylinder at e = 0.56, the rigid servo cylinder, 1 %
+    of shear at 0.5 1/s."""
     d = yaml.safe_load(SCEN.read_text())
     d.pop("sweep")
+    d["max_overlap_ratio"] = 0.9
     p = d["protocol"]["params"]
     p["boundary"] = "rigid"
-    p["clasts"]["templates"] = [str(ROOT / "scenarios" / t) for t in p["clasts"]["templates"]]
+    p["clasts"]["templates"] = [str(ROOT / "scenarios" / "templates" / f"coarse_{s}.clump.h5")
+                                for s in ("AAA", "E22", "E34")]
     p["clasts"]["size"] = 0.02
-    p["preparation"].update(radius=0.03, height=0.06, layers=1, rebound_tolerance=0.01)
+    p["preparation"].update(radius=0.03, height=0.06, layers=1, rebound_tolerance=0.01,
+                            void_ratio=0.56)
     p.update(strain_rate=0.5, axial_strain=0.01, unbalanced_ratio=1e-2, hold_checks=1,
              pressure_tolerance=5e-3)
     d["boundaries"][1]["params"]["radius"] = 0.03

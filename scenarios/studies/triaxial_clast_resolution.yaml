@@ -1,13 +1,14 @@
 # Speed against accuracy of the clast shape's resolution: the README's triaxial at 50 kPa
 # with the same three scanned stones as clump templates of about 10 (distance 60, ratio
-# 0.4: the README's), 23 (80, 0.3) and 53 (100, 0.2: the reference) pebbles and of 1 (the
+# 0.4: the other studies'), 23 (80, 0.3) and 53 (100, 0.2: the reference and the
+# main job's) pebbles and of 1 (the
 # sphere of equal volume: `demrun clump --sphere`), all built by `demrun clump` from
 # tests/data/stones.  Each variant makes its own specimen (the clasts build the scene), so
 # the errors hold the preparation's scatter as well as the shape's effect.
 # The void ratio is that of the clasts' mesh volume (the paper's convention), and the
 # pebbles fill 57 %, 74 % and 80 % of it in the three resolutions (their union's volume):
-# the coarser the template, the more room its pebbles leave.  The README's 0.56 is out of
-# the fine templates' reach in this 70 mm cylinder (measured: at 0.56 the compaction
+# the coarser the template, the more room its pebbles leave.  The coarse specimen's 0.56 is
+# out of the fine templates' reach in this 70 mm cylinder (measured: at 0.56 the compaction
 # pressed a pebble to 0.9 of its radius; at 0.65 every compaction rebounded by more than
 # the 5 mm tolerance, four specimens in a row), so the study designs every template's
 # layers at 0.75 (the specimens came out at 0.62 fine, 0.53 medium and 0.25 coarse: the

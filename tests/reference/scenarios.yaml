@@ -115,20 +115,20 @@ values:
       tolerance: 0.0
   triaxial.yaml:
     contacts:
-      mean: 19403.85
-      std: 0.7283924461137385
-      tolerance: 5.827139568909908
+      mean: 19404.0
+      std: 1.2909944487358056
+      tolerance: 10.327955589886445
     kinetic_energy:
-      mean: 0.032672600161826146
-      std: 0.0013299328294178751
-      tolerance: 0.010639462635343001
+      mean: 0.02907398974962159
+      std: 0.002481067828497672
+      tolerance: 0.019848542627981376
     members: 10
     time:
-      mean: 0.08421996196848593
+      mean: 0.08387665434153227
     wall_force_z:
-      mean: 11.138721159525053
-      std: 0.6675737137103023
-      tolerance: 5.340589709682418
+      mean: 10.6042687295235
+      std: 1.2734173084548508
+      tolerance: 10.187338467638806
   triaxial_box.yaml:
     contacts:
       mean: 1.0
