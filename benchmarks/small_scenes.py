@@ -18,11 +18,13 @@ step of 5000 steps on one thread through:
 
 Prints one line per scene and path, and ``speedup_fused_vs_dispatch=<float>`` per scene.
 Measured (2026-12-25, one thread of the 2-core machine), dispatch / bound / fused
-us/step: block on a wall (1 particle) 16.7 / 12.0 / 2.5 (6.6x), clast on a wall (75
-pebbles) 18.2 / 14.2 / 4.3 (4.3x), two clasts (150) 13.0 / 14.6 / 6.4 (2.0x), the
-340-particle membrane piece 99 / 92 / 78 (1.3x: its bond kernel's own work, ~50 us,
-dominates), membrane on membrane (724) 194 / 189 / 174, clast on membrane (1362)
-361 / 329 / 327; every fused run ends bit for bit where the loop does.
+us/step: block on a wall (1 particle) 12.6 / 8.9 / 2.5, clast on a wall (75 pebbles)
+21.2 / 15.9 / 3.7, two clasts (150) 15.9 / 12.9 / 4.5, the 340-particle membrane piece
+62 / 57 / 46 (its bond kernel's own work dominates), membrane on membrane (724) 119 /
+108 / 100, clast on membrane (1362) 193 / 157 / 178; every fused run ends bit for bit
+where the loop does.  From 256 particles on, one thread runs numba's parallel
+compilation of the kernels (``dem_core.config.ONE_THREAD_VARIANT``): the membrane piece
+took 99 / 92 / 78 on the serial one.
 """
 
 from __future__ import annotations

@@ -138,12 +138,12 @@ _parallel_now: bool | None = None
 
 
 class ThreadedKernel:
-    """A kernel with ``numba.prange`` loops, compiled twice on demand: without
-    ``parallel`` when the kernels run on one thread, with it otherwise.
+    """A kernel with ``numba.prange`` loops, compiled twice on demand: with ``parallel``
+    on several threads and for a scene of many particles on one, without it for a small
+    scene on one thread (:data:`ONE_THREAD_VARIANT`).
 
-    Numba's parallel compilation takes about twice as long as the serial one (a scene of
-    two spheres: 34 s against 17 s on a cold cache, measured on 2 cores) and a run on one
-    thread (the scenario default) gains nothing from it.  Both variants come from the
+    The parallel variant takes longer to compile and to start a call; the serial one runs
+    a large scene slower (:data:`ONE_THREAD_VARIANT`).  Both variants come from the
     same source; ``prange`` is ``range`` in the serial one, and every kernel splits its
     work into fixed chunks summed in a fixed order, so the two give the same numbers.
     Each variant has its own on-disk cache entry (the serial one under the qualified name
@@ -194,14 +194,49 @@ def parallel_options() -> dict:
 
 
 def parallel_now() -> bool:
-    """Whether the kernels run on more than one thread now (a ThreadedKernel's variant)."""
+    """Whether a ThreadedKernel runs its parallel variant now: on more than one thread,
+    and on one for a scene that large (:data:`ONE_THREAD_VARIANT`, :func:`select_variant`)."""
     return _parallel_now if _parallel_now is not None else _refresh_parallel()
 
 
+#: The variant a :class:`ThreadedKernel` runs on one thread (environment
+#: ``DEM_ONE_THREAD_VARIANT``): ``auto`` (the default) the parallel one for a scene of at
+#: least :data:`PARALLEL_FROM` particles and the serial twin below, ``parallel`` or
+#: ``serial`` always.  Numba's parallel lowering of the same source runs faster on one
+#: thread: it outlines each ``prange`` loop into a function of its own, which LLVM
+#: optimises better than the loop inside the kernel (P1, the serial twins against the
+#: parallel variants, two scenes stepped alternately on one thread: 512 spheres 5.29e6 /
+#: 5.50e6, 4,096 6.70e6 / 8.12e6, 8,000 6.71e6 / 8.28e6, 32,000 9.81e6 / 1.50e7
+#: sphere-steps/s; the 340-particle membrane strip of the sliding test 80.6 / 44.8
+#: us/step fused; measured 2026-12-25), but each call of a parallel variant costs about
+#: a microsecond more to start, which the scenes of a few clasts feel (a block on a
+#: wall 2.2 / 4.0 us/step fused, a clast on a wall 4.8 / 7.7, two clasts 4.7 / 6.4).
+ONE_THREAD_VARIANT = os.environ.get("DEM_ONE_THREAD_VARIANT", "auto")
+if ONE_THREAD_VARIANT not in ("auto", "parallel", "serial"):
+    raise ValueError(f"DEM_ONE_THREAD_VARIANT must be 'auto', 'parallel' or 'serial', got "
+                     f"{ONE_THREAD_VARIANT!r}")
+#: on one thread (``auto``), scenes of at least this many particles run the parallel variants
+PARALLEL_FROM = 256
+_many_threads = False
+_scene_particles = 0  # of the scene that last stepped (select_variant)
+
+
 def _refresh_parallel() -> bool:
-    global _parallel_now
-    _parallel_now = numba.get_num_threads() > 1
+    global _parallel_now, _many_threads
+    _many_threads = numba.get_num_threads() > 1
+    one = ONE_THREAD_VARIANT
+    _parallel_now = _many_threads or one == "parallel" or (
+        one == "auto" and _scene_particles >= PARALLEL_FROM)
     return _parallel_now
+
+
+def select_variant(n_particles: int) -> None:
+    """Let the ThreadedKernels run the variant for a scene of ``n_particles`` (every
+    :meth:`Simulation.step` calls it; both variants give the same numbers)."""
+    global _scene_particles
+    if n_particles != _scene_particles or _parallel_now is None:
+        _scene_particles = n_particles
+        _refresh_parallel()
 
 
 def pjit(*args, **kwargs):

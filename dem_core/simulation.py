@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dem_core import energy, fused
-from dem_core.config import BoundCalls, set_threads
+from dem_core.config import BoundCalls, select_variant, set_threads
 from dem_core.contacts import ContactTables
 from dem_core.interactions import Interactions
 from dem_core.kernels import integrate as ki
@@ -355,6 +355,7 @@ class Simulation(SceneMeasures):
     # ------------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> None:
         """Advance ``n`` time steps (see the class docstring for the order)."""
+        select_variant(self.state.n_particles)  # dem_core.config.ONE_THREAD_VARIANT
         if not self.prepared:
             self.prepare()
         if self.fuse_steps and fused.eligible(self):

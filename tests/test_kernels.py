@@ -447,6 +447,34 @@ def test_two_threads_give_the_single_thread_trajectory():
                                atol=1e-9 * scale)
 
 
+def test_the_serial_twins_and_the_parallel_variants_agree_bit_for_bit_on_one_thread(monkeypatch):
+    """On one thread a scene of PARALLEL_FROM particles or more runs the parallel variants
+    (numba's parfor lowering, faster there) and a smaller one the serial twins
+    (dem_core.config.ONE_THREAD_VARIANT): the same chunks and the same order of sums, so
+    the same numbers bit for bit (one machine, one process)."""
+    from dem_core import config
+
+    before = config.set_threads(None)
+    config.set_threads(1)
+    monkeypatch.setattr(config, "_parallel_now", None)
+    config.select_variant(config.PARALLEL_FROM - 1)
+    assert not config.parallel_now()
+    config.select_variant(config.PARALLEL_FROM)
+    assert config.parallel_now()
+    runs = {}
+    for variant in ("serial", "parallel"):
+        monkeypatch.setattr(config, "ONE_THREAD_VARIANT", variant)
+        monkeypatch.setattr(config, "_parallel_now", None)  # select_variant asks again
+        runs[variant] = _settle(1)
+        assert config.parallel_now() == (variant == "parallel")
+    a, b = runs["serial"], runs["parallel"]
+    assert a.n_contacts > 200
+    assert np.array_equal(a.state.body_position, b.state.body_position)
+    assert np.array_equal(a.state.body_velocity, b.state.body_velocity)
+    assert np.array_equal(a.state.body_angular_momentum, b.state.body_angular_momentum)
+    config.set_threads(before)
+
+
 @pytest.mark.parametrize("dense", [True, False])
 @pytest.mark.parametrize("ratio", [1.0, 20.0])
 def test_neighbour_list_dense_grid_and_wrapped_table(dense, ratio):
