@@ -16,7 +16,7 @@
 # The coarse templates (6-15 pebbles, templates/coarse_*.clump.h5, the studies' specimen):
 # --set 'protocol.params.clasts.templates=[templates/coarse_AAA.clump.h5, templates/coarse_E22.clump.h5, templates/coarse_E34.clump.h5]'
 #       --set protocol.params.preparation.void_ratio=0.56 --set max_overlap_ratio=0.9
-# Takes: about 7 minutes on 2 cores.  Run: `demrun scenarios/triaxial.yaml`.
+# Takes: about 6 minutes on 2 cores.  Run: `demrun scenarios/triaxial.yaml`.
 name: triaxial
 groups: [clasts, membrane, steel]
 gravity: [0.0, 0.0, -9.7915]
