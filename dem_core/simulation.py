@@ -178,10 +178,10 @@ class Simulation(SceneMeasures):
         return self.interactions.params_between(g1, g2)
 
     def set_contact_params(self, g1: int, g2: int, **changes) -> None:
-        """Change parameters of the model between groups g1 and g2, also on a running
-        scene (contacts and their history kept), e.g. the friction lowered step by step
-        in a sliding test: ``sim.set_contact_params(0, 1, friction_coefficient=0.4)``.
-        The new values pass the model's own validation."""
+        """Change parameters of the model between groups g1 and g2, also on a running scene
+        (e.g. the friction lowered step by step in a sliding test: ``sim.set_contact_params(0,
+        1, friction_coefficient=0.4)``); the new values pass the model's own validation.  A
+        friction acts at once; a contact keeps the stiffness and dashpot it was born with."""
         found = self.contact_params(g1, g2)
         if found is None:
             raise ValueError(f"no contact model covers groups {g1} and {g2}")

@@ -526,7 +526,9 @@ class StageSpec(_Strict):
     contact_params: dict[int, dict] = Field(
         default_factory=dict,
         description="from this stage on, contacts.N gets these parameters (merged into its "
-                    "params, checked by the plugin), e.g. {0: {friction_coefficient: 0.1}}")
+                    "params, checked by the plugin), e.g. {0: {friction_coefficient: 0.1}}; "
+                    "a friction acts at once, a stiffness or restitution on the contacts "
+                    "made after the stage starts (a contact keeps those it was born with)")
     add_boundaries: list[PluginSpec] = Field(default_factory=list,
                                              description="boundaries added at the stage start")
     remove_boundaries: list[int] = Field(
