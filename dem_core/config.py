@@ -217,15 +217,13 @@ if ONE_THREAD_VARIANT not in ("auto", "parallel", "serial"):
                      f"{ONE_THREAD_VARIANT!r}")
 #: on one thread (``auto``), scenes of at least this many particles run the parallel variants
 PARALLEL_FROM = 256
-_many_threads = False
 _scene_particles = 0  # of the scene that last stepped (select_variant)
 
 
 def _refresh_parallel() -> bool:
-    global _parallel_now, _many_threads
-    _many_threads = numba.get_num_threads() > 1
+    global _parallel_now
     one = ONE_THREAD_VARIANT
-    _parallel_now = _many_threads or one == "parallel" or (
+    _parallel_now = numba.get_num_threads() > 1 or one == "parallel" or (
         one == "auto" and _scene_particles >= PARALLEL_FROM)
     return _parallel_now
 

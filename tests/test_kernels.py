@@ -455,24 +455,28 @@ def test_the_serial_twins_and_the_parallel_variants_agree_bit_for_bit_on_one_thr
     from dem_core import config
 
     before = config.set_threads(None)
-    config.set_threads(1)
+    monkeypatch.setattr(config, "_scene_particles", config._scene_particles)
     monkeypatch.setattr(config, "_parallel_now", None)
-    config.select_variant(config.PARALLEL_FROM - 1)
-    assert not config.parallel_now()
-    config.select_variant(config.PARALLEL_FROM)
-    assert config.parallel_now()
     runs = {}
-    for variant in ("serial", "parallel"):
-        monkeypatch.setattr(config, "ONE_THREAD_VARIANT", variant)
-        monkeypatch.setattr(config, "_parallel_now", None)  # select_variant asks again
-        runs[variant] = _settle(1)
-        assert config.parallel_now() == (variant == "parallel")
+    try:
+        config.set_threads(1)
+        config.select_variant(config.PARALLEL_FROM - 1)
+        assert not config.parallel_now()
+        config.select_variant(config.PARALLEL_FROM)
+        assert config.parallel_now()
+        for variant in ("serial", "parallel"):
+            monkeypatch.setattr(config, "ONE_THREAD_VARIANT", variant)
+            monkeypatch.setattr(config, "_parallel_now", None)  # select_variant asks again
+            runs[variant] = _settle(1)
+            assert config.parallel_now() == (variant == "parallel")
+    finally:
+        config.set_threads(before)
     a, b = runs["serial"], runs["parallel"]
     assert a.n_contacts > 200
+    # two runs of this test on this machine: the same chunks and sums, so equal bit for bit
     assert np.array_equal(a.state.body_position, b.state.body_position)
     assert np.array_equal(a.state.body_velocity, b.state.body_velocity)
     assert np.array_equal(a.state.body_angular_momentum, b.state.body_angular_momentum)
-    config.set_threads(before)
 
 
 @pytest.mark.parametrize("dense", [True, False])
